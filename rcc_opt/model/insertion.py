@@ -1,0 +1,348 @@
+"""The insertion of many cases at once: configuration sequence, peaks and success conditions.
+
+Numeric (numpy), vectorised over cases.  For each case the sequence of contact configurations
+is built event by event: every configuration of :mod:`configurations` is valid while its
+contact forces are >= 0 and no other contact is penetrated, and each of those margins is an
+analytic function of depth, so its exit depth is a closed-form root (listed per configuration
+below).  The exits are Whitney's own transition depths where the paper has them (l2, l2' [23],
+[24]) and the derived ones elsewhere (line onset, tip-corner to reverse two-point onset).
+
+Peaks over depth are exact: on each segment the insertion force and each normal force are
+either monotone (chamfer, line), constant (tip, line F_z), a ratio of a linear to a quadratic
+polynomial in l (one-point lip, [75]) or a quadratic in 1/l (two-point, [78]); their maxima lie
+at a segment end or at a closed-form stationary point (l* [82] for the two-point F_z).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import configurations as cf
+from .configurations import (BLOCKED, CHAMFER, FORCE_KEYS, FREE, LINE, LINE_FAR, LIP, LIP_FAR, TIP,
+                             TIP_FAR, TWO, TWO_REV, Frame)
+
+MAX_SEGMENTS = 12
+_REL = 1e-9  # a root must lie this far (relative) beyond the entry depth to count as an exit
+
+
+def make_frame(*, r, R, chamfer_width, chamfer_angle, mu, Kx, Kt, Lg, eps0, theta0):
+    """Broadcast the parameters of N cases to (N,) arrays and mirror-normalise them.
+
+    Returns (frame, sigma): sigma = sign(eps0), or sign(theta0) where eps0 = 0, else +1, so that
+    e = sigma eps0 >= 0 in the frame (EQUATIONS.md: mirror symmetry may be used).
+    """
+    arrs = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in
+                                 (r, R, chamfer_width, chamfer_angle, mu, Kx, Kt, Lg, eps0, theta0)))
+    r, R, w, alpha, mu, Kx, Kt, Lg, eps0, theta0 = (np.atleast_1d(a).ravel().copy() for a in arrs)
+    sigma = np.where(eps0 != 0, np.sign(eps0), np.where(theta0 != 0, np.sign(theta0), 1.0))
+    return Frame(r=r, R=R, w=w, alpha=alpha, mu=mu, Kx=Kx, Kt=Kt, Lg=Lg, e=sigma * eps0,
+                 th0=sigma * theta0), sigma
+
+
+def _take(p: Frame, idx) -> Frame:
+    return Frame(**{k: getattr(p, k)[idx] for k in ("r", "R", "w", "alpha", "mu", "Kx", "Kt", "Lg",
+                                                    "e", "th0")})
+
+
+def quadratic_roots(a, b, c):
+    """Real roots of a x^2 + b x + c = 0 (nan where none), stable for small a."""
+    a, b, c = np.broadcast_arrays(*(np.asarray(v, float) for v in (a, b, c)))
+    disc = b * b - 4 * a * c
+    sq = np.sqrt(np.where(disc >= 0, disc, np.nan))
+    q = -0.5 * (b + np.where(b >= 0, sq, -sq))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x1 = np.where(a != 0, q / a, np.where(b != 0, -c / b, np.nan))
+        x2 = np.where(q != 0, c / q, np.nan)
+    return x1, x2
+
+
+def _first_after(a, *roots):
+    """Smallest root strictly beyond a (inf if none)."""
+    best = np.full(np.shape(a), np.inf)
+    lim = a + _REL * np.maximum(np.abs(a), 1.0)
+    for x in roots:
+        ok = np.isfinite(x) & (x > lim)
+        best = np.where(ok & (x < best), x, best)
+    return best
+
+
+def _div(n, d):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(d != 0, n / np.where(d != 0, d, 1.0), np.nan)
+
+
+# --- exits of each configuration, in its own (possibly mirrored) frame -----------------------
+
+def lip_roots(p: Frame):
+    """l2 <= l2': roots of a l^2 - b l + g = 0, Whitney (1982) [21]-[24] (nan if none)."""
+    a = p.Kx * (p.eps0pp + p.Lg * p.th0)  # [22]
+    b = (p.Lg - p.mu * p.r) * a + p.Kx * p.Lg * p.cD + p.Kt * p.th0  # [22]
+    g = p.cD * (p.Kx * p.Lg**2 + p.Kt - p.Kx * p.Lg * p.mu * p.r)  # [22]
+    x1, x2 = quadratic_roots(a, -b, g)
+    return np.fmin(x1, x2), np.fmax(x1, x2)
+
+
+def line_onset(p: Frame):
+    """Depth where theta of [10] falls to zero (lip -> line contact; EQUATIONS.md)."""
+    P = p.eps0p + p.Lg * p.th0
+    return np.where(P > 0, p.Lg - p.mu * p.r + _div(p.Kt * p.th0, p.Kx * P), np.inf)
+
+
+def _exit_free(p, a):
+    l_near = np.where(p.th0 > 0, _div(p.cR - p.e, p.th0), np.inf)  # near lip meets the side
+    l_far = np.where(p.th0 < 0, _div(p.cR + p.e, -p.th0), np.inf)  # far lip meets the side
+    l_near, l_far = np.maximum(l_near, a), np.maximum(l_far, a)
+    return np.fmin(l_near, l_far), np.where(l_near <= l_far, LIP, LIP_FAR)
+
+
+def _exit_lip(p, a):
+    l_line = _first_after(a, line_onset(p))
+    l2, l2p = lip_roots(p)
+    l_two = _first_after(a, l2, l2p)
+    l_off = _first_after(a, np.where(p.th0 != 0, _div(-p.eps0p, p.th0), np.nan))  # f1 -> 0
+    l_exit = np.fmin(np.fmin(l_line, l_two), l_off)
+    nxt = np.where(l_exit == l_two, TWO, np.where(l_exit == l_line, LINE, FREE))
+    return l_exit, nxt
+
+
+def _exit_tip(p, a):
+    th1 = cf.tip_tilt(p)
+    # far side meets the far lip when l |theta1| = cD (the reverse two-point onset)
+    l_exit = np.where(th1 < 0, _div(p.cD, -th1), np.inf)
+    return np.maximum(l_exit, a), np.full(np.shape(a), TWO_REV)
+
+
+def _exit_line(p, a):
+    return np.full(np.shape(a), np.inf), np.full(np.shape(a), LINE)
+
+
+def _exit_two(p, a):
+    k = cf.two_point_coefficients(p)
+    l_f1 = _first_after(a, _div(-k["k1"], k["k0"]))  # f1 = (k0 + k1 t) t = 0, near lip opens
+    t1, t2 = quadratic_roots(k["k1"], k["a1"] + k["k0"], k["a0"])  # f2 = 0, far tip opens
+    l_f2 = _first_after(a, np.where(t1 > 0, 1 / t1, np.nan), np.where(t2 > 0, 1 / t2, np.nan))
+    return np.fmin(l_f1, l_f2), np.where(l_f2 <= l_f1, LIP, TIP_FAR)
+
+
+_EXITS = {FREE: _exit_free, LIP: _exit_lip, TIP: _exit_tip, LINE: _exit_line, TWO: _exit_two}
+
+
+def chamfer_crossable(p: Frame):
+    """Chamfer crossed [51], in its exact form eps0' < w, with a chamfer that does not lock
+    (B > 0, i.e. tan(alpha) > mu [5]) and a positive denominator of [7]-[8]."""
+    den = p.Dd * p.B - p.Kx * p.Lg * p.r * p.A
+    return (p.eps0p < p.w) & (p.B > 0) & (den > 0)
+
+
+@dataclass(frozen=True)
+class Segments:
+    """Configuration sequence of N cases: code[i, k] on depths [start[i, k], end[i, k]]."""
+
+    code: np.ndarray  # (N, K) int, -1 where unused
+    start: np.ndarray  # (N, K) mm
+    end: np.ndarray  # (N, K) mm (clipped to the hole depth)
+    exit: np.ndarray  # (N, K) mm: where the configuration would end, beyond the hole depth too
+    complete: np.ndarray  # (N,) bool: the sequence reached the hole depth within K segments
+
+    def names(self, i: int) -> list[str]:
+        return [cf.NAMES[int(c)] for c in self.code[i] if c >= 0]
+
+
+def sequence(p: Frame, depth) -> Segments:
+    """Event-driven configuration sequence of every case down to the hole depth."""
+    N = p.e.shape[0]
+    depth = np.broadcast_to(np.asarray(depth, float), (N,))
+    code = np.full((N, MAX_SEGMENTS), -1, dtype=int)
+    start = np.full((N, MAX_SEGMENTS), np.nan)
+    end = np.full((N, MAX_SEGMENTS), np.nan)
+    ext = np.full((N, MAX_SEGMENTS), np.nan)
+    touches = p.e > p.cR
+    crossable = chamfer_crossable(p)
+    cur = np.where(touches, np.where(crossable, CHAMFER, BLOCKED), FREE)
+    a = np.where(touches, -p.eps0p * p.tana, 0.0)  # first chamfer contact at z = 0 [2]
+    active = np.ones(N, bool)
+    for k in range(MAX_SEGMENTS):
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        code[idx, k] = cur[idx]
+        start[idx, k] = a[idx]
+        l_exit = np.full(idx.size, np.inf)
+        nxt = np.full(idx.size, BLOCKED)
+        c_now = cur[idx]
+        for c in np.unique(c_now):
+            sel = c_now == c
+            sub = idx[sel]
+            if c == BLOCKED:
+                l_exit[sel] = a[sub]
+                continue
+            q = _take(p, sub)
+            if c == CHAMFER:
+                th1 = cf.tip_tilt(q)  # [12]: which contact takes over at the chamfer bottom
+                l_exit[sel] = 0.0
+                nxt[sel] = np.where(th1 > 0, LIP, np.where(th1 < 0, TIP, LINE))
+                continue
+            base, far = (c - 10, True) if c >= 10 else (c, False)
+            le, nx = _EXITS[base](q.mirrored() if far else q, a[sub])
+            if far:
+                nx = np.vectorize(cf.mirror_code)(nx)
+            l_exit[sel], nxt[sel] = le, nx
+        finished = (l_exit >= depth[idx]) | (cur[idx] == BLOCKED)
+        end[idx, k] = np.where(cur[idx] == BLOCKED, a[idx], np.minimum(l_exit, depth[idx]))
+        ext[idx, k] = l_exit
+        still = idx[~finished]
+        a[still] = l_exit[~finished]
+        cur[still] = nxt[~finished]
+        active[:] = False
+        active[still] = True
+    return Segments(code=code, start=start, end=end, exit=ext, complete=~active)
+
+
+# --- evaluation of states --------------------------------------------------------------------
+
+def evaluate_codes(code: np.ndarray, l: np.ndarray, p: Frame, rows: np.ndarray) -> dict:
+    """State at depths ``l`` for configuration codes ``code`` of cases ``rows`` (same shapes)."""
+    out = {k: np.zeros(l.shape) for k in ("theta", "u", "x_tip", "Fx", "Fz", "M", *FORCE_KEYS)}
+    for c in np.unique(code):
+        if c < 0 or c == BLOCKED:
+            continue
+        m = code == c
+        q = _take(p, rows[m])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = cf.evaluate(int(c), l[m], q)
+        for key in out:
+            out[key][m] = s[key]
+    return out
+
+
+def contact_force(state: dict) -> np.ndarray:
+    """Largest normal contact force of a state (N)."""
+    return np.max(np.stack([state[k] for k in FORCE_KEYS]), axis=0)
+
+
+def _stationary_depths(code: int, p: Frame) -> list[np.ndarray]:
+    """Closed-form interior stationary depths of F_z and the normal forces of one configuration.
+
+    One-point lip [75]: F_z = mu K_x K_theta n(l)/den(l) with n = eps0' + l theta0 linear and den
+    quadratic; d/dl = 0 gives, with y = L_g - l and P = eps0' + L_g theta0,
+    -theta0 K_x y^2 + 2 K_x P y + (theta0 K_theta - K_x mu r P) = 0 (f1 = F_z/mu, same points).
+    Two-point [78]: F_z, f1 and f2 are quadratics in t = 1/l; their vertices (the F_z vertex is
+    l* of [82]).  Chamfer, tip, line: monotone or constant, ends only.
+    """
+    base, far = (code - 10, True) if code >= 10 else (code, False)
+    q = p.mirrored() if far else p
+    if base == LIP:
+        P = q.eps0p + q.Lg * q.th0
+        y1, y2 = quadratic_roots(-q.th0 * q.Kx, 2 * q.Kx * P, q.th0 * q.Kt - q.Kx * q.mu * q.r * P)
+        return [q.Lg - y1, q.Lg - y2]
+    if base == TWO:
+        k = cf.two_point_coefficients(q)
+        ts = [_div(-(k["a1"] + 2 * k["k0"]), 4 * k["k1"]),  # F_z vertex: 1/l* [82]
+              _div(-k["k0"], 2 * k["k1"]),  # f1 vertex
+              _div(-(k["a1"] + k["k0"]), 2 * k["k1"])]  # f2 vertex
+        return [np.where(t > 0, 1 / np.where(t > 0, t, 1), np.nan) for t in ts]
+    return []
+
+
+@dataclass(frozen=True)
+class Peaks:
+    insertion_force: np.ndarray
+    insertion_depth: np.ndarray
+    contact_force: np.ndarray
+    contact_depth: np.ndarray
+
+
+def peaks(p: Frame, seg: Segments) -> Peaks:
+    """Exact peak insertion force and peak normal contact force of every case over its insertion."""
+    N, K = seg.code.shape
+    best_F = np.full(N, -np.inf)
+    best_Fl = np.full(N, np.nan)
+    best_f = np.full(N, -np.inf)
+    best_fl = np.full(N, np.nan)
+    for k in range(K):
+        ck = seg.code[:, k]
+        for c in np.unique(ck):
+            if c < 0 or c == BLOCKED:
+                continue
+            rows = np.flatnonzero(ck == c)
+            q = _take(p, rows)
+            a, b = seg.start[rows, k], seg.end[rows, k]
+            cands = [a, b] + [np.clip(np.where(np.isfinite(x), x, a), a, b)
+                              for x in _stationary_depths(int(c), q)]
+            L = np.stack(cands, axis=1)  # (n, m)
+            rr = np.repeat(rows[:, None], L.shape[1], axis=1)
+            st = evaluate_codes(np.full(L.shape, c), L, p, rr)
+            Fz, fc = st["Fz"], contact_force(st)
+            iF, jf = np.nanargmax(Fz, axis=1), np.nanargmax(fc, axis=1)
+            ar = np.arange(rows.size)
+            vF, vf = Fz[ar, iF], fc[ar, jf]
+            upd = vF > best_F[rows]
+            best_F[rows[upd]], best_Fl[rows[upd]] = vF[upd], L[ar, iF][upd]
+            upd = vf > best_f[rows]
+            best_f[rows[upd]], best_fl[rows[upd]] = vf[upd], L[ar, jf][upd]
+    return Peaks(insertion_force=np.where(np.isfinite(best_F), best_F, np.nan),
+                 insertion_depth=best_Fl,
+                 contact_force=np.where(np.isfinite(best_f), best_f, np.nan),
+                 contact_depth=best_fl)
+
+
+# --- paper formulas kept literally (tests compare them with the event-driven values) ---------
+
+def lstar_eq82(p: Frame):
+    """l*, the depth of the two-point peak insertion force, Whitney (1982) [82] as printed
+    (EQUATIONS.md re-derivation), with D = K_x L_g^2 + K_theta, E = K_x L_g eps0'', F = -K_x L_g."""
+    D, E, F = p.Dd, p.Kx * p.Lg * p.eps0pp, -p.Kx * p.Lg
+    num = (4 * D + 2 * p.mu * p.d * F) * p.cD
+    den = 2 * D * p.th0 + E * (2 - p.mu * p.d / p.Lg) + F * (p.th0 * p.mu * p.d - p.cD)
+    return num / den
+
+
+def lstar_eq83(p: Frame):
+    """[83]: l* when L_g = mu r."""
+    return 4 * p.Kt * p.cD / (2 * p.Kt * p.th0 - p.Kx * p.mu * p.r * p.eps0p)
+
+
+def l2_approx(p: Frame):
+    """[25]: l2 ~ cD/theta0 when K_theta >> K_x L_g^2 and K_theta theta0 >> mu K_x eps0'' r."""
+    return p.cD / p.th0
+
+
+def l2p_approx(p: Frame):
+    """[26]: l2' ~ K_theta theta0 / (K_x eps0'') - l2."""
+    return p.Kt * p.th0 / (p.Kx * p.eps0pp) - l2_approx(p)
+
+
+def lstar_approx(p: Frame):
+    """[84]: l* ~ 2 cD / theta0 ~ 2 l2."""
+    return 2 * p.cD / p.th0
+
+
+def wedge_slope(p: Frame):
+    """s of [54]: s = L_g / (L_g^2 + K_theta/K_x)."""
+    return p.Lg / (p.Lg**2 + p.Kt / p.Kx)
+
+
+def wobble_limit(c):
+    """theta_m = sqrt(2c) [15]."""
+    return np.sqrt(2 * np.asarray(c, float))
+
+
+def wedging_angle(c, mu):
+    """theta_w = c/mu [50]."""
+    return np.asarray(c, float) / np.asarray(mu, float)
+
+
+def jamming_angle(Lg, r, mu, lam=1.0):
+    """Largest insertion-force direction error phi that still slides, [60], [66], [69].
+
+    tan(phi) = lambda / (L_g/r - mu (1 + lambda)) [66] while that is below 1/mu; else the line of
+    slope -L_g/r meets the vertical sides of the parallelogram [61] and tan(phi) = 1/mu.
+    lambda = 1 (two-point contact at the wedging depth l = mu d) is the worst case [69].
+    """
+    beta = np.asarray(Lg, float) / np.asarray(r, float)  # [67]
+    mu = np.asarray(mu, float)
+    den = beta - mu * (1 + lam)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(den * 1.0 > lam * mu, lam / den, 1 / mu)
+    return np.arctan(t)

@@ -1,0 +1,310 @@
+"""Unit handling for spec files: one lazily built pint registry and ``to_base``.
+
+Every physical quantity in ``rcc_opt`` is a plain ``float`` in the project's
+base units:
+
+==================  ==============  ===========================================
+kind                base unit       accepted input (examples)
+==================  ==============  ===========================================
+``length``          mm              "12.672 mm", "0.5002 in", "25 um"
+``angle``           rad             "0.5 deg", "0.01 rad", "30 arcmin"
+``force``           N               "100 N", "3 lbf", "2 kN"
+``lateral_stiffness``  N/mm         "7 N/mm", "7000 N/m"
+``angular_stiffness``  N*mm/rad     "53000 N*mm/rad", "53 N*m/rad",
+                                    "925 N*mm/deg", "53000 N*mm"
+``mass``            kg              "0.5 kg", "500 g"
+``acceleration``    mm/s^2          "2 m/s^2", "9.81 m/s**2"
+``dimensionless``   1               0.1, "0.1", "10 percent"
+==================  ==============  ===========================================
+
+A bare number (``int``/``float``, never ``bool``) means the kind's base unit.
+pint treats angles as dimensionless; ``to_base`` is stricter than pint: an
+angle key needs an angle unit (or a bare number), and an angle unit is
+rejected where no angle is expected (e.g. friction ``"5 deg"`` or a length
+``"3 mm*rad"``).  Only the angular stiffness may carry ``1/rad`` (or omit it).
+
+pint is imported inside :func:`registry`, the first time a string has to be
+parsed, because importing it is slow.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from typing import Any
+
+__all__ = [
+    "SpecError",
+    "KINDS",
+    "base_unit",
+    "registry",
+    "to_base",
+    "format_value",
+]
+
+
+# ---------------------------------------------------------------------------
+# The one exception class of spec handling (re-exported by rcc_opt.spec).
+# ---------------------------------------------------------------------------
+
+_NO_VALUE = object()
+
+
+def format_value(value: Any, limit: int = 80) -> str:
+    """TOML-like rendering of a value for error messages (truncated to ``limit``)."""
+    text = _fmt(value)
+    if len(text) > limit:
+        text = text[: limit - 3] + "..."
+    return text
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, int):
+        return repr(value)
+    if isinstance(value, dict):
+        inner = ", ".join(f"{_fmt_key(k)} = {_fmt(v)}" for k, v in value.items())
+        return "{" + inner + "}"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    return repr(value)
+
+
+_BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
+
+
+def _fmt_key(key: Any) -> str:
+    key = str(key)
+    return key if _BARE_KEY.match(key) else json.dumps(key, ensure_ascii=False)
+
+
+class SpecError(ValueError):
+    """An invalid insertion spec.
+
+    Attributes
+    ----------
+    key:
+        Dotted path of the offending key, e.g. ``"hole.chamfer_angle"`` or
+        ``"errors.case[2].lateral"``; for file-level problems the file path.
+    value:
+        The offending value as written (``None`` when the key is missing or
+        the problem is not about one value).
+    rule:
+        The rule that was broken, in words.
+    fix:
+        A suggestion how to fix it (may be empty).
+
+    ``str(err)`` is one readable line::
+
+        hole.chamfer_angle = "95 deg": must be strictly between 0 and 90 deg; fix: ...
+    """
+
+    def __init__(self, key: str, value: Any = None, rule: str = "invalid", fix: str = "", *,
+                 show_value: bool | None = None):
+        self.key = str(key)
+        self.value = value
+        self.rule = str(rule)
+        self.fix = str(fix or "")
+        self._show_value = (value is not None) if show_value is None else bool(show_value)
+        super().__init__(self._message())
+
+    def _message(self) -> str:
+        head = self.key
+        if self._show_value:
+            head += f" = {format_value(self.value)}"
+        msg = f"{head}: {self.rule}"
+        if self.fix:
+            msg += f"; fix: {self.fix}"
+        return msg
+
+    def __str__(self) -> str:  # keep str stable even if args are altered
+        return self._message()
+
+    def __reduce__(self):  # picklable (e.g. across worker processes)
+        return (_rebuild_spec_error, (self.key, self.value, self.rule, self.fix, self._show_value))
+
+
+def _rebuild_spec_error(key, value, rule, fix, show_value):
+    return SpecError(key, value, rule, fix, show_value=show_value)
+
+
+# ---------------------------------------------------------------------------
+# Kinds of quantity
+# ---------------------------------------------------------------------------
+
+#: kind -> (base unit as pint string, allowed exponents of radian, example)
+KINDS: dict[str, tuple[str, frozenset[int], str]] = {
+    "length": ("mm", frozenset({0}), '"12.7 mm" or "0.5 in"'),
+    "angle": ("rad", frozenset({1}), '"0.5 deg" or "0.01 rad"'),
+    "force": ("N", frozenset({0}), '"100 N" or "3 lbf"'),
+    "lateral_stiffness": ("N/mm", frozenset({0}), '"7 N/mm" or "7000 N/m"'),
+    "angular_stiffness": ("N*mm/rad", frozenset({0, -1}), '"53000 N*mm/rad" or "53 N*m/rad"'),
+    "mass": ("kg", frozenset({0}), '"0.5 kg" or "500 g"'),
+    "acceleration": ("mm/s^2", frozenset({0}), '"9810 mm/s^2" or "2 m/s^2"'),
+    "dimensionless": ("dimensionless", frozenset({0}), '0.1 or "10 percent"'),
+}
+
+_DISPLAY_UNIT = {
+    "length": "mm",
+    "angle": "rad",
+    "force": "N",
+    "lateral_stiffness": "N/mm",
+    "angular_stiffness": "N*mm/rad",
+    "mass": "kg",
+    "acceleration": "mm/s^2",
+    "dimensionless": "1",
+}
+
+_DIMENSION_WORD = {
+    "length": "a length",
+    "angle": "an angle",
+    "force": "a force",
+    "lateral_stiffness": "a lateral (force/length) stiffness",
+    "angular_stiffness": "an angular (torque/angle) stiffness",
+    "mass": "a mass",
+    "acceleration": "an acceleration",
+    "dimensionless": "a dimensionless number",
+}
+
+
+def base_unit(kind: str) -> str:
+    """Name of the base unit of ``kind`` ("mm", "rad", "N", "N/mm", "N*mm/rad", "kg", "mm/s^2", "1")."""
+    try:
+        return _DISPLAY_UNIT[kind]
+    except KeyError:
+        raise KeyError(f"unknown quantity kind {kind!r}; known: {sorted(KINDS)}") from None
+
+
+_REGISTRY = None
+
+
+def registry():
+    """The project's single pint ``UnitRegistry`` (built on first use, then cached)."""
+    global _REGISTRY
+    if _REGISTRY is None:
+        import pint  # slow import: only when a string actually has to be parsed
+
+        _REGISTRY = pint.UnitRegistry()
+    return _REGISTRY
+
+
+# Guard against pathological expressions ("9**9**9 mm") that pint would try
+# to evaluate with Python integers.
+_MAX_STRING = 200
+_POWER = re.compile(r"(\*\*|\^)")
+_BIG_EXPONENT = re.compile(r"(\*\*|\^)\s*[(+-]*\s*\d{3,}")
+
+
+def to_base(value: Any, kind: str, key: str) -> float:
+    """Convert ``value`` (number or pint string) of quantity ``kind`` to a float in base units.
+
+    ``key`` is the dotted spec path used in the :class:`SpecError` raised for a
+    wrong type, an unparseable string, a wrong dimension or a non-finite value.
+    """
+    if kind not in KINDS:
+        raise KeyError(f"unknown quantity kind {kind!r}; known: {sorted(KINDS)}")
+    unit, rad_exponents, example = KINDS[kind]
+    fix = f"give {_DIMENSION_WORD[kind]} such as {example}"
+    if kind != "dimensionless":
+        fix += f" (a bare number means {base_unit(kind)})"
+
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise SpecError(key, value,
+                        f"must be a number or a quantity string, not {_type_word(value)}", fix,
+                        show_value=True)
+    if isinstance(value, (int, float)):
+        try:
+            out = float(value)
+        except OverflowError:
+            out = math.inf
+        if not math.isfinite(out):
+            raise SpecError(key, value, "must be a finite number", fix, show_value=True)
+        return out
+
+    text = value.strip()
+    if not text:
+        raise SpecError(key, value, "empty quantity string", fix, show_value=True)
+    if (len(text) > _MAX_STRING or _BIG_EXPONENT.search(text)
+            or len(_POWER.findall(text)) > 3):
+        raise SpecError(key, value, "cannot parse quantity (expression too long or complex)", fix,
+                        show_value=True)
+    ureg = registry()
+    try:
+        q = ureg.Quantity(text)
+    except Exception as exc:  # pint raises many kinds (UndefinedUnitError, TokenError, ...)
+        detail = str(exc).strip() or type(exc).__name__
+        raise SpecError(key, value, f"cannot parse quantity ({detail})", fix, show_value=True) from None
+
+    if not isinstance(q, ureg.Quantity):  # defensive: pint may return a bare number
+        q = ureg.Quantity(q)
+    magnitude = q.magnitude
+    if isinstance(magnitude, bool) or not isinstance(magnitude, (int, float)):
+        raise SpecError(key, value, "cannot parse quantity (magnitude is not a real number)", fix,
+                        show_value=True)
+
+    bare = len(q._units) == 0  # "3": a number written as a string -> base unit
+    try:
+        root = q.to_root_units()
+        rad_exp = dict(root._units).get("radian", 0)
+        dims_ok = q.dimensionality == ureg.Quantity(1, unit).dimensionality
+    except Exception as exc:
+        raise SpecError(key, value, f"cannot interpret quantity ({exc})", fix, show_value=True) from None
+
+    if bare:
+        ok = True
+    else:
+        ok = dims_ok and rad_exp in rad_exponents
+    if not ok:
+        have = _describe_units(q)
+        raise SpecError(
+            key, value,
+            f"wrong dimension: expected {_DIMENSION_WORD[kind]} ({base_unit(kind)}), got {have}",
+            fix, show_value=True)
+
+    try:
+        if bare:
+            out = float(magnitude)
+        else:
+            out = float(q.to(unit).magnitude)
+    except OverflowError:
+        out = math.inf
+    except Exception as exc:  # e.g. offset units (degC) in a product
+        raise SpecError(key, value, f"cannot convert to {base_unit(kind)} ({exc})", fix,
+                        show_value=True) from None
+    if not math.isfinite(out):
+        raise SpecError(key, value, "must be a finite number", fix, show_value=True)
+    return out
+
+
+def _describe_units(q) -> str:
+    try:
+        dims = str(q.dimensionality)
+    except Exception:  # pragma: no cover
+        dims = "?"
+    try:
+        units = f"{q.units:~}" or str(q.units)
+    except Exception:  # pragma: no cover
+        units = str(q.units)
+    if dims == "dimensionless":
+        dims = "an angle" if "radian" in dict(q.to_root_units()._units) else "dimensionless"
+    return f"'{units}' ({dims})"
+
+
+def _type_word(value: Any) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, (list, tuple)):
+        return "an array"
+    return f"a {type(value).__name__}"
