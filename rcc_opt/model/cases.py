@@ -101,12 +101,14 @@ def _first_two_point(seg: ins.Segments):
 def evaluate_cases(*, r, R, chamfer_width, chamfer_angle, depth, mu, Kx, Kt, Lg, eps0, theta0,
                    max_insertion_force=None) -> CaseResults:
     """Evaluate N insertion cases (all arguments broadcast; N, mm, rad)."""
+    Fmax = np.nan if max_insertion_force is None else max_insertion_force
+    r, R, chamfer_width, chamfer_angle, depth, mu, Kx, Kt, Lg, eps0, theta0, Fmax = (
+        np.atleast_1d(a).ravel() for a in np.broadcast_arrays(*(np.asarray(v, float) for v in (
+            r, R, chamfer_width, chamfer_angle, depth, mu, Kx, Kt, Lg, eps0, theta0, Fmax))))
     p, sigma = ins.make_frame(r=r, R=R, chamfer_width=chamfer_width, chamfer_angle=chamfer_angle,
                               mu=mu, Kx=Kx, Kt=Kt, Lg=Lg, eps0=eps0, theta0=theta0)
+    depth, Fmax = depth.copy(), Fmax.copy()
     N = sigma.shape[0]
-    depth = np.broadcast_to(np.asarray(depth, float), (N,)).copy()
-    Fmax = np.broadcast_to(np.asarray(np.nan if max_insertion_force is None else max_insertion_force,
-                                      float), (N,)).copy()
     seg = ins.sequence(p, depth)
     pk = ins.peaks(p, seg)
     has2, k2, c2 = _first_two_point(seg)
@@ -163,20 +165,27 @@ def history(res: CaseResults, i: int, depths=None):
     f_chamfer, f_near_lip, f_near_tip, f_far_lip, f_far_tip ("near" = the wall on the side of
     the initial error), contact_force (largest normal force) and jamming_margin (machine force
     minus the insertion force needed, N; nan without a machine force).  At a transition depth
-    the row shows the configuration that begins there.
+    the history has two rows, the configuration that ends and the one that begins (so the jump
+    at the chamfer bottom shows).
     """
     import pandas as pd
 
     seg = res.segments
-    l = np.asarray(default_depths(res, i) if depths is None else depths, float)
-    codes = seg.code[i]
-    used = codes >= 0
-    # configuration at each depth: the last segment whose start <= l
-    starts = seg.start[i][used]
-    idx = np.clip(np.searchsorted(starts, l, side="right") - 1, 0, used.sum() - 1)
-    code = codes[used][idx]
-    inside = (l >= starts[0]) & (l <= res.depth[i])
-    code = np.where(inside, code, cf.FREE)
+    grid = np.asarray(default_depths(res, i) if depths is None else depths, float)
+    ls, cs = [], []
+    used = np.flatnonzero(seg.code[i] >= 0)
+    lo, hi = seg.start[i, used[0]], min(seg.end[i, used[-1]], res.depth[i])
+    before = grid[grid < lo]
+    ls.append(before), cs.append(np.full(before.shape, cf.FREE))
+    for k in used:
+        a, b = seg.start[i, k], seg.end[i, k]
+        inside = grid[(grid >= a) & (grid <= b)]
+        ls.append(inside), cs.append(np.full(inside.shape, seg.code[i, k]))
+    after = grid[grid > hi]
+    ls.append(after), cs.append(np.full(after.shape, cf.FREE if seg.code[i, used[-1]] != cf.BLOCKED
+                                        else cf.BLOCKED))
+    l, named = np.concatenate(ls), np.concatenate(cs).astype(int)
+    code = np.where(named == cf.BLOCKED, cf.FREE, named)  # a blocked peg stands on the top face
     rows = np.full(l.shape, i)
     st = ins.evaluate_codes(code, l, res.frame, rows)
     s = res.sigma[i]
@@ -184,8 +193,8 @@ def history(res: CaseResults, i: int, depths=None):
     U0 = p.e[i] + p.Lg[i] * p.th0[i]  # [1]
     df = pd.DataFrame({
         "depth": l,
-        "configuration": [cf.NAMES[int(c)] for c in code],
-        "active_contacts": [cf.CONTACTS[int(c)] for c in code],
+        "configuration": [cf.NAMES[int(c)] for c in named],
+        "active_contacts": [cf.CONTACTS[int(c)] for c in named],
         "theta": s * st["theta"],
         "U": s * (U0 - st["u"]),
         "F_z": st["Fz"],

@@ -299,8 +299,13 @@ def lstar_eq82(p: Frame):
 
 
 def lstar_eq83(p: Frame):
-    """[83]: l* when L_g = mu r."""
-    return 4 * p.Kt * p.cD / (2 * p.Kt * p.th0 - p.Kx * p.mu * p.r * p.eps0p)
+    """[83]: l* when L_g = mu r.
+
+    The OCR'd [83] is garbled in its last term; substituting L_g = mu r into [82] (mu d/L_g = 2,
+    so the E term drops and the K_x mu^2 r^2 terms cancel) gives exactly
+    l* = 4 K_theta cD / (2 K_theta theta0 + K_x mu r cD), which is what is implemented.
+    """
+    return 4 * p.Kt * p.cD / (2 * p.Kt * p.th0 + p.Kx * p.mu * p.r * p.cD)
 
 
 def l2_approx(p: Frame):

@@ -1,0 +1,292 @@
+"""Closed-form model: paper values, continuity, symmetry, limits, validity, backends.
+
+Worked values are from ../shared/model/EQUATIONS.md ("Worked example", the paper's Draper 4B
+experiment, Whitney 1982 sec. 6); tolerances are the precision those values are quoted to.
+"""
+import numpy as np
+import pytest
+
+from rcc_opt.model import configurations as cf
+from rcc_opt.model import insertion as ins
+from rcc_opt.model.cases import evaluate_cases, grid_states, history
+
+R4B = dict(r=12.672 / 2, R=12.705 / 2, chamfer_width=2.0, chamfer_angle=np.radians(45), mu=0.1,
+           Kx=7.0, Kt=53000.0)
+
+
+def case(**kw):
+    args = dict(R4B, depth=42.0, Lg=45.0, eps0=1.35, theta0=0.0)
+    args.update(kw)
+    return evaluate_cases(**args)
+
+
+def frame(**kw):
+    args = dict(R4B, Lg=45.0, eps0=1.35, theta0=0.0)
+    args.update(kw)
+    return ins.make_frame(**args)[0]
+
+
+# ---------------------------------------------------------------- paper values
+
+def test_worked_example_lg45():
+    res = case()
+    assert res.configurations(0) == ["chamfer", "one_point_lip", "two_point", "one_point_lip"]
+    assert res.l2[0] == pytest.approx(5.83, abs=0.005)  # [23]
+    assert res.l2p[0] == pytest.approx(39.6, abs=0.05)  # [24]
+    assert res.lstar[0] == pytest.approx(10.3, abs=0.05)  # [82]
+    assert res.peak_insertion_force[0] == pytest.approx(9.34, abs=0.005)  # [74] at s = eps0'
+    assert res.peak_insertion_depth[0] == pytest.approx(0.0, abs=1e-12)
+    assert res.peak_contact_force[0] == pytest.approx(20.4, abs=0.05)
+    assert res.peak_contact_depth[0] == pytest.approx(10.42, abs=0.01)
+    p = frame()
+    assert ins.line_onset(p)[0] == pytest.approx(44.4, abs=0.05)
+    two = cf.two_point(res.lstar[0], p)
+    assert two["Fz"][0] == pytest.approx(3.22, abs=0.005)  # two-point peak F_z [78] at l*
+    lip = cf.one_point_lip(res.l2[0], p)["Fz"][0]
+    assert lip == pytest.approx(0.778, abs=0.0005)  # [75] at l2
+    assert cf.two_point(res.l2[0], p)["Fz"][0] == pytest.approx(lip, rel=1e-9)
+    assert not res.wedging[0] and res.chamfer_crossed[0]
+
+
+def test_worked_example_lg1_line_contact():
+    res = case(Lg=1.0)
+    assert res.configurations(0) == ["chamfer", "one_point_lip", "line"]
+    assert np.isnan(res.l2[0])
+    assert res.segments.start[0, 2] == pytest.approx(0.37, abs=0.005)
+    h = history(res, 0, np.array([5.0, 20.0, 41.0]))
+    assert np.allclose(h["F_z"], 0.93, atol=0.005)
+    assert np.allclose(h["theta"], 0.0)
+
+
+def test_smaller_error_lg45():
+    res = case(eps0=0.83)
+    assert "two_point" in res.configurations(0)
+    assert res.l2[0] > case().l2[0]  # smaller error, deeper two-point onset (Fig. 23 vs 20)
+    assert res.peak_contact_force[0] < case().peak_contact_force[0]
+
+
+def test_lstar_eq82_is_the_two_point_maximum():
+    for th0 in (0.0, 0.004, -0.002):
+        res = case(theta0=th0, eps0=1.0)
+        if np.isnan(res.l2[0]):
+            continue
+        p = frame(theta0=th0, eps0=1.0)
+        ls = np.linspace(res.l2[0], res.l2p[0], 200001)
+        Fz = cf.two_point(ls, p)["Fz"] if res.theta2[0] > 0 else cf.mirrored(cf.two_point)(ls, p)["Fz"]
+        assert ls[np.argmax(Fz)] == pytest.approx(res.lstar[0], abs=2e-3)
+
+
+def test_eq83_and_approximations_limits():
+    p = frame(Lg=0.1 * 12.672 / 2, theta0=0.01)  # L_g = mu r
+    assert ins.lstar_eq83(p)[0] == pytest.approx(ins.lstar_eq82(p)[0], rel=1e-12)
+    # K_theta >> K_x L_g^2 and K_theta theta0 >> mu K_x eps0'' r: [25], [26], [84]
+    p = frame(Lg=0.5, theta0=0.01, Kt=5e6, eps0=0.5)  # and L_g theta0 << eps0'' for [26]
+    l2, l2p = ins.lip_roots(p)
+    assert l2[0] == pytest.approx(ins.l2_approx(p)[0], rel=0.02)
+    assert l2p[0] == pytest.approx(ins.l2p_approx(p)[0], rel=0.02)
+    assert ins.lstar_eq82(p)[0] == pytest.approx(ins.lstar_approx(p)[0], rel=0.02)
+
+
+def test_jamming_angle_paper_example():
+    # [69]: mu = 0.2, beta = 10 l/r + mu at lambda = 1 (l = mu d) -> tan(phi) = 5/19, 14.74 deg
+    r, mu = 6.35, 0.2
+    l = mu * 2 * r
+    beta = 10 * l / r + mu
+    phi = ins.jamming_angle(beta * r, r, mu)
+    assert np.degrees(phi) == pytest.approx(14.74, abs=0.005)
+    # compliance centre at the tip: the force line meets the vertical sides, tan(phi) = 1/mu [61]
+    assert np.tan(ins.jamming_angle(0.0, r, mu)) == pytest.approx(1 / mu)
+
+
+def test_two_point_forces_lie_on_the_jamming_parallelogram():
+    """[46]: in equilibrium sliding, M/(r F_z) + mu (1 + lambda) F_x/F_z = lambda."""
+    p = frame()
+    ls = np.linspace(6.0, 39.0, 50)
+    s = cf.two_point(ls, p)
+    lam = ls / (2 * p.r * p.mu)  # [29]
+    lhs = s["M"] / (p.r * s["Fz"]) + p.mu * (1 + lam) * s["Fx"] / s["Fz"]
+    assert np.allclose(lhs, lam, rtol=1e-10)
+    assert np.all(np.abs(s["Fx"] / s["Fz"]) <= 1 / p.mu)  # [56]
+
+
+# ---------------------------------------------------------------- continuity
+
+def _transition_jumps(res, i):
+    """Relative jumps of F_z, theta, F_x, M at every transition after the chamfer."""
+    seg = res.segments
+    out = []
+    for k in range(1, ins.MAX_SEGMENTS):
+        c0, c1 = seg.code[i, k - 1], seg.code[i, k]
+        if c1 < 0:
+            break
+        if c0 == cf.CHAMFER:
+            continue  # the documented jump at the chamfer bottom (EQUATIONS.md, [12])
+        l = seg.start[i, k]
+        rows = np.array([i, i])
+        st = ins.evaluate_codes(np.array([c0, c1]), np.array([l, l]), res.frame, rows)
+        scale = max(abs(st["Fz"]).max(), 1e-9)
+        for key, sc in (("Fz", scale), ("Fx", scale / res.frame.mu[i]), ("M", None), ("theta", None)):
+            a, b = st[key]
+            ref = sc if sc is not None else max(abs(a), abs(b), 1e-12)
+            out.append((cf.NAMES[int(c0)], cf.NAMES[int(c1)], key, abs(a - b) / ref))
+    return out
+
+
+@pytest.mark.parametrize("eps0,theta0,Lg", [
+    (1.35, 0.0, 45.0), (1.35, 0.0, 1.0), (0.9, 0.004, 30.0), (0.5, -0.01, 45.0), (0.5, -0.004, 0.3),
+    (0.01, 0.003, 20.0), (0.0, -0.003, 20.0), (1.2, -0.002, 10.0), (0.3, 0.01, 0.5)])
+def test_continuity_at_phase_boundaries(eps0, theta0, Lg):
+    res = case(eps0=eps0, theta0=theta0, Lg=Lg, depth=80.0)
+    jumps = _transition_jumps(res, 0)
+    assert jumps, res.configurations(0)
+    for a, b, key, j in jumps:
+        assert j < 1e-6, (a, b, key, j, res.configurations(0))
+
+
+def test_fz_is_max_of_one_and_two_point():
+    p = frame()
+    res = case()
+    ls = np.linspace(res.l2[0], res.l2p[0], 302)[1:-1]
+    one = cf.one_point_lip(ls, p)["Fz"]
+    two = cf.two_point(ls, p)["Fz"]
+    assert np.all(two >= one - 1e-9)
+    h = history(res, 0, ls)
+    assert np.allclose(h["F_z"], np.maximum(one, two))
+
+
+def test_chamfer_bottom_jump_is_the_documented_one():
+    """At l = 0 the chamfer formula [74] gives way to one-point [75]: theta jumps from [7] at
+    s = eps0' to theta1 [12]; the jump vanishes as the chamfer becomes a wall (A/B -> mu)."""
+    p = frame()
+    ch = cf.chamfer(np.array([0.0]), p)
+    lip = cf.one_point_lip(np.array([0.0]), p)
+    assert lip["theta"][0] == pytest.approx(cf.tip_tilt(p)[0], rel=1e-12)
+    assert ch["Fz"][0] > 5 * lip["Fz"][0]
+    steep = frame(chamfer_angle=np.radians(89.9999))
+    ch, lip = cf.chamfer(np.array([0.0]), steep), cf.one_point_lip(np.array([0.0]), steep)
+    assert ch["Fz"][0] == pytest.approx(lip["Fz"][0], rel=1e-4)
+    assert ch["theta"][0] == pytest.approx(lip["theta"][0], rel=1e-4)
+
+
+# ---------------------------------------------------------------- symmetry, sign families
+
+def test_mirror_symmetry():
+    rng = np.random.default_rng(3)
+    N = 400
+    e, t = rng.uniform(-1.5, 1.5, N), rng.uniform(-0.01, 0.01, N)
+    Lg = rng.uniform(0, 60, N)
+    a = case(eps0=e, theta0=t, Lg=Lg)
+    b = case(eps0=-e, theta0=-t, Lg=Lg)
+    for i in range(N):
+        assert a.configurations(i) == b.configurations(i)
+    for f in ("peak_insertion_force", "peak_contact_force", "l2", "l2p", "lstar"):
+        assert np.allclose(getattr(a, f), getattr(b, f), equal_nan=True)
+    assert np.allclose(a.theta2, -b.theta2, equal_nan=True)
+    ha, hb = history(a, 5), history(b, 5)
+    assert np.allclose(ha["F_z"], hb["F_z"]) and np.allclose(ha["theta"], -hb["theta"])
+    assert np.allclose(ha["F_x"], -hb["F_x"]) and np.allclose(ha["M"], -hb["M"])
+
+
+def test_every_state_is_a_valid_contact_state():
+    """Independent check of the sequencer: inside every segment all contact forces are >= 0 and
+    no contact penetrates (small-angle gaps), over random cases of every sign family."""
+    rng = np.random.default_rng(0)
+    N = 3000
+    r = 6.336
+    c = 10 ** rng.uniform(-3.5, -1.7, N)
+    res = evaluate_cases(r=r, R=r / (1 - c), chamfer_width=2.0,
+                         chamfer_angle=np.radians(rng.uniform(30, 60, N)), depth=40.0,
+                         mu=rng.uniform(0.05, 0.4, N), Kx=10 ** rng.uniform(0, 2, N),
+                         Kt=10 ** rng.uniform(3, 6, N), Lg=rng.uniform(0, 80, N),
+                         eps0=rng.uniform(-1.5, 1.5, N), theta0=rng.uniform(-0.03, 0.03, N))
+    seen = set()
+    p = res.frame
+    depths = np.linspace(0.0, 40.0, 801)[1:]
+    st = grid_states(res, depths)
+    scale = np.maximum(np.abs(st["Fz"]).max(axis=1, keepdims=True) / p.mu[:, None], 1e-9)
+    fmin = np.min(np.stack([st[k] for k in cf.FORCE_KEYS]), axis=0)
+    gn = p.cR[:, None] - st["x_tip"] - np.maximum(0, depths * st["theta"])
+    gf = p.cR[:, None] + st["x_tip"] + np.minimum(0, depths * st["theta"])
+    ok = res.chamfer_crossed[:, None]
+    assert np.all((fmin >= -1e-8 * scale) | ~ok)
+    assert np.all((gn >= -1e-9 * p.cR[:, None]) | ~ok)
+    assert np.all((gf >= -1e-9 * p.cR[:, None]) | ~ok)
+    for i in range(N):
+        seen.update(res.configurations(i))
+    assert {"chamfer", "one_point_lip", "one_point_tip", "line", "two_point", "two_point_reverse",
+            "one_point_lip_far", "line_far", "free", "blocked"} <= seen
+    assert res.segments.complete.all()
+
+
+def test_opposed_case_is_not_the_aligned_formula():
+    """eps0 > 0, theta0 < 0 with a far compliance centre: the tip corner rides the wall and the
+    reverse two-point contact follows.  The aligned (paper) formulas applied here give contact
+    forces several times too low or negative: the sequencer never uses them."""
+    res = case(eps0=0.5, theta0=-0.01, Lg=45.0)
+    names = res.configurations(0)
+    assert names[:3] == ["chamfer", "one_point_tip", "two_point_reverse"]
+    p = frame(eps0=0.5, theta0=-0.01)
+    ls = np.linspace(res.l2[0], 42.0, 401)[1:]
+    aligned = cf.two_point(ls, p)
+    assert np.min(aligned["f_far_tip"]) < 0 or np.max(aligned["Fz"]) < res.peak_insertion_force[0] / 3
+    h = history(res, 0, ls)
+    assert (h["configuration"] == "two_point_reverse").all()
+    assert h[["f_far_lip", "f_near_tip"]].min().min() >= -1e-9
+
+
+def test_tip_misses_chamfer():
+    cR = R4B["R"] - R4B["r"]
+    res = case(eps0=0.5 * cR, theta0=0.002)
+    assert res.configurations(0)[:2] == ["free", "one_point_lip"]
+    assert res.segments.start[0, 1] == pytest.approx(0.5 * cR / 0.002, rel=1e-12)
+    res = case(eps0=0.5 * cR, theta0=-0.002)
+    assert res.configurations(0)[:2] == ["free", "one_point_lip_far"]
+    assert res.segments.start[0, 1] == pytest.approx(1.5 * cR / 0.002, rel=1e-12)
+    res = case(eps0=0.5 * cR, theta0=0.0)
+    assert res.configurations(0) == ["free"]
+    assert res.peak_insertion_force[0] == 0.0 and res.peak_contact_force[0] == 0.0
+
+
+def test_chamfer_not_crossed_and_locking_chamfer():
+    res = case(eps0=2.5)
+    assert not res.chamfer_crossed[0] and res.configurations(0) == ["blocked"]
+    res = case(mu=1.1)  # tan(45 deg) < mu: the chamfer locks, B < 0 [5]
+    assert not res.chamfer_crossed[0]
+
+
+def test_wedging_criteria():
+    # theta0 large and L_g small: two-point contact very early, shallower than mu d [49]
+    res = case(eps0=0.3, theta0=0.03, Lg=1.0)
+    assert res.l2[0] < 0.1 * 12.672
+    assert res.wedging[0]
+    assert not case().wedging[0]
+    # the cone test tends to the paper's l2 < mu D as theta2 -> 0
+    from rcc_opt.model.cases import cone_wedge
+    D, mu = 12.7, 0.1
+    assert cone_wedge(0.99 * mu * D, 0.0, D, mu) and not cone_wedge(1.01 * mu * D, 0.0, D, mu)
+    assert not cone_wedge(0.99 * mu * D, 0.01, D, mu)  # the tilted lip normal narrows it
+
+
+def test_jamming_against_machine_force():
+    res = evaluate_cases(**dict(R4B, depth=42.0, Lg=45.0, eps0=1.35, theta0=0.0),
+                         max_insertion_force=np.array([5.0, 50.0]))
+    assert list(res.jamming) == [True, False]
+    h = history(res, 0)
+    assert h["jamming_margin"].min() == pytest.approx(5.0 - 9.3406, abs=1e-3)
+
+
+def test_casadi_backend_agrees_with_numpy():
+    ca = pytest.importorskip("casadi")
+    vals = dict(r=6.336, R=6.3525, w=2.0, alpha=0.785, mu=0.1, Kx=7.0, Kt=53000.0, Lg=45.0,
+                e=1.35, th0=0.002)
+    sym = {k: ca.SX.sym(k) for k in ("Kx", "Kt", "Lg")}
+    l = ca.SX.sym("l")
+    pn = cf.Frame(**vals)
+    ps = cf.Frame(**{**vals, **sym})
+    for code in (cf.CHAMFER, cf.LIP, cf.TIP, cf.LINE, cf.TWO, cf.TWO_REV, cf.LIP_FAR):
+        ls = -0.5 if code == cf.CHAMFER else 12.0
+        s = cf.evaluate(code, l, ps)
+        f = ca.Function("f", [l, sym["Kx"], sym["Kt"], sym["Lg"]], [s["Fz"], s["theta"], s["f_near_lip"]])
+        out = [float(v) for v in f(ls, 7.0, 53000.0, 45.0)]
+        n = cf.evaluate(code, ls, pn)
+        assert out == pytest.approx([float(n["Fz"]), float(n["theta"]), float(n["f_near_lip"])], rel=1e-12)
