@@ -1,0 +1,148 @@
+"""Command line: a table of subcommands, each a parser set-up plus a thin executor.
+
+Exit status: 0 success, 2 bad spec or usage, 3 infeasible, 4 solver failure, 1 other error.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_ERROR, EXIT_SPEC, EXIT_INFEASIBLE, EXIT_FAILED = 0, 1, 2, 3, 4
+
+
+def _load(path, which):
+    from .spec import builtin_spec, load_spec
+
+    return builtin_spec(which) if path is None else load_spec(path)
+
+
+def _fmt(x, nd=4):
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    if isinstance(x, float):
+        return f"{x:.{nd}g}"
+    return str(x)
+
+
+def print_table(rows: list[dict], columns: list[tuple[str, str]], out=sys.stdout):
+    """Fixed-width table of ``rows``; ``columns`` are (key, heading) pairs."""
+    cells = [[_fmt(r.get(k)) for k, _ in columns] for r in rows]
+    widths = [max(len(h), *(len(c[j]) for c in cells)) if cells else len(h)
+              for j, (_, h) in enumerate(columns)]
+    print("  ".join(h.rjust(w) for (_, h), w in zip(columns, widths)), file=out)
+    for c in cells:
+        print("  ".join(v.rjust(w) for v, w in zip(c, widths)), file=out)
+
+
+# ---------------------------------------------------------------- evaluate
+
+def _setup_evaluate(p):
+    p.add_argument("spec", nargs="?", help="TOML spec (default: the built-in Whitney 1982 problem)")
+    p.add_argument("--json", action="store_true", help="print one JSON document to stdout")
+    p.add_argument("--history", metavar="DIR", help="write each case's depth history as CSV")
+
+
+def _run_evaluate(args):
+    from .evaluate import evaluate_spec
+    from .io import write_text_atomic
+    from .model.cases import history
+
+    spec = _load(args.spec, "evaluate")
+    ev = evaluate_spec(spec)
+    doc = ev.record()
+    if args.history:
+        out = Path(args.history)
+        for i in range(len(ev.cases)):
+            write_text_atomic(out / f"case_{i:02d}.csv", history(ev.cases, i).to_csv(index=False))
+    if args.json:
+        json.dump(doc, sys.stdout, indent=2)
+        print()
+        return EXIT_OK
+    s = doc["support"]
+    print(f"{spec.name}: K_x = {s['Kx_N_per_mm']:.4g} N/mm, K_theta = {s['Ktheta_Nmm_per_rad']:.4g} "
+          f"N mm/rad, L_g = {s['Lg_mm']:.4g} mm; machine force {spec.max_insertion_force:.4g} N")
+    for n in ev.notes:
+        print("note:", n)
+    rows = []
+    for c in doc["cases"]:
+        rows.append({**c, "theta0_deg": None if c["theta0_rad"] is None else c["theta0_rad"] * 57.29577951308232,
+                     "configurations": " > ".join(c["configurations"]),
+                     "ok": c["chamfer_crossed"] and not c["wedging"] and not c["jamming"]})
+    print_table(rows, [("eps0_mm", "eps0 mm"), ("theta0_deg", "theta0 deg"), ("mu", "mu"),
+                       ("l2_mm", "l2 mm"), ("l2p_mm", "l2' mm"), ("lstar_mm", "l* mm"),
+                       ("peak_insertion_force_N", "Fz peak N"), ("peak_insertion_depth_mm", "at mm"),
+                       ("peak_contact_force_N", "f peak N"), ("peak_contact_depth_mm", "at mm"),
+                       ("chamfer_crossed", "chamfer"), ("wedging", "wedge"), ("jamming", "jam"),
+                       ("ok", "ok"), ("configurations", "configurations")])
+    if args.history:
+        print(f"histories written to {args.history}/case_NN.csv")
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------- verify
+
+def _setup_verify(p):
+    p.add_argument("spec", nargs="?", help="TOML spec (default: the built-in Whitney 1982 problem)")
+    p.add_argument("--json", action="store_true", help="print the comparison as JSON")
+
+
+def _run_verify(args):
+    from .verify import verify_spec
+
+    spec = _load(args.spec, "evaluate")
+    rows = verify_spec(spec)
+    if args.json:
+        json.dump(rows, sys.stdout, indent=2)
+        print()
+        return EXIT_OK
+    print(f"{spec.name}: closed forms (Whitney 1982) against the exact-geometry solver")
+    print_table(rows, [("eps0_mm", "eps0 mm"), ("theta0_rad", "theta0 rad"), ("mu", "mu"),
+                       ("same_sequence", "same seq"), ("l2_rel", "l2 rel"), ("l2p_rel", "l2' rel"),
+                       ("peak_Fz_closed_N", "Fz closed"), ("peak_Fz_exact_N", "Fz exact"),
+                       ("peak_Fz_rel", "Fz rel"), ("peak_f_closed_N", "f closed"),
+                       ("peak_f_exact_N", "f exact"), ("peak_f_rel", "f rel"),
+                       ("sequence", "sequence (closed | exact)")])
+    return EXIT_OK
+
+
+COMMANDS = {
+    "evaluate": ("evaluate a given support over the spec's error box", _setup_evaluate, _run_evaluate),
+    "verify": ("compare the closed forms with the exact-geometry solver", _setup_verify, _run_verify),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
+    parser = argparse.ArgumentParser(
+        prog="python -m rcc_opt",
+        description="Robust design of Remote Center Compliance supports (Whitney 1982 model).")
+    parser.add_argument("--version", action="version", version=f"rcc_opt {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (help_, setup, run) in COMMANDS.items():
+        sp = sub.add_parser(name, help=help_, description=help_)
+        setup(sp)
+        sp.set_defaults(run=run)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "run", None):
+        parser.print_help()
+        return EXIT_SPEC
+    from .spec import SpecError
+
+    try:
+        return args.run(args)
+    except SpecError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_SPEC
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_ERROR
