@@ -201,8 +201,24 @@ def registry():
 # Guard against pathological expressions ("9**9**9 mm") that pint would try
 # to evaluate with Python integers.
 _MAX_STRING = 200
-_POWER = re.compile(r"(\*\*|\^)")
-_BIG_EXPONENT = re.compile(r"(\*\*|\^)\s*[(+-]*\s*\d{3,}")
+_POWER = re.compile(r"\*\*|\^")
+_SMALL_EXPONENT = re.compile(r"\s*\(?\s*[+-]?\s*(\d+(?:\.\d*)?(?:[eE][+-]?\d+)?)\s*\)?\s*")
+
+
+def _too_complex(text: str) -> bool:
+    """True for strings pint might take very long to evaluate (long, or big/nested powers)."""
+    if len(text) > _MAX_STRING:
+        return True
+    powers = list(_POWER.finditer(text))
+    if len(powers) > 3:
+        return True
+    for m in powers:
+        e = _SMALL_EXPONENT.match(text, m.end())
+        if e is None or float(e.group(1)) > 12:
+            return True
+        if _POWER.match(text, e.end()):  # chained power (right-associative): 9**9**9
+            return True
+    return False
 
 
 def to_base(value: Any, kind: str, key: str) -> float:
@@ -234,8 +250,7 @@ def to_base(value: Any, kind: str, key: str) -> float:
     text = value.strip()
     if not text:
         raise SpecError(key, value, "empty quantity string", fix, show_value=True)
-    if (len(text) > _MAX_STRING or _BIG_EXPONENT.search(text)
-            or len(_POWER.findall(text)) > 3):
+    if _too_complex(text):
         raise SpecError(key, value, "cannot parse quantity (expression too long or complex)", fix,
                         show_value=True)
     ureg = registry()

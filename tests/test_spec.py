@@ -1,0 +1,767 @@
+"""Tests for rcc_opt.spec / rcc_opt.units: parsing, units, error messages, edits."""
+
+from __future__ import annotations
+
+import copy
+import datetime as _dt
+import json
+import math
+import re
+import subprocess
+import sys
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from rcc_opt.spec import (
+    DESIGN_VARIABLES,
+    OBJECTIVES,
+    Interval,
+    Payload,
+    Spec,
+    SpecError,
+    builtin_spec,
+    load_spec,
+    parse_spec,
+    spec_to_dict,
+    with_value,
+)
+from rcc_opt.units import registry, to_base
+
+DEG = math.pi / 180.0
+IN = 25.4
+
+WHITNEY_TOML = """\
+name = "Whitney 1982 experiment"
+[peg]
+diameter = "0.4989 in"
+[hole]
+diameter = "0.5002 in"
+chamfer_width = "2 mm"
+chamfer_angle = "45 deg"
+depth = "42 mm"
+[contact]
+friction = 0.1
+[errors]
+lateral = "1.35 mm"
+angular = "0 deg"
+[[errors.case]]
+lateral = "1.35 mm"
+angular = "0 deg"
+[support]
+lateral_stiffness = "7 N/mm"
+angular_stiffness = "53000 N*mm/rad"
+compliance_center = "45 mm"
+[machine]
+max_insertion_force = "100 N"
+"""
+
+MINIMAL = {
+    "peg": {"diameter": "0.4989 in"},
+    "hole": {"diameter": "0.5002 in", "chamfer_width": "2 mm", "chamfer_angle": "45 deg",
+             "depth": "42 mm"},
+    "contact": {"friction": 0.1},
+    "errors": {"lateral": "1.35 mm", "angular": "0 deg"},
+    "support": {"lateral_stiffness": "7 N/mm", "angular_stiffness": "53000 N*mm/rad",
+                "compliance_center": "45 mm"},
+    "machine": {"max_insertion_force": "100 N"},
+}
+
+FULL = {
+    "name": "full",
+    "description": "every optional table",
+    "peg": {"diameter": {"min": "12.66 mm", "max": "12.672 mm"}},
+    "hole": {"diameter": {"min": "0.5 in", "max": "0.5002 in"}, "chamfer_width": "2 mm",
+             "chamfer_angle": "45 deg", "depth": "42 mm"},
+    "contact": {"friction": {"min": 0.05, "max": 0.2}},
+    "errors": {
+        "lateral": "1.35 mm",
+        "angular": {"min": "-0.5 deg", "max": "1 deg"},
+        "case": [{"lateral": "1.35 mm", "angular": "0 deg"},
+                 {"lateral": "-0.5 mm", "angular": "0.2 deg"}],
+        "distribution": {"kind": "normal", "lateral_sigma": "0.3 mm", "angular_sigma": "0.1 deg",
+                         "friction_sigma": 0.02, "clearance_sigma": "5 um"},
+    },
+    "support": {"lateral_stiffness": {"min": "1 N/mm", "max": "100 N/mm"},
+                "angular_stiffness": "53 N*m/rad",
+                "compliance_center": {"min": "0 mm", "max": "80 mm"}},
+    "machine": {"max_insertion_force": "100 N", "force_direction_error": "2 deg"},
+    "objective": {"minimize": "peak_insertion_force"},
+    "limits": {"max_contact_force": "50 N"},
+    "payload": {"mass": "500 g", "com_distance": "30 mm", "orientation": "90 deg"},
+    "study": {"sweep": {"key": "errors.lateral", "values": [0.5, 1.0]}, "when": _dt.date(2026, 1, 1)},
+}
+
+
+def edit(raw: dict, dotted: str, value=..., *, delete: bool = False) -> dict:
+    """Deep copy of ``raw`` with ``dotted`` (plain keys and [i]) set or deleted."""
+    out = copy.deepcopy(raw)
+    parts = []
+    for p in dotted.split("."):
+        if "[" in p:
+            name, idx = p[:-1].split("[")
+            parts += [name, int(idx)]
+        else:
+            parts.append(p)
+    node = out
+    for p in parts[:-1]:
+        if isinstance(p, str) and p not in node:
+            node[p] = {}
+        node = node[p]
+    if delete:
+        del node[parts[-1]]
+    else:
+        node[parts[-1]] = value
+    return out
+
+
+@pytest.fixture()
+def whitney_file(tmp_path):
+    p = tmp_path / "whitney.toml"
+    p.write_text(WHITNEY_TOML)
+    return p
+
+
+# ---------------------------------------------------------------------------
+# Parsing a valid spec
+# ---------------------------------------------------------------------------
+
+def test_load_whitney(whitney_file):
+    s = load_spec(whitney_file)
+    assert isinstance(s, Spec)
+    assert s.name == "Whitney 1982 experiment"
+    assert s.description == ""
+    assert s.hole_diameter == Interval(0.5002 * IN, 0.5002 * IN)
+    assert s.hole_diameter.lo == pytest.approx(12.70508)
+    assert s.peg_diameter.lo == pytest.approx(0.4989 * IN)
+    assert s.chamfer_width == 2.0
+    assert s.chamfer_angle == pytest.approx(math.pi / 4)
+    assert s.depth == 42.0
+    assert s.friction == Interval(0.1, 0.1)
+    assert s.lateral_error == Interval(-1.35, 1.35)
+    assert s.angular_error == Interval(0.0, 0.0)
+    assert s.cases == ((1.35, 0.0),)
+    assert s.distribution is None
+    assert s.lateral_stiffness.fixed and s.lateral_stiffness.lo == 7.0
+    assert s.angular_stiffness.lo == pytest.approx(53000.0)
+    assert s.compliance_center == Interval(45.0, 45.0)
+    assert s.max_insertion_force == 100.0
+    assert s.force_direction_error is None
+    assert s.objective == "peak_contact_force"
+    assert s.max_contact_force is None and s.payload is None and s.study is None
+    assert s.design_variables == ()
+    assert s.source == str(whitney_file)
+    import hashlib
+    assert s.sha256 == hashlib.sha256(whitney_file.read_bytes()).hexdigest()
+    assert s.raw["hole"]["diameter"] == "0.5002 in"
+    # Whitney eq. 4: c = (R - r) / R
+    c = (0.5002 - 0.4989) / 0.5002
+    assert s.clearance_ratio.lo == pytest.approx(c) and s.clearance_ratio.fixed
+    assert s.r_nominal == pytest.approx(0.4989 * IN / 2)
+    assert s.R_nominal == pytest.approx(0.5002 * IN / 2)
+
+
+def test_name_defaults_to_file_stem(tmp_path):
+    p = tmp_path / "my_part.toml"
+    p.write_text(WHITNEY_TOML.replace('name = "Whitney 1982 experiment"\n', ""))
+    assert load_spec(p).name == "my_part"
+    assert parse_spec(MINIMAL).name == "spec"
+    assert parse_spec(MINIMAL, name="given").name == "given"
+    assert parse_spec(MINIMAL, source="/x/abc.toml").name == "abc"
+
+
+def test_full_spec():
+    s = parse_spec(FULL, source="full.toml")
+    assert s.peg_diameter == Interval(12.66, 12.672)
+    assert tuple(s.hole_diameter) == pytest.approx((12.7, 12.70508))
+    assert s.friction == Interval(0.05, 0.2)
+    assert s.angular_error.lo == pytest.approx(-0.5 * DEG)
+    assert s.angular_error.hi == pytest.approx(1 * DEG)
+    assert s.cases[1] == (pytest.approx(-0.5), pytest.approx(0.2 * DEG))
+    assert s.distribution == {"kind": "normal", "lateral_sigma": pytest.approx(0.3),
+                              "angular_sigma": pytest.approx(0.1 * DEG), "friction_sigma": 0.02,
+                              "clearance_sigma": pytest.approx(0.005)}
+    assert tuple(s.angular_stiffness) == pytest.approx((53000, 53000))
+    assert s.design_variables == ("lateral_stiffness", "compliance_center")
+    assert s.lateral_stiffness.geomid == pytest.approx(10.0)
+    assert s.force_direction_error == pytest.approx(2 * DEG)
+    assert s.objective == "peak_insertion_force"
+    assert s.max_contact_force == 50.0
+    assert s.payload == Payload(mass=0.5, com_distance=30.0, orientation=pytest.approx(math.pi / 2),
+                                lateral_acceleration=None)
+    assert s.study["sweep"]["values"] == [0.5, 1.0]
+    c = s.clearance_ratio
+    assert c.lo == pytest.approx((12.7 - 12.672) / 12.7)
+    assert c.hi == pytest.approx((12.70508 - 12.66) / 12.70508)
+    # raw and study are copies
+    s.raw["hole"]["depth"] = "1 mm"
+    assert FULL["hole"]["depth"] == "42 mm"
+    d = spec_to_dict(s)
+    text = json.dumps(d)  # JSON-able
+    assert d["lateral_stiffness"] == {"min": 1.0, "max": 100.0, "unit": "N/mm"}
+    assert d["payload"]["mass"] == {"value": 0.5, "unit": "kg"}
+    assert d["derived"]["design_variables"] == ["lateral_stiffness", "compliance_center"]
+    assert "2026-01-01" in text
+
+
+def test_payload_lateral_acceleration_and_uniform():
+    raw = edit(FULL, "payload", {"mass": 1, "com_distance": 0, "lateral_acceleration": "2 m/s^2"})
+    raw = edit(raw, "errors.distribution", {"kind": "uniform", "friction_sigma": 0.01})
+    s = parse_spec(raw)
+    assert s.payload.lateral_acceleration == pytest.approx(2000.0)
+    assert s.payload.orientation is None
+    assert s.distribution["kind"] == "uniform"
+    assert s.distribution["lateral_sigma"] is None
+
+
+def test_sha256_of_dict_is_canonical():
+    a = parse_spec(MINIMAL)
+    reordered = dict(reversed(list(copy.deepcopy(MINIMAL).items())))
+    assert parse_spec(reordered).sha256 == a.sha256
+    assert parse_spec(edit(MINIMAL, "hole.depth", "43 mm")).sha256 != a.sha256
+    assert parse_spec(MINIMAL, sha256="abc").sha256 == "abc"
+
+
+def test_min_equal_max_is_fixed():
+    s = parse_spec(edit(MINIMAL, "support.compliance_center", {"min": "45 mm", "max": "45 mm"}))
+    assert s.compliance_center.fixed
+    assert s.design_variables == ()
+
+
+def test_spec_is_frozen_and_hashable():
+    s = parse_spec(MINIMAL)
+    with pytest.raises(AttributeError):
+        s.depth = 3.0
+    hash(s)
+
+
+# ---------------------------------------------------------------------------
+# Units
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize(
+    "key, value, field, expected",
+    [
+        ("hole.diameter", "0.5002 in", "hole_diameter", 12.70508),
+        ("hole.depth", "25 um", "depth", 0.025),
+        ("hole.depth", 42, "depth", 42.0),
+        ("hole.depth", 4.5, "depth", 4.5),
+        ("hole.depth", "0.042 m", "depth", 42.0),
+        ("hole.chamfer_angle", "0.5 deg", "chamfer_angle", 0.00872665),
+        ("hole.chamfer_angle", 0.5, "chamfer_angle", 0.5),
+        ("hole.chamfer_angle", "0.5 rad", "chamfer_angle", 0.5),
+        ("hole.chamfer_angle", "30 arcmin", "chamfer_angle", 0.5 * DEG),
+        ("contact.friction", "0.1", "friction", 0.1),
+        ("contact.friction", "10 percent", "friction", 0.1),
+        ("support.lateral_stiffness", "7 N/m", "lateral_stiffness", 0.007),
+        ("support.lateral_stiffness", 7, "lateral_stiffness", 7.0),
+        ("support.angular_stiffness", "53 N*m/rad", "angular_stiffness", 53000.0),
+        ("support.angular_stiffness", "53000 N*mm/rad", "angular_stiffness", 53000.0),
+        ("support.angular_stiffness", "53000 N*mm", "angular_stiffness", 53000.0),
+        ("support.angular_stiffness", "1 N*mm/deg", "angular_stiffness", 180 / math.pi),
+        ("support.angular_stiffness", 53000, "angular_stiffness", 53000.0),
+        ("machine.max_insertion_force", "3 lbf", "max_insertion_force", 13.3446648),
+        ("machine.max_insertion_force", "0.1 kN", "max_insertion_force", 100.0),
+    ],
+)
+def test_conversions(key, value, field, expected):
+    s = parse_spec(edit(MINIMAL, key, value))
+    got = getattr(s, field)
+    if isinstance(got, Interval):
+        assert got.fixed
+        got = got.lo
+    assert got == pytest.approx(expected, rel=1e-6)
+
+
+def test_payload_units():
+    raw = edit(MINIMAL, "payload", {"mass": "500 g", "com_distance": "3 cm",
+                                    "lateral_acceleration": "2 m/s^2"})
+    p = parse_spec(raw).payload
+    assert p.mass == pytest.approx(0.5)
+    assert p.com_distance == pytest.approx(30.0)
+    assert p.lateral_acceleration == pytest.approx(2000.0)
+
+
+def test_to_base_direct():
+    assert to_base("0.5002 in", "length", "k") == pytest.approx(12.70508)
+    assert to_base("0.5 deg", "angle", "k") == pytest.approx(0.00872665, rel=1e-6)
+    assert to_base(3, "force", "k") == 3.0
+    assert to_base("500 g", "mass", "k") == pytest.approx(0.5)
+    assert to_base("9.81 m/s**2", "acceleration", "k") == pytest.approx(9810.0)
+    with pytest.raises(SpecError, match=r"^a\.b = \"3 mm\": wrong dimension: expected an angle"):
+        to_base("3 mm", "angle", "a.b")
+    with pytest.raises(SpecError, match=r"^a\.b = true: must be a number or a quantity string"):
+        to_base(True, "length", "a.b")
+    with pytest.raises(SpecError, match=r"^a\.b = nan: must be a finite number"):
+        to_base(float("nan"), "length", "a.b")
+    with pytest.raises(SpecError, match=r"^a\.b = \"inf mm\": must be a finite number"):
+        to_base("inf mm", "length", "a.b")
+    with pytest.raises(SpecError, match=r"cannot parse quantity"):
+        to_base("9**9**9**9 mm", "length", "a.b")
+    assert registry() is registry()
+
+
+def test_pint_is_imported_lazily():
+    code = ("import sys, rcc_opt.spec, rcc_opt.units; "
+            "assert 'pint' not in sys.modules, 'pint imported eagerly'; "
+            "rcc_opt.units.to_base(3, 'length', 'k'); assert 'pint' not in sys.modules; "
+            "rcc_opt.units.to_base('3 mm', 'length', 'k'); assert 'pint' in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+# ---------------------------------------------------------------------------
+# Error messages (one per rule)
+# ---------------------------------------------------------------------------
+
+REQUIRED = ["peg.diameter", "hole.diameter", "hole.chamfer_width", "hole.chamfer_angle",
+            "hole.depth", "contact.friction", "errors.lateral", "errors.angular",
+            "support.lateral_stiffness", "support.angular_stiffness", "support.compliance_center",
+            "machine.max_insertion_force"]
+
+
+@pytest.mark.parametrize("key", REQUIRED)
+def test_missing_required_key(key):
+    with pytest.raises(SpecError, match=rf"^{re.escape(key)}: missing required key") as ei:
+        parse_spec(edit(MINIMAL, key, delete=True))
+    assert ei.value.key == key
+    assert ei.value.value is None
+    assert "add " in ei.value.fix
+
+
+@pytest.mark.parametrize("table, first", [("peg", "peg.diameter"), ("hole", "hole.diameter"),
+                                          ("machine", "machine.max_insertion_force")])
+def test_missing_required_table(table, first):
+    with pytest.raises(SpecError, match=rf"^{re.escape(first)}: missing required key"):
+        parse_spec(edit(MINIMAL, table, delete=True))
+
+
+
+
+ERROR_CASES = [
+    # exact message from the spec's contract
+    ("hole.chamfer_angle", "95 deg",
+     r'^hole\.chamfer_angle = "95 deg": must be strictly between 0 and 90 deg; '
+     r'fix: give the chamfer angle measured from the horizontal, e\.g\. "45 deg"$'),
+    # wrong type
+    ("hole.depth", True, r"^hole\.depth = true: must be a number or a quantity string, not a boolean"),
+    ("hole.depth", [1, 2], r"^hole\.depth = \[1, 2\]: must be a number or a quantity string, not an array"),
+    ("hole.depth", {"min": 1, "max": 2}, r"^hole\.depth = \{min = 1, max = 2\}: must be a single value"),
+    ("hole.depth", _dt.date(2020, 1, 1), r"^hole\.depth = .*must be a number or a quantity string"),
+    ("name", 3, r"^name = 3: must be a string"),
+    ("description", ["x"], r"^description = \[\"x\"\]: must be a string"),
+    ("hole", "big", r'^hole = "big": must be a table \[hole\]'),
+    ("study", [1], r"^study = \[1\]: must be a table \[study\]"),
+    ("errors.case", {"lateral": 1, "angular": 0}, r"^errors\.case = .*must be an array of tables"),
+    ("errors.case", [1], r"^errors\.case\[0\] = 1: must be a table"),
+    ("objective.minimize", 3, r"^objective\.minimize = 3: must be a string"),
+    # unparseable quantity
+    ("hole.depth", "42 blorps", r'^hole\.depth = "42 blorps": cannot parse quantity'),
+    ("hole.depth", "4 2 mm (", r'^hole\.depth = "4 2 mm \(": cannot parse quantity'),
+    ("hole.depth", "", r'^hole\.depth = "": empty quantity string'),
+    ("hole.depth", "nan mm", r'^hole\.depth = "nan mm": must be a finite number'),
+    ("hole.depth", float("inf"), r"^hole\.depth = inf: must be a finite number"),
+    # wrong dimension
+    ("hole.diameter", "3 N", r'^hole\.diameter = "3 N": wrong dimension: expected a length \(mm\)'),
+    ("errors.angular", "3 mm", r'^errors\.angular = "3 mm": wrong dimension: expected an angle \(rad\)'),
+    ("hole.chamfer_angle", "45 percent", r"^hole\.chamfer_angle = .*wrong dimension: expected an angle"),
+    ("contact.friction", "5 deg", r'^contact\.friction = "5 deg": wrong dimension: expected a dimensionless'),
+    ("hole.depth", "3 mm*rad", r"^hole\.depth = .*wrong dimension: expected a length"),
+    ("support.lateral_stiffness", "7 N", r"^support\.lateral_stiffness = \"7 N\": wrong dimension"),
+    ("support.angular_stiffness", "7 N/mm", r"^support\.angular_stiffness = \"7 N/mm\": wrong dimension"),
+    ("support.angular_stiffness", "7 N*mm*rad", r"^support\.angular_stiffness = .*wrong dimension"),
+    ("machine.max_insertion_force", "100 kg", r"^machine\.max_insertion_force = \"100 kg\": wrong dimension"),
+    ("errors.case[0].lateral", "1 deg", r'^errors\.case\[0\]\.lateral = "1 deg": wrong dimension'),
+    # out of range
+    ("hole.chamfer_angle", "0 deg", r"^hole\.chamfer_angle = \"0 deg\": must be strictly between 0 and 90 deg"),
+    ("hole.chamfer_angle", 2, r"^hole\.chamfer_angle = 2: must be strictly between 0 and 90 deg \(got 114\.592 deg\)"),
+    ("hole.chamfer_width", "-1 mm", r"^hole\.chamfer_width = \"-1 mm\": must be >= 0 mm"),
+    ("hole.depth", 0, r"^hole\.depth = 0: must be > 0 mm"),
+    ("peg.diameter", "-1 mm", r"^peg\.diameter = \"-1 mm\": must be > 0 mm"),
+    ("contact.friction", 2, r"^contact\.friction = 2: must be in \[0, 2\)"),
+    ("contact.friction", {"min": -0.1, "max": 0.1}, r"^contact\.friction\.min = -0\.1: must be in \[0, 2\)"),
+    ("errors.lateral", "-1 mm", r"^errors\.lateral = \"-1 mm\": as a half-width h of the box \[-h, h\], must be >= 0 mm"),
+    ("errors.angular", "90 deg", r"^errors\.angular = \"90 deg\": as a half-width .*must be in \[0, 90\) deg"),
+    ("errors.angular", {"min": "-91 deg", "max": 0}, r"^errors\.angular\.min = \"-91 deg\": must be strictly between -90 and 90 deg"),
+    ("support.lateral_stiffness", "0 N/mm", r"^support\.lateral_stiffness = \"0 N/mm\": must be > 0 N/mm"),
+    ("support.angular_stiffness", {"min": 0, "max": 1}, r"^support\.angular_stiffness\.min = 0: must be > 0 N\*mm/rad"),
+    ("support.compliance_center", "-1 mm", r"^support\.compliance_center = \"-1 mm\": must be >= 0 mm"),
+    ("machine.max_insertion_force", "0 N", r"^machine\.max_insertion_force = \"0 N\": must be > 0 N"),
+    ("machine.force_direction_error", "90 deg", r"^machine\.force_direction_error = \"90 deg\": must be in \[0, 90\) deg"),
+    ("limits.max_contact_force", "-5 N", r"^limits\.max_contact_force = \"-5 N\": must be > 0 N"),
+    ("errors.case[0].angular", "90 deg", r"^errors\.case\[0\]\.angular = \"90 deg\": must be strictly between -90 and 90 deg"),
+    # min > max
+    ("support.lateral_stiffness", {"min": 10, "max": 5},
+     r"^support\.lateral_stiffness = \{min = 10, max = 5\}: min \(10 N/mm\) must not exceed max \(5 N/mm\); fix: swap min and max"),
+    ("contact.friction", {"min": 0.3, "max": 0.1}, r"^contact\.friction = .*: min \(0\.3\) must not exceed max \(0\.1\)"),
+    # {min, max} tables with missing / extra keys
+    ("support.lateral_stiffness", {"min": 5},
+     r"^support\.lateral_stiffness\.max: missing required key \(a range table needs both min and max\)"),
+    ("peg.diameter", {"max": "12 mm"}, r"^peg\.diameter\.min: missing required key"),
+    ("support.compliance_center", {"min": 1, "max": 2, "avg": 1.5},
+     r"^support\.compliance_center\.avg: unknown key in a \{min, max\} table; valid keys: 'min', 'max'"),
+    ("support.compliance_center", {"min": 1, "maxx": 2},
+     r"^support\.compliance_center\.maxx: unknown key in a \{min, max\} table; did you mean 'max'\?"),
+    # peg not narrower than hole
+    ("peg.diameter", "0.6 in", r'^peg\.diameter = "0\.6 in": peg must be narrower than the hole'),
+    ("peg.diameter", "0.5002 in", r"^peg\.diameter = .*peg must be narrower than the hole"),
+    # unknown objective
+    ("objective.minimize", "fastest",
+     r'^objective\.minimize = "fastest": unknown objective; valid: "peak_contact_force", "peak_insertion_force"'),
+    ("objective.minimize", "peak_contact",
+     r"^objective\.minimize = .*did you mean 'peak_contact_force'\?"),
+    # unknown keys / tables
+    ("hole.chamfer_widht", "2 mm", r"^hole\.chamfer_widht: unknown key; did you mean 'chamfer_width'\?"),
+    ("hol", {}, r"^hol: unknown top-level key or table; did you mean 'hole'\?"),
+    ("peg.depth", "3 mm", r"^peg\.depth: unknown key; .*fix: move it to \[hole\]"),
+    ("errors.case[0].lateal", 1, r"^errors\.case\[0\]\.lateal: unknown key; did you mean 'lateral'\?"),
+    ("objective.maximize", "x", r"^objective\.maximize: unknown key; did you mean 'minimize'\?"),
+    ("payload.mas", 1, r"^payload\.mas: unknown key; did you mean 'mass'\?"),
+    ("errors.distribution.sigma", 1, r"^errors\.distribution\.sigma: unknown key"),
+    # cases
+    ("errors.case[0]", {"lateral": 1}, r"^errors\.case\[0\]\.angular: missing required key"),
+    # distribution
+    ("errors.distribution", {"kind": "gaussian"},
+     r'^errors\.distribution\.kind = "gaussian": unknown distribution kind; valid: "normal", "uniform"'),
+    ("errors.distribution", {"lateral_sigma": 1}, r"^errors\.distribution\.kind: missing required key"),
+    ("errors.distribution", {"kind": "normal", "angular_sigma": 0.1},
+     r"^errors\.distribution\.lateral_sigma: missing required key \(needed for kind = \"normal\"\)"),
+    ("errors.distribution", {"kind": "uniform", "lateral_sigma": 0.1},
+     r"^errors\.distribution\.lateral_sigma = 0\.1: only used with kind = \"normal\""),
+    ("errors.distribution", {"kind": "normal", "lateral_sigma": "-1 mm", "angular_sigma": 0},
+     r"^errors\.distribution\.lateral_sigma = \"-1 mm\": must be >= 0 mm"),
+    # payload
+    ("payload", {"mass": 1, "com_distance": 1},
+     r"^payload: give exactly one of orientation and lateral_acceleration \(neither is given\)"),
+    ("payload", {"mass": 1, "com_distance": 1, "orientation": 0, "lateral_acceleration": 0},
+     r"^payload = .*give exactly one of orientation and lateral_acceleration \(both are given\)"),
+    ("payload", {"com_distance": 1, "orientation": 0}, r"^payload\.mass: missing required key"),
+    ("payload", {"mass": "0 kg", "com_distance": 1, "orientation": 0}, r"^payload\.mass = \"0 kg\": must be > 0 kg"),
+    ("payload", {"mass": 1, "com_distance": "-1 mm", "orientation": 0}, r"^payload\.com_distance = .*must be >= 0 mm"),
+    ("payload", {"mass": 1, "com_distance": 1, "orientation": "181 deg"},
+     r"^payload\.orientation = \"181 deg\": must be between 0 and 180 deg \(inclusive\)"),
+    ("payload", {"mass": "1 N", "com_distance": 1, "orientation": 0}, r"^payload\.mass = \"1 N\": wrong dimension: expected a mass"),
+    ("payload", {"mass": 1, "com_distance": 1, "lateral_acceleration": "2 N"},
+     r"^payload\.lateral_acceleration = \"2 N\": wrong dimension: expected an acceleration"),
+]
+
+
+@pytest.mark.parametrize("key, value, pattern", ERROR_CASES)
+def test_error_messages(key, value, pattern):
+    with pytest.raises(SpecError, match=pattern) as ei:
+        parse_spec(edit(FULL, key, value))
+    err = ei.value
+    assert isinstance(err, ValueError)
+    assert str(err).startswith(err.key)
+    assert err.rule and err.rule in str(err)
+    assert err.fix and f"fix: {err.fix}" in str(err)
+
+
+def test_error_attributes():
+    with pytest.raises(SpecError) as ei:
+        parse_spec(edit(MINIMAL, "hole.chamfer_angle", "95 deg"))
+    e = ei.value
+    assert e.key == "hole.chamfer_angle"
+    assert e.value == "95 deg"
+    assert e.rule == "must be strictly between 0 and 90 deg"
+    assert e.fix == 'give the chamfer angle measured from the horizontal, e.g. "45 deg"'
+    import pickle
+    e2 = pickle.loads(pickle.dumps(e))
+    assert str(e2) == str(e) and e2.key == e.key
+
+
+def test_peg_range_overlapping_hole_range():
+    raw = edit(MINIMAL, "peg.diameter", {"min": "12.60 mm", "max": "12.71 mm"})
+    raw = edit(raw, "hole.diameter", {"min": "12.70 mm", "max": "12.72 mm"})
+    with pytest.raises(SpecError, match=r"^peg\.diameter = .*peg max 12\.71 mm >= hole min 12\.7 mm"):
+        parse_spec(raw)
+    # narrower everywhere: fine
+    parse_spec(edit(raw, "peg.diameter.max", "12.69 mm"))
+
+
+def test_not_a_dict():
+    with pytest.raises(SpecError, match=r"^spec = \[\]: must be a table"):
+        parse_spec([])
+
+
+def test_file_not_found(tmp_path):
+    p = tmp_path / "nope.toml"
+    with pytest.raises(SpecError, match=rf"^{re.escape(str(p))}: file not found") as ei:
+        load_spec(p)
+    assert ei.value.key == str(p)
+
+
+def test_toml_syntax_error(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text('[peg]\ndiameter = = "3 mm"\n')
+    with pytest.raises(SpecError, match=rf"^{re.escape(str(p))}: TOML syntax error: .*line 2") as ei:
+        load_spec(p)
+    assert "line 2" in ei.value.rule
+
+
+def test_not_utf8(tmp_path):
+    p = tmp_path / "bin.toml"
+    p.write_bytes(b"\xff\xfe[peg]")
+    with pytest.raises(SpecError, match=r"bin\.toml: not valid UTF-8"):
+        load_spec(p)
+
+
+# ---------------------------------------------------------------------------
+# Interval
+# ---------------------------------------------------------------------------
+
+def test_interval():
+    iv = Interval(1, 4)
+    assert not iv.fixed
+    assert iv.mid == 2.5
+    assert iv.geomid == 2.0
+    assert iv.width == 3.0
+    assert iv.contains(1) and iv.contains(4) and not iv.contains(4.0001)
+    assert iv.contains(4.0001, tol=1e-3)
+    assert tuple(iv) == (1.0, 4.0)
+    assert Interval.point(3).fixed
+    with pytest.raises(ValueError):
+        Interval(2, 1)
+    with pytest.raises(ValueError):
+        Interval(float("nan"), 1)
+    with pytest.raises(ValueError):
+        Interval(-1, 1).geomid
+
+
+# ---------------------------------------------------------------------------
+# with_value
+# ---------------------------------------------------------------------------
+
+def test_with_value_replaces_and_revalidates():
+    s = parse_spec(MINIMAL, name="base", source="base.toml")
+    s2 = with_value(s, "errors.lateral", "1 mm")
+    assert s2.lateral_error == Interval(-1.0, 1.0)
+    assert s.lateral_error == Interval(-1.35, 1.35)  # original untouched
+    assert s.raw["errors"]["lateral"] == "1.35 mm"
+    assert s2.name == "base" and s2.source == "base.toml"
+    assert s2.sha256 != s.sha256
+    with pytest.raises(SpecError, match=r"^hole\.depth = \"-3 mm\": must be > 0 mm"):
+        with_value(s, "hole.depth", "-3 mm")
+    assert s.with_value("hole.depth", 10).depth == 10.0
+
+
+def test_with_value_min_max():
+    s = parse_spec(MINIMAL)
+    s2 = with_value(s, "support.compliance_center.max", "60 mm")
+    assert s2.compliance_center == Interval(45.0, 60.0)
+    assert s2.design_variables == ("compliance_center",)
+    s3 = with_value(s2, "support.compliance_center.min", 10)
+    assert s3.compliance_center == Interval(10.0, 60.0)
+    # half-width errors become signed bounds
+    s4 = with_value(s, "errors.lateral.min", "-1 mm")
+    assert s4.lateral_error == Interval(-1.0, 1.35)
+    # min > max after an edit is caught
+    with pytest.raises(SpecError, match=r"^support\.lateral_stiffness = .*must not exceed max"):
+        with_value(s, "support.lateral_stiffness.max", "1 N/mm")
+    # scalar-only keys cannot take a range
+    with pytest.raises(SpecError, match=r"^hole\.depth = \"42 mm\": is a single value"):
+        with_value(s, "hole.depth.max", 50)
+
+
+def test_with_value_creates_tables_and_cases():
+    s = parse_spec(MINIMAL)
+    with pytest.raises(SpecError, match=r"^payload\.com_distance: missing required key"):
+        with_value(s, "payload.mass", "1 kg")
+    s2 = with_value(s, "payload", {"mass": 1, "com_distance": 0, "orientation": "0 deg"})
+    s3 = with_value(s2, "payload.mass", "2 kg")
+    assert s3.payload.mass == 2.0
+    f = parse_spec(FULL)
+    f2 = with_value(f, "errors.case[1].lateral", "0.25 mm")
+    assert f2.cases[1][0] == pytest.approx(0.25)
+    with pytest.raises(SpecError, match=r"index \[5\] does not exist"):
+        with_value(f, "errors.case[5].lateral", 1)
+    f3 = with_value(f, "limits.max_contact_force", None)  # None deletes
+    assert f3.max_contact_force is None
+    with pytest.raises(SpecError, match=r"^hole\.chamfer_widht: unknown key; did you mean"):
+        with_value(s, "hole.chamfer_widht", 1)
+    with pytest.raises(SpecError, match=r"malformed dotted key"):
+        with_value(s, "hole..depth", 1)
+
+
+# ---------------------------------------------------------------------------
+# Built-in specs
+# ---------------------------------------------------------------------------
+
+def test_builtin_evaluate():
+    s = builtin_spec("evaluate")
+    assert s.hole_diameter.lo == pytest.approx(12.70508)
+    assert s.peg_diameter.lo == pytest.approx(0.4989 * IN)
+    assert s.chamfer_width == pytest.approx(2.0)
+    assert s.chamfer_angle == pytest.approx(math.pi / 4)
+    assert s.lateral_stiffness.lo == pytest.approx(7.0)
+    assert s.angular_stiffness.lo == pytest.approx(53000.0)
+    assert s.compliance_center.lo == pytest.approx(45.0)
+    assert s.design_variables == ()
+    assert builtin_spec() == s
+
+
+def test_builtin_design():
+    s = builtin_spec("design")
+    assert s.design_variables
+    assert set(s.design_variables) <= set(DESIGN_VARIABLES)
+    with pytest.raises(SpecError, match=r"^builtin_spec = \"nope\": unknown built-in spec"):
+        builtin_spec("nope")
+
+
+# ---------------------------------------------------------------------------
+# Property-based: mangled specs only ever raise SpecError naming the key
+# ---------------------------------------------------------------------------
+
+UNITS = ["mm", "in", "um", "m", "deg", "rad", "arcmin", "N", "lbf", "kN", "N/mm", "N/m",
+         "N*mm/rad", "N*m/rad", "N*mm/deg", "N*mm", "kg", "g", "m/s^2", "s", "K", "degC",
+         "percent", "", "foo", "mm*rad", "1/mm", "mm**2", "N*mm*rad", "J", "Hz"]
+
+VALID_KEYS = ["name", "description", "peg", "hole", "contact", "errors", "support", "machine",
+              "objective", "limits", "payload", "study", "diameter", "chamfer_width",
+              "chamfer_angle", "depth", "friction", "lateral", "angular", "case", "distribution",
+              "lateral_stiffness", "angular_stiffness", "compliance_center",
+              "max_insertion_force", "force_direction_error", "minimize", "max_contact_force",
+              "mass", "com_distance", "orientation", "lateral_acceleration", "kind",
+              "lateral_sigma", "angular_sigma", "friction_sigma", "clearance_sigma", "min", "max"]
+
+numbers = st.one_of(
+    st.integers(-10**6, 10**6),
+    st.integers(),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.floats(-1e3, 1e3),
+)
+quantity = st.builds(lambda x, u: f"{x} {u}".strip(), numbers, st.sampled_from(UNITS))
+scalars = st.one_of(
+    numbers,
+    quantity,
+    st.booleans(),
+    st.text(max_size=20),
+    st.sampled_from(OBJECTIVES + ("normal", "uniform", "gaussian", "")),
+    st.dates(),
+    st.none(),
+)
+values = st.recursive(
+    scalars,
+    lambda children: st.one_of(
+        st.lists(children, max_size=3),
+        st.dictionaries(st.one_of(st.sampled_from(VALID_KEYS), st.text(max_size=8)), children,
+                        max_size=3),
+        st.fixed_dictionaries({"min": children, "max": children}),
+    ),
+    max_leaves=6,
+)
+
+
+def _paths(node, prefix=()):
+    """All addressable locations (dict keys and list indices) in a nested raw dict."""
+    out = []
+    if isinstance(node, dict):
+        for k, v in node.items():
+            out.append(prefix + (k,))
+            out += _paths(v, prefix + (k,))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            out.append(prefix + (i,))
+            out += _paths(v, prefix + (i,))
+    return out
+
+
+def _containers(node, prefix=()):
+    out = []
+    if isinstance(node, dict):
+        out.append(prefix)
+        for k, v in node.items():
+            out += _containers(v, prefix + (k,))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            out += _containers(v, prefix + (i,))
+    return out
+
+
+def _get(node, path):
+    for p in path:
+        node = node[p]
+    return node
+
+
+def _mangle(data, raw):
+    kind = data.draw(st.sampled_from(["delete", "replace", "replace", "extra", "swap", "string",
+                                      "string", "near_miss"]))
+    paths = _paths(raw)
+    leaves = [p for p in paths if not isinstance(_get(raw, p), (dict, list))]
+    if kind in ("delete", "replace", "string") and paths:
+        # mostly mangle leaf values, so that value-level rules get exercised
+        pool = leaves if leaves and data.draw(st.integers(0, 3)) else paths
+        path = data.draw(st.sampled_from(pool))
+        parent = _get(raw, path[:-1])
+        if kind == "delete":
+            del parent[path[-1]]
+        elif kind == "replace":
+            v = data.draw(values)
+            if v is None:
+                del parent[path[-1]]
+            else:
+                parent[path[-1]] = v
+        else:
+            parent[path[-1]] = data.draw(st.one_of(st.text(max_size=30), quantity, quantity))
+    elif kind in ("extra", "near_miss"):
+        where = data.draw(st.sampled_from(_containers(raw)))
+        tbl = _get(raw, where)
+        if kind == "extra":
+            key = data.draw(st.one_of(st.text(max_size=12), st.sampled_from(VALID_KEYS)))
+        else:
+            base = data.draw(st.sampled_from(VALID_KEYS))
+            i = data.draw(st.integers(0, len(base)))
+            key = base[:i] + data.draw(st.sampled_from(["", "x", "_", "s"])) + base[i + 1:]
+        v = data.draw(values)
+        tbl[key] = "1 mm" if v is None else v
+    elif kind == "swap":
+        intervals = [p for p in paths if isinstance(_get(raw, p), dict)
+                     and set(_get(raw, p)) == {"min", "max"}]
+        if intervals:
+            t = _get(raw, data.draw(st.sampled_from(intervals)))
+            t["min"], t["max"] = t["max"], t["min"]
+        else:
+            sup = raw.get("support")
+            if isinstance(sup, dict):
+                sup["lateral_stiffness"] = {"min": "50 N/mm", "max": "5 N/mm"}
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_mangled_specs_raise_only_spec_error(data):
+    raw = copy.deepcopy(data.draw(st.sampled_from([MINIMAL, FULL])))
+    n = data.draw(st.integers(1, 4))
+    for _ in range(n):
+        _mangle(data, raw)
+    try:
+        s = parse_spec(raw)
+    except SpecError as exc:
+        msg = str(exc)
+        assert exc.key, msg
+        assert exc.key in msg
+        assert msg.startswith(exc.key)
+        assert exc.rule in msg
+    else:
+        # whatever passed validation is consistent
+        assert s.peg_diameter.hi < s.hole_diameter.lo
+        for name in ("peg_diameter", "hole_diameter", "friction", "lateral_error",
+                     "angular_error", "lateral_stiffness", "angular_stiffness",
+                     "compliance_center"):
+            iv = getattr(s, name)
+            assert math.isfinite(iv.lo) and math.isfinite(iv.hi) and iv.lo <= iv.hi
+        assert 0 < s.chamfer_angle < math.pi / 2
+        assert s.objective in OBJECTIVES
+        json.dumps(spec_to_dict(s))
+
+
+@settings(max_examples=100, deadline=None)
+@given(key=st.sampled_from(REQUIRED), value=values)
+def test_random_values_at_required_keys(key, value):
+    raw = edit(FULL, key, value)
+    try:
+        parse_spec(raw)
+    except SpecError as exc:
+        assert exc.key in str(exc)
+        # the error is about this key (or the peg/hole cross-check)
+        assert exc.key.startswith(key) or exc.key == "peg.diameter", str(exc)
