@@ -341,3 +341,120 @@ def evaluate(code: int, l, p: Frame):
 
 def is_two_point(code) -> bool:
     return code in (TWO, TWO_REV)
+
+
+# --- transition depths and stationary points (numpy or CasADi) -------------------------------
+
+def smaller_root(X, a, b, g):
+    """Smaller root of a l^2 - b l + g = 0 (b, g > 0), in the stable form 2g / (b + sqrt(disc)).
+
+    The discriminant is clipped at zero: with no real root the value is the vertex, a real
+    depth of the segment, so a candidate built from it never overstates a peak.
+    """
+    sq = X.sqrt(X.fmax(b * b - 4 * a * g, 0.0))
+    return 2 * g / (b + sq)
+
+
+def larger_root(X, a, b, g):
+    """Larger root of a l^2 - b l + g = 0, (b + sqrt(disc)) / (2a) (discriminant clipped)."""
+    sq = X.sqrt(X.fmax(b * b - 4 * a * g, 0.0))
+    return (b + sq) / (2 * a)
+
+
+def two_point_quadratic(p: Frame):
+    """a, b, g of a l^2 - b l + g = 0, whose roots are l2 and l2' [21]-[24]."""
+    a = p.Kx * (p.eps0pp + p.Lg * p.th0)  # [22]
+    b = (p.Lg - p.mu * p.r) * a + p.Kx * p.Lg * p.cD + p.Kt * p.th0  # [22]
+    g = p.cD * (p.Kx * p.Lg**2 + p.Kt - p.Kx * p.Lg * p.mu * p.r)  # [22]
+    return a, b, g
+
+
+def onset_l2(p: Frame):
+    """l2, onset of two-point contact from one-point lip contact [23]."""
+    X = xp(p.Kx, p.e)
+    return smaller_root(X, *two_point_quadratic(p))
+
+
+def end_l2p(p: Frame):
+    """l2', end of two-point contact, one-point lip contact resumes [24]."""
+    X = xp(p.Kx, p.e)
+    return larger_root(X, *two_point_quadratic(p))
+
+
+def onset_line(p: Frame):
+    """l_line: theta of [10] reaches 0 (EQUATIONS.md, lip-to-line transition)."""
+    return p.Lg - p.mu * p.r + p.Kt * p.th0 / (p.Kx * (p.eps0p + p.Lg * p.th0))
+
+
+def onset_reverse_two_point(p: Frame):
+    """Tip corner riding the wall at theta1 < 0 meets the far lip: l |theta1| = cD [14], [12]."""
+    return -p.cD / tip_tilt(p)
+
+
+def lip_release(p: Frame):
+    """Depth where the one-point lip force of [11] falls to zero: eps0' + l theta0 = 0."""
+    return -p.eps0p / p.th0
+
+
+def two_point_lip_release(p: Frame):
+    """Depth where the two-point lip force f1 = (k0 + k1/l)/l falls to zero (-> far tip alone)."""
+    k = two_point_coefficients(p)
+    return -k["k1"] / k["k0"]
+
+
+def first_lip_contact(p: Frame):
+    """Tip entering free (|eps0| <= cR): the near lip meets the side at (cR - eps0)/theta0."""
+    return (p.cR - p.e) / p.th0
+
+
+# Each base configuration's possible exits: (next configuration in its own frame, depth).
+TRANSITIONS = {
+    FREE: ((LIP, first_lip_contact),),
+    LIP: ((TWO, onset_l2), (LINE, onset_line), (FREE, lip_release)),
+    TIP: ((TWO_REV, onset_reverse_two_point),),
+    LINE: (),
+    TWO: ((LIP, end_l2p), (TIP_FAR, two_point_lip_release)),
+}
+
+
+def boundary(code: int, nxt: int, p: Frame):
+    """Depth of the transition ``code`` -> ``nxt`` (numpy or CasADi); mirrored codes handled."""
+    if code == CHAMFER:
+        return 0.0 * p.e
+    if code == FREE and nxt == LIP_FAR:
+        return first_lip_contact(p.mirrored())
+    far = code >= 10
+    base, q = (code - 10, p.mirrored()) if far else (code, p)
+    want = mirror_code(nxt) if far else nxt
+    for n, fn in TRANSITIONS[base]:
+        if n == want:
+            return fn(q)
+    raise KeyError(f"no transition {NAMES[code]} -> {NAMES[nxt]}")
+
+
+def stationary_depths(code: int, p: Frame) -> list:
+    """Interior stationary depths of F_z and the normal forces of configuration ``code``.
+
+    One-point lip [75]: F_z = mu K_x K_theta n(l)/den(l) with n = eps0' + l theta0 linear and den
+    quadratic; d/dl = 0 gives, with y = L_g - l and P = eps0' + L_g theta0,
+    -theta0 K_x y^2 + 2 K_x P y + (theta0 K_theta - K_x mu r P) = 0 (f1 = F_z/mu, same points).
+    Two-point [78]: F_z, f1 and f2 are quadratics in t = 1/l; their vertices (the F_z vertex is
+    l* of [82]).  Chamfer, tip, line: monotone or constant, ends only.  Roots with a negative
+    discriminant fall back to the vertex (a real depth); callers clip to the segment.
+    """
+    base, q = (code - 10, p.mirrored()) if code >= 10 else (code, p)
+    X = xp(q.Kx, q.e)
+    if base == LIP:
+        P = q.eps0p + q.Lg * q.th0
+        A2, B2, C2 = -q.th0 * q.Kx, 2 * q.Kx * P, q.th0 * q.Kt - q.Kx * q.mu * q.r * P
+        sq = X.sqrt(X.fmax(B2 * B2 - 4 * A2 * C2, 0.0))
+        # y = (-B2 -+ sq) / (2 A2), written without dividing by A2 (theta0 may be 0):
+        # y1 = 2 C2 / (-B2 + sq) is the root that stays finite as A2 -> 0.
+        y1 = 2 * C2 / (-B2 - sq)
+        return [q.Lg - y1]
+    if base == TWO:
+        k = two_point_coefficients(q)
+        return [-4 * k["k1"] / (k["a1"] + 2 * k["k0"]),  # F_z vertex: l* [82]
+                -2 * k["k1"] / k["k0"],  # f1 vertex
+                -2 * k["k1"] / (k["a1"] + k["k0"])]  # f2 vertex
+    return []

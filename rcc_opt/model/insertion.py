@@ -67,65 +67,51 @@ def _first_after(a, *roots):
     return best
 
 
-def _div(n, d):
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(d != 0, n / np.where(d != 0, d, 1.0), np.nan)
-
 
 # --- exits of each configuration, in its own (possibly mirrored) frame -----------------------
+# The depths are the shared closed forms of :mod:`configurations` (the NLP uses the same ones);
+# here each is kept only where it is a real root of its margin.
 
 def lip_roots(p: Frame):
-    """l2 <= l2': roots of a l^2 - b l + g = 0, Whitney (1982) [21]-[24] (nan if none)."""
-    a = p.Kx * (p.eps0pp + p.Lg * p.th0)  # [22]
-    b = (p.Lg - p.mu * p.r) * a + p.Kx * p.Lg * p.cD + p.Kt * p.th0  # [22]
-    g = p.cD * (p.Kx * p.Lg**2 + p.Kt - p.Kx * p.Lg * p.mu * p.r)  # [22]
+    """l2 <= l2': real roots of a l^2 - b l + g = 0, Whitney (1982) [21]-[24] (nan if none)."""
+    a, b, g = cf.two_point_quadratic(p)
     x1, x2 = quadratic_roots(a, -b, g)
     return np.fmin(x1, x2), np.fmax(x1, x2)
 
 
 def line_onset(p: Frame):
-    """Depth where theta of [10] falls to zero (lip -> line contact; EQUATIONS.md)."""
-    P = p.eps0p + p.Lg * p.th0
-    return np.where(P > 0, p.Lg - p.mu * p.r + _div(p.Kt * p.th0, p.Kx * P), np.inf)
+    """Depth where theta of [10] falls to zero (lip -> line contact), inf where it never does."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(p.eps0p + p.Lg * p.th0 > 0, cf.onset_line(p), np.inf)
 
 
-def _exit_free(p, a):
-    l_near = np.where(p.th0 > 0, _div(p.cR - p.e, p.th0), np.inf)  # near lip meets the side
-    l_far = np.where(p.th0 < 0, _div(p.cR + p.e, -p.th0), np.inf)  # far lip meets the side
-    l_near, l_far = np.maximum(l_near, a), np.maximum(l_far, a)
-    return np.fmin(l_near, l_far), np.where(l_near <= l_far, LIP, LIP_FAR)
+def _exit_candidates(base: int, q: Frame):
+    """(next configuration, depth) pairs of every margin of ``base`` that can reach zero."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if base == FREE:
+            return [(LIP, np.where(q.th0 > 0, cf.first_lip_contact(q), np.nan)),
+                    (LIP_FAR, np.where(q.th0 < 0, cf.first_lip_contact(q.mirrored()), np.nan))]
+        if base == LIP:
+            l2, l2p = lip_roots(q)
+            return [(TWO, l2), (TWO, l2p), (LINE, line_onset(q)),
+                    (FREE, np.where(q.th0 != 0, cf.lip_release(q), np.nan))]
+        if base == TIP:
+            return [(TWO_REV, np.where(cf.tip_tilt(q) < 0, cf.onset_reverse_two_point(q), np.nan))]
+        if base == TWO:
+            l2, l2p = lip_roots(q)  # f2 = 0 exactly where l theta_lip = cD
+            return [(LIP, l2), (LIP, l2p), (TIP_FAR, cf.two_point_lip_release(q))]
+    return []
 
 
-def _exit_lip(p, a):
-    l_line = _first_after(a, line_onset(p))
-    l2, l2p = lip_roots(p)
-    l_two = _first_after(a, l2, l2p)
-    l_off = _first_after(a, np.where(p.th0 != 0, _div(-p.eps0p, p.th0), np.nan))  # f1 -> 0
-    l_exit = np.fmin(np.fmin(l_line, l_two), l_off)
-    nxt = np.where(l_exit == l_two, TWO, np.where(l_exit == l_line, LINE, FREE))
+def _exit(base: int, q: Frame, a):
+    """First exit beyond the entry depth a: (depth, next code); (inf, base) if none."""
+    l_exit = np.full(np.shape(a), np.inf)
+    nxt = np.full(np.shape(a), base)
+    for n, x in _exit_candidates(base, q):
+        x = _first_after(a, x)
+        better = x < l_exit
+        l_exit, nxt = np.where(better, x, l_exit), np.where(better, n, nxt)
     return l_exit, nxt
-
-
-def _exit_tip(p, a):
-    th1 = cf.tip_tilt(p)
-    # far side meets the far lip when l |theta1| = cD (the reverse two-point onset)
-    l_exit = np.where(th1 < 0, _div(p.cD, -th1), np.inf)
-    return np.maximum(l_exit, a), np.full(np.shape(a), TWO_REV)
-
-
-def _exit_line(p, a):
-    return np.full(np.shape(a), np.inf), np.full(np.shape(a), LINE)
-
-
-def _exit_two(p, a):
-    k = cf.two_point_coefficients(p)
-    l_f1 = _first_after(a, _div(-k["k1"], k["k0"]))  # f1 = (k0 + k1 t) t = 0, near lip opens
-    t1, t2 = quadratic_roots(k["k1"], k["a1"] + k["k0"], k["a0"])  # f2 = 0, far tip opens
-    l_f2 = _first_after(a, np.where(t1 > 0, 1 / t1, np.nan), np.where(t2 > 0, 1 / t2, np.nan))
-    return np.fmin(l_f1, l_f2), np.where(l_f2 <= l_f1, LIP, TIP_FAR)
-
-
-_EXITS = {FREE: _exit_free, LIP: _exit_lip, TIP: _exit_tip, LINE: _exit_line, TWO: _exit_two}
 
 
 def chamfer_crossable(p: Frame):
@@ -184,7 +170,7 @@ def sequence(p: Frame, depth) -> Segments:
                 nxt[sel] = np.where(th1 > 0, LIP, np.where(th1 < 0, TIP, LINE))
                 continue
             base, far = (c - 10, True) if c >= 10 else (c, False)
-            le, nx = _EXITS[base](q.mirrored() if far else q, a[sub])
+            le, nx = _exit(base, q.mirrored() if far else q, a[sub])
             if far:
                 nx = np.vectorize(cf.mirror_code)(nx)
             l_exit[sel], nxt[sel] = le, nx
@@ -221,28 +207,9 @@ def contact_force(state: dict) -> np.ndarray:
     return np.max(np.stack([state[k] for k in FORCE_KEYS]), axis=0)
 
 
-def _stationary_depths(code: int, p: Frame) -> list[np.ndarray]:
-    """Closed-form interior stationary depths of F_z and the normal forces of one configuration.
-
-    One-point lip [75]: F_z = mu K_x K_theta n(l)/den(l) with n = eps0' + l theta0 linear and den
-    quadratic; d/dl = 0 gives, with y = L_g - l and P = eps0' + L_g theta0,
-    -theta0 K_x y^2 + 2 K_x P y + (theta0 K_theta - K_x mu r P) = 0 (f1 = F_z/mu, same points).
-    Two-point [78]: F_z, f1 and f2 are quadratics in t = 1/l; their vertices (the F_z vertex is
-    l* of [82]).  Chamfer, tip, line: monotone or constant, ends only.
-    """
-    base, far = (code - 10, True) if code >= 10 else (code, False)
-    q = p.mirrored() if far else p
-    if base == LIP:
-        P = q.eps0p + q.Lg * q.th0
-        y1, y2 = quadratic_roots(-q.th0 * q.Kx, 2 * q.Kx * P, q.th0 * q.Kt - q.Kx * q.mu * q.r * P)
-        return [q.Lg - y1, q.Lg - y2]
-    if base == TWO:
-        k = cf.two_point_coefficients(q)
-        ts = [_div(-(k["a1"] + 2 * k["k0"]), 4 * k["k1"]),  # F_z vertex: 1/l* [82]
-              _div(-k["k0"], 2 * k["k1"]),  # f1 vertex
-              _div(-(k["a1"] + k["k0"]), 2 * k["k1"])]  # f2 vertex
-        return [np.where(t > 0, 1 / np.where(t > 0, t, 1), np.nan) for t in ts]
-    return []
+def _stationary(code: int, q: Frame):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return [np.broadcast_to(x, q.e.shape) for x in cf.stationary_depths(code, q)]
 
 
 @dataclass(frozen=True)
@@ -269,7 +236,7 @@ def peaks(p: Frame, seg: Segments) -> Peaks:
             q = _take(p, rows)
             a, b = seg.start[rows, k], seg.end[rows, k]
             cands = [a, b] + [np.clip(np.where(np.isfinite(x), x, a), a, b)
-                              for x in _stationary_depths(int(c), q)]
+                              for x in _stationary(int(c), q)]
             L = np.stack(cands, axis=1)  # (n, m)
             rr = np.repeat(rows[:, None], L.shape[1], axis=1)
             st = evaluate_codes(np.full(L.shape, c), L, p, rr)
