@@ -109,7 +109,62 @@ def _run_verify(args):
     return EXIT_OK
 
 
+# ---------------------------------------------------------------- design
+
+def _setup_design(p):
+    p.add_argument("spec", nargs="?", help="TOML spec (default: the built-in design problem)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default reports/<spec name>/)")
+    p.add_argument("--grid", type=int, default=41, help="certification grid per axis (default 41)")
+    p.add_argument("--quiet", action="store_true", help="print only the summary")
+
+
+def _run_design(args):
+    from .design.record import design_record
+    from .design.solve import design
+    from .io import write_json_atomic
+
+    spec = _load(args.spec, "design")
+    if args.grid < 41:
+        print(f"error: --grid = {args.grid}: the certification grid must be at least 41 per axis; "
+              f"fix: omit --grid or give 41 or more", file=sys.stderr)
+        return EXIT_SPEC
+    say = (lambda m: None) if args.quiet or not sys.stderr.isatty() else (
+        lambda m: print(f"  {m}", file=sys.stderr))
+    result = design(spec, n_grid=args.grid, progress=say)
+    doc = design_record(result)
+    out = Path(args.out) if args.out else Path("reports") / spec.name
+    write_json_atomic(out / "design.json", doc)
+    print_design_summary(doc, spec)
+    print(f"wrote {out / 'design.json'}")
+    return {"optimal": EXIT_OK, "infeasible": EXIT_INFEASIBLE}.get(doc["status"], EXIT_FAILED)
+
+
+def print_design_summary(doc: dict, spec) -> None:
+    print(f"{spec.name}: {doc['status']} - {doc['message']}")
+    s = doc["support"]
+    if s:
+        print(f"  support: K_x = {s['Kx_N_per_mm']:.4g} N/mm, K_theta = "
+              f"{s['Ktheta_Nmm_per_rad']:.4g} N mm/rad, L_g = {s['Lg_mm']:.4g} mm")
+        o = doc["objective"]
+        print(f"  certified worst-case {o['name'].replace('_', ' ')}: {o['value']:.4g} {o['unit']}")
+        w = doc["worst_case"]
+        print(f"  worst case: eps0 = {w['eps0_mm']:.4g} mm, theta0 = {w['theta0_rad'] * 57.29578:.4g} "
+              f"deg, mu = {w['mu']:.3g}, c = {w['clearance_ratio']:.3g}: "
+              f"{' > '.join(w['configurations'])}")
+    for c in doc["constraints"]:
+        if c.get("active") or c.get("reason"):
+            extra = f" ({c['reason']})" if c.get("reason") else ""
+            print(f"  active: {c['name']}{extra}")
+    for sens in doc.get("sensitivities", []):
+        print(f"  sensitivity: {sens['text']}")
+    sv = doc["solver"]
+    if sv.get("time_s") is not None:
+        print(f"  solver: {sv['status']}, {sv['iterations']} IPOPT iterations, "
+              f"{sv['outer_iterations']} outer, {sv['scenarios']} scenarios, {sv['time_s']:.2f} s")
+
+
 COMMANDS = {
+    "design": ("choose K_x, K_theta, L_g for the whole error box (robust NLP)", _setup_design, _run_design),
     "evaluate": ("evaluate a given support over the spec's error box", _setup_evaluate, _run_evaluate),
     "verify": ("compare the closed forms with the exact-geometry solver", _setup_verify, _run_verify),
 }

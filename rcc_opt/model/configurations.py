@@ -345,19 +345,26 @@ def is_two_point(code) -> bool:
 
 # --- transition depths and stationary points (numpy or CasADi) -------------------------------
 
+def _sqrt_clipped(X, disc, ref):
+    """sqrt(max(disc, 0)), floored at 1e-12 ref so that its derivative stays finite (a clipped
+    zero under the root would give inf * 0 = nan in the NLP Jacobian); the floor moves a root
+    by about 1e-6 of its size, far below the model's accuracy."""
+    return X.sqrt(X.fmax(disc, 1e-12 * ref))
+
+
 def smaller_root(X, a, b, g):
     """Smaller root of a l^2 - b l + g = 0 (b, g > 0), in the stable form 2g / (b + sqrt(disc)).
 
     The discriminant is clipped at zero: with no real root the value is the vertex, a real
     depth of the segment, so a candidate built from it never overstates a peak.
     """
-    sq = X.sqrt(X.fmax(b * b - 4 * a * g, 0.0))
+    sq = _sqrt_clipped(X, b * b - 4 * a * g, b * b)
     return 2 * g / (b + sq)
 
 
 def larger_root(X, a, b, g):
     """Larger root of a l^2 - b l + g = 0, (b + sqrt(disc)) / (2a) (discriminant clipped)."""
-    sq = X.sqrt(X.fmax(b * b - 4 * a * g, 0.0))
+    sq = _sqrt_clipped(X, b * b - 4 * a * g, b * b)
     return (b + sq) / (2 * a)
 
 
@@ -447,7 +454,7 @@ def stationary_depths(code: int, p: Frame) -> list:
     if base == LIP:
         P = q.eps0p + q.Lg * q.th0
         A2, B2, C2 = -q.th0 * q.Kx, 2 * q.Kx * P, q.th0 * q.Kt - q.Kx * q.mu * q.r * P
-        sq = X.sqrt(X.fmax(B2 * B2 - 4 * A2 * C2, 0.0))
+        sq = _sqrt_clipped(X, B2 * B2 - 4 * A2 * C2, B2 * B2)
         # y = (-B2 -+ sq) / (2 A2), written without dividing by A2 (theta0 may be 0):
         # y1 = 2 C2 / (-B2 + sq) is the root that stays finite as A2 -> 0.
         y1 = 2 * C2 / (-B2 - sq)

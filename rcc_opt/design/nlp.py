@@ -1,0 +1,297 @@
+"""The design NLP: the symbolic closed-form model of every scenario, solved by IPOPT via CasADi.
+
+For a finite scenario set the robust problem is
+
+    minimise t  over  z = (log K_x, log K_theta, L_g / L_ref, t)
+    s.t.  t >= F_jk(z)                    every peak candidate k of every scenario j
+          F_z,jk(z) <= machine force      [55], [56] (jamming with a compliant support)
+          f_jk(z) <= contact-force limit  (optional)
+          no wedging, chamfer crossed, model validity, force-direction limit
+          bounds on z.
+
+Maximum over depth, exactly: with the configuration sequence of each scenario fixed (the
+"template", found numerically at the current design and re-identified every outer iteration),
+the peak of each force on a segment [a, b] lies at a, at b or at a closed-form stationary point
+clipped to [a, b] (l* [82] for the two-point F_z, the vertices of f1 and f2, the root of the
+one-point derivative; see :func:`rcc_opt.model.configurations.stationary_depths`).  Every
+candidate is a real depth of the segment, so max over candidates equals the segment maximum; at
+a clip the value is C1 (the derivative of F vanishes at the stationary point).  Segment ends are
+the closed-form transition depths (l2, l2' [23], [24], line onset, ...), also smooth in z.  No
+smoothing changes the physics: a template that no longer matches is replaced in the next outer
+iteration, and only the numeric certification on the dense grid decides what is reported.
+
+No wedging [49] is written as a smooth condition valid for every template: two-point contact
+starts from one-point lip contact where a l^2 - b l + g [21] changes sign, so "it has not begun
+by l_w = mu d" is q(l_w) >= 0 (normalised by g); from tip contact it begins at cD/|theta1|, so
+theta1 >= -cD/l_w.  Both hold trivially when the other family applies.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..model import configurations as cf
+from ..model.configurations import CHAMFER, FORCE_KEYS, FREE, LIP, TWO, TWO_REV, Frame
+from .problem import RobustProblem, Scenarios, VARIABLES
+
+NONZERO_FORCES = {
+    cf.CHAMFER: ("f_chamfer",), cf.LIP: ("f_near_lip",), cf.TIP: ("f_near_tip",),
+    cf.LINE: ("f_near_lip", "f_near_tip"), cf.TWO: ("f_near_lip", "f_far_tip"),
+    cf.LIP_FAR: ("f_far_lip",), cf.TIP_FAR: ("f_far_tip",), cf.LINE_FAR: ("f_far_lip", "f_far_tip"),
+    cf.TWO_REV: ("f_far_lip", "f_near_tip"),
+}
+
+
+@dataclass(frozen=True)
+class Template:
+    """The configuration sequence of one scenario at a design, with the root of each boundary."""
+
+    sigma: float
+    codes: tuple
+    roots: tuple  # per boundary: "default", "small" or "large" (quadratic roots of [21])
+
+
+def identify_templates(problem: RobustProblem, support: dict, sc: Scenarios) -> list[Template]:
+    """Configuration sequences of the scenarios at ``support`` (numeric model)."""
+    res = problem.evaluate(support, sc)
+    seg = res.segments
+    out = []
+    for i in range(len(sc)):
+        used = np.flatnonzero(seg.code[i] >= 0)
+        codes = tuple(int(c) for c in seg.code[i, used])
+        roots = []
+        q = _row_frame(res.frame, i)
+        for k in range(1, len(codes)):
+            c0, c1 = codes[k - 1], codes[k]
+            kind = "default"
+            if {c0 % 10, c1 % 10} == {LIP, TWO}:
+                qq = q.mirrored() if c0 >= 10 or c1 >= 10 else q
+                a, b, g = cf.two_point_quadratic(qq)
+                small, large = (cf.smaller_root(np, a, b, g), cf.larger_root(np, a, b, g))
+                l = seg.start[i, used[k]]
+                kind = "small" if abs(small - l) <= abs(large - l) else "large"
+            roots.append(kind)
+        out.append(Template(sigma=float(res.sigma[i]), codes=codes, roots=tuple(roots)))
+    return out
+
+
+def _row_frame(p: Frame, i: int) -> Frame:
+    return Frame(**{k: float(getattr(p, k)[i]) for k in ("r", "R", "w", "alpha", "mu", "Kx", "Kt",
+                                                         "Lg", "e", "th0")})
+
+
+def _boundary(X, c0, c1, root, p):
+    if root in ("small", "large"):
+        qq = p.mirrored() if c0 >= 10 or c1 >= 10 else p
+        fn = cf.smaller_root if root == "small" else cf.larger_root
+        return fn(X, *cf.two_point_quadratic(qq))
+    return cf.boundary(c0, c1, p)
+
+
+SCENARIO_FIELDS = ("eps0", "theta0", "mu", "r", "R")
+
+
+def scenario_terms(problem: RobustProblem, data, tpl: Template, Kx, Kt, Lg):
+    """Symbolic peak candidates and constraints of one scenario under its template.
+
+    ``data`` = (eps0, theta0, mu, r, R) of the scenario, numbers or NLP parameters.
+    """
+    from ..model.backend import xp
+
+    eps0, theta0, mu, r, R = data
+    X = xp(Kx, Kt, Lg, eps0)
+    de, dt = problem.sag(Kx, Kt, Lg)
+    s = tpl.sigma
+    p = Frame(r=r, R=R, w=problem.w, alpha=problem.alpha, mu=mu, Kx=Kx, Kt=Kt, Lg=Lg,
+              e=s * (eps0 + de), th0=s * (theta0 + dt))
+    depth = problem.depth
+    codes = tpl.codes
+    Fz, fc, wedge, other = [], [], [], []
+    if codes[0] == cf.BLOCKED:
+        other.append(("chamfer_crossed", (p.w - p.eps0p) / p.w))
+        return Fz, fc, wedge, other
+    starts = [(-p.eps0p * p.tana) if codes[0] == CHAMFER else 0.0 * p.e]
+    for k in range(1, len(codes)):
+        starts.append(X.fmin(_boundary(X, codes[k - 1], codes[k], tpl.roots[k - 1], p), depth))
+    ends = starts[1:] + [depth + 0.0 * p.e]
+    for k, c in enumerate(codes):
+        if c in (FREE, cf.BLOCKED):
+            continue
+        a, b = starts[k], ends[k]
+        ls = [a, b] + [X.fmin(X.fmax(x, a), b) for x in cf.stationary_depths(c, p)]
+        for l in ls:
+            st = cf.evaluate(c, l, p)
+            Fz.append(st["Fz"])
+            fc.extend(st[key] for key in NONZERO_FORCES[c])
+    lw = p.mu * p.d  # [49]
+    if codes[0] == CHAMFER:
+        a2, b2, g2 = cf.two_point_quadratic(p)
+        wedge.append(1 - (b2 / g2) * lw + (a2 / g2) * lw**2)  # q(l_w)/g >= 0 [21]
+        wedge.append(1 + cf.tip_tilt(p) * lw / p.cD)  # theta1 >= -cD/l_w [12], [14]
+        other.append(("chamfer_crossed", (p.w - p.eps0p) / p.w))  # [51]
+        den = p.Dd * p.B - p.Kx * p.Lg * p.r * p.A  # [7], [8]
+        other.append(("chamfer_stable", den / (p.Dd * p.B) - 0.01))
+    elif codes[0] == FREE and len(codes) > 1:
+        q = p if codes[1] == LIP else p.mirrored()
+        l = X.fmax(lw, cf.first_lip_contact(q))  # no two-point before the first lip contact
+        a2, b2, g2 = cf.two_point_quadratic(q)
+        wedge.append(1 - (b2 / g2) * l + (a2 / g2) * l**2)
+    return Fz, fc, wedge, other
+
+
+@dataclass(frozen=True)
+class NLPSolution:
+    support: dict
+    objective: float
+    status: str
+    success: bool
+    iterations: int
+    time_s: float
+    lam: dict  # name -> summed multiplier of the normalised constraints
+    max_violation: float
+    scale: float  # objective scale: objective = t * scale (N)
+    d_scenarios: np.ndarray  # (5, N): d objective / d (eps0, theta0, mu, r, R) of each scenario
+    bound_sensitivity: dict  # variable -> d objective / d (its active bound), N per unit
+
+
+class DesignNLP:
+    """Build and solve the NLP for a scenario set and its templates."""
+
+    def __init__(self, problem: RobustProblem, scenarios: Scenarios, templates: list[Template],
+                 scale: float):
+        import casadi as ca
+
+        self.problem = problem
+        self.scale = max(scale, 1e-9)
+        b = problem.bounds
+        self.Lref = max(b["Lg"][1], 1.0)
+        z = []
+        vals = {}
+        for v in VARIABLES:
+            lo, hi = b[v]
+            if lo == hi:
+                vals[v] = lo
+            else:
+                sym = ca.SX.sym(v)
+                z.append((v, sym))
+                vals[v] = ca.exp(sym) if v != "Lg" else sym * self.Lref
+        t = ca.SX.sym("t")
+        P = ca.SX.sym("p", len(SCENARIO_FIELDS), len(scenarios))
+        self.pval = np.stack([getattr(scenarios, f) for f in SCENARIO_FIELDS]).ravel(order="F")
+        self.names = [v for v, _ in z]
+        Kx, Kt, Lg = vals["Kx"], vals["Kt"], vals["Lg"]
+        g, lbg, ubg, gname = [], [], [], []
+
+        def add(expr, lo, hi, name):
+            g.append(expr)
+            lbg.append(lo)
+            ubg.append(hi)
+            gname.append(name)
+
+        obj_is_contact = problem.objective == "peak_contact_force"
+        Fmax = problem.max_insertion_force
+        fmax = problem.max_contact_force
+        for j, tpl in enumerate(templates):
+            Fz, fc, wedge, other = scenario_terms(problem, [P[i, j] for i in range(5)], tpl,
+                                                  Kx, Kt, Lg)
+            for e in (fc if obj_is_contact else Fz):
+                add(t - e / self.scale, 0.0, ca.inf, "objective")
+            for e in Fz:
+                add(e / Fmax, -ca.inf, 1.0, "insertion_force")
+            if fmax is not None:
+                for e in fc:
+                    add(e / fmax, -ca.inf, 1.0, "contact_force_limit")
+            for e in wedge:
+                add(e, 0.0, ca.inf, "no_wedging")
+            for name, e in other:
+                add(e, 0.0, ca.inf, name)
+        # model validity of the one-point formulas: K_theta > K_x (mu r)^2/4 [10]-[11]
+        mur = max(problem.mu) * max(r for r, _ in problem.radii)
+        add(Kt / (Kx * mur**2 / 4) - 1.01, 0.0, ca.inf, "model_validity")
+        if problem.force_direction_error is not None:
+            # [69] with lambda = 1: tan(phi) = 1/(L_g/r - 2 mu) >= tan(phi_err) unless 1/mu binds
+            r_min = min(r for r, _ in problem.radii)
+            Lmax = r_min * (2 * min(problem.mu) + 1 / np.tan(problem.force_direction_error))
+            add(Lg / Lmax, -ca.inf, 1.0, "force_direction")
+        self.gname = gname
+        zz = ca.vertcat(*[s for _, s in z], t)
+        self.lbx, self.ubx = [], []
+        for v, _ in z:
+            lo, hi = b[v]
+            if v == "Lg":
+                self.lbx.append(lo / self.Lref)
+                self.ubx.append(hi / self.Lref)
+            else:
+                self.lbx.append(np.log(lo))
+                self.ubx.append(np.log(hi))
+        self.lbx.append(-ca.inf)
+        self.ubx.append(ca.inf)
+        self.lbg, self.ubg = lbg, ubg
+        Pv = ca.vec(P)
+        nlp = {"x": zz, "p": Pv, "f": t, "g": ca.vertcat(*g)}
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-6, "ipopt.max_iter": 300,
+                "ipopt.mu_strategy": "adaptive"}
+        self.solver = ca.nlpsol("design", "ipopt", nlp, opts)
+        G = ca.vertcat(*g)
+        self.gfun = ca.Function("g", [zz, Pv], [G])
+        lam = ca.SX.sym("lam", G.shape[0])
+        # d(objective)/d(scenario data) = d/dp of the Lagrangian t + lam' g at the solution
+        self.dLdp = ca.Function("dLdp", [zz, Pv, lam], [ca.jacobian(ca.dot(lam, G), Pv)])
+
+    def z_of(self, support: dict, t: float) -> list:
+        z = []
+        for v in self.names:
+            lo, hi = self.problem.bounds[v]
+            x = min(max(support[v], lo), hi)
+            z.append(x / self.Lref if v == "Lg" else np.log(x))
+        return z + [t]
+
+    def support_of(self, z) -> dict:
+        out = {}
+        for v in VARIABLES:
+            lo, hi = self.problem.bounds[v]
+            if lo == hi:
+                out[v] = lo
+            else:
+                x = float(z[self.names.index(v)])
+                out[v] = float(np.clip(x * self.Lref if v == "Lg" else np.exp(x), lo, hi))
+        return out
+
+    def start_t(self, support: dict) -> float:
+        g = np.array(self.gfun(self.z_of(support, 0.0), self.pval)).ravel()
+        obj = [-gi for gi, n in zip(g, self.gname) if n == "objective"]
+        return max(obj) if obj else 1.0
+
+    def solve(self, start: dict) -> NLPSolution:
+        t0 = time.perf_counter()
+        z0 = self.z_of(start, self.start_t(start) * 1.01 + 1e-6)
+        sol = self.solver(x0=z0, p=self.pval, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg,
+                          ubg=self.ubg)
+        st = self.solver.stats()
+        z = np.array(sol["x"]).ravel()
+        gval = np.array(sol["g"]).ravel()
+        lbg, ubg = np.array(self.lbg, float), np.array(self.ubg, float)
+        viol = float(np.max(np.concatenate([[0.0], lbg - gval, gval - ubg])))
+        lam_g = np.array(sol["lam_g"]).ravel()
+        lam = {}
+        for name, l_, gi in zip(self.gname, lam_g, gval):
+            lam[name] = lam.get(name, 0.0) + float(l_)
+        dp = np.array(self.dLdp(z, self.pval, lam_g)).reshape(len(SCENARIO_FIELDS), -1, order="F")
+        d_scen = dp * self.scale  # objective N per unit of each scenario datum
+        lam_x = np.array(sol["lam_x"]).ravel()
+        # d(objective)/d(bound) of each design variable: log variables -> per unit of K
+        bound_sens = {}
+        for k, v in enumerate(self.names):
+            x = self.support_of(z)[v]
+            d = -float(lam_x[k]) * self.scale
+            bound_sens[v] = d if v != "Lg" else d / self.Lref
+            if v != "Lg":
+                bound_sens[v] = d / x
+        return NLPSolution(support=self.support_of(z), objective=float(z[-1]) * self.scale,
+                           status=st["return_status"], success=bool(st["success"]),
+                           iterations=int(st["iter_count"]), time_s=time.perf_counter() - t0,
+                           lam=lam, max_violation=viol, scale=self.scale, d_scenarios=d_scen,
+                           bound_sensitivity=bound_sens)

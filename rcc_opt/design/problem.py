@@ -1,0 +1,190 @@
+"""The robust design problem of a spec: design space, uncertainty box, payload sag, constraints.
+
+spec -> RobustProblem.  Everything downstream (the GP seed, the NLP, the worst-case search and
+the certification) reads the problem from here, so they all see the same box and constraints.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..model.cases import CaseResults, evaluate_cases
+from ..spec import Spec
+
+G_MM_S2 = 9806.65  # standard gravity, mm/s^2
+VARIABLES = ("Kx", "Kt", "Lg")
+SPEC_KEY = {"Kx": "lateral_stiffness", "Kt": "angular_stiffness", "Lg": "compliance_center"}
+UNITS = {"Kx": "N/mm", "Kt": "N mm/rad", "Lg": "mm"}
+
+
+@dataclass(frozen=True)
+class Scenarios:
+    """Points of the uncertainty box: arrays of equal length (mm, rad, -, mm, mm)."""
+
+    eps0: np.ndarray
+    theta0: np.ndarray
+    mu: np.ndarray
+    r: np.ndarray
+    R: np.ndarray
+
+    def __len__(self):
+        return self.eps0.shape[0]
+
+    @staticmethod
+    def concat(*items: "Scenarios") -> "Scenarios":
+        return Scenarios(*(np.concatenate([getattr(s, k) for s in items])
+                           for k in ("eps0", "theta0", "mu", "r", "R")))
+
+    def take(self, idx) -> "Scenarios":
+        return Scenarios(*(getattr(self, k)[idx] for k in ("eps0", "theta0", "mu", "r", "R")))
+
+    def unique(self) -> "Scenarios":
+        a = np.stack([self.eps0, self.theta0, self.mu, self.r, self.R], axis=1)
+        _, idx = np.unique(np.round(a, 12), axis=0, return_index=True)
+        return self.take(np.sort(idx))
+
+    def clearance_ratio(self):
+        return (self.R - self.r) / self.R  # [4]
+
+
+@dataclass(frozen=True)
+class RobustProblem:
+    """A robust RCC design problem in base units (N, mm, rad).
+
+    bounds: (lo, hi) of K_x, K_theta, L_g (lo == hi: fixed).  The box: eps0 in lateral,
+    theta0 in angular, friction in mu, and the clearance extremes (largest peg in the smallest
+    hole, smallest peg in the largest hole).  payload_force F (N) acts at payload_arm a (mm) above
+    the compliance centre; its static sag shifts the errors (see :meth:`sag`).
+    """
+
+    spec: Spec
+    bounds: dict
+    lateral: tuple[float, float]
+    angular: tuple[float, float]
+    mu: tuple[float, float]
+    radii: tuple[tuple[float, float], ...]  # (r, R) clearance extremes
+    w: float
+    alpha: float
+    depth: float
+    max_insertion_force: float
+    max_contact_force: float | None
+    force_direction_error: float | None
+    objective: str
+    payload_force: float = 0.0
+    payload_arm: float = 0.0
+    notes: tuple[str, ...] = field(default=())
+
+    @property
+    def design_variables(self) -> tuple[str, ...]:
+        return tuple(v for v in VARIABLES if self.bounds[v][0] < self.bounds[v][1])
+
+    def fixed(self, v):
+        lo, hi = self.bounds[v]
+        return lo if lo == hi else None
+
+    # -- payload sag ---------------------------------------------------------------------------
+    def sag(self, Kx, Kt, Lg):
+        """Static deflection of the support under the payload: (tip shift mm, tilt rad).
+
+        A lateral load F at height a above the compliance centre deflects the centre by F/K_x
+        and tilts the body by F a/K_theta (top toward the load); the tip, L_g below the centre,
+        moves by F/K_x - L_g F a / K_theta.  Linear springs: the sag superposes on the initial
+        errors (eps0, theta0), so the insertion starts from the shifted pose.  The load's
+        direction is +x (gravity's lateral component, or the given acceleration's sign).
+        """
+        F, a = self.payload_force, self.payload_arm
+        tilt = F * a / Kt
+        return F / Kx - Lg * tilt, tilt
+
+    # -- the box -----------------------------------------------------------------------------
+    def corner_scenarios(self) -> Scenarios:
+        """Box corners and edge midpoints, at both friction and both clearance extremes."""
+        (e0, e1), (t0, t1) = self.lateral, self.angular
+        pts = {(e, t) for e in (e0, e1) for t in (t0, t1)}
+        pts |= {(e, 0.5 * (t0 + t1)) for e in (e0, e1)} | {(0.5 * (e0 + e1), t) for t in (t0, t1)}
+        return self._product(np.array(sorted(pts)))
+
+    def grid_scenarios(self, n: int = 41) -> Scenarios:
+        """An n x n grid over (eps0, theta0) at both friction and both clearance extremes."""
+        e = np.linspace(*self.lateral, n)
+        t = np.linspace(*self.angular, n)
+        E, T = np.meshgrid(e, t, indexing="ij")
+        return self._product(np.stack([E.ravel(), T.ravel()], axis=1))
+
+    def _product(self, et: np.ndarray) -> Scenarios:
+        mus = sorted(set(self.mu))
+        radii = list(dict.fromkeys(self.radii))
+        rows = [(e, t, m, r, R) for (e, t) in et for m in mus for (r, R) in radii]
+        a = np.array(rows, float)
+        return Scenarios(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4])
+
+    # -- numeric evaluation ------------------------------------------------------------------
+    def evaluate(self, support: dict, sc: Scenarios) -> CaseResults:
+        """Closed-form results of every scenario for a support (sag included)."""
+        Kx, Kt, Lg = support["Kx"], support["Kt"], support["Lg"]
+        de, dt = self.sag(Kx, Kt, Lg)
+        return evaluate_cases(r=sc.r, R=sc.R, chamfer_width=self.w, chamfer_angle=self.alpha,
+                              depth=self.depth, mu=sc.mu, Kx=Kx, Kt=Kt, Lg=Lg, eps0=sc.eps0 + de,
+                              theta0=sc.theta0 + dt, max_insertion_force=self.max_insertion_force)
+
+    def objective_values(self, res: CaseResults) -> np.ndarray:
+        if self.objective == "peak_insertion_force":
+            return res.peak_insertion_force
+        return res.peak_contact_force
+
+    def margins(self, res: CaseResults, support: dict) -> dict:
+        """Per-scenario margins of every constraint (>= 0 satisfied), in the constraint's unit."""
+        p = res.frame
+        m = {
+            # [51], exactly eps0' < w; nan (not crossed) where the chamfer locks
+            "chamfer_crossed": np.where(res.chamfer_crossed, p.w - p.eps0p, -np.abs(p.w - p.eps0p)),
+            # [49]: two-point contact may not begin shallower than mu d
+            "no_wedging": self._wedge_margin(res),
+            # [55], [56]: the insertion force needed never exceeds the machine's force
+            "insertion_force": self.max_insertion_force - np.nan_to_num(res.peak_insertion_force,
+                                                                        nan=np.inf),
+            "model_validity": np.where(res.model_valid, 1.0, -1.0),
+        }
+        m["chamfer_crossed"] = np.where(p.e <= p.cR, p.w + p.cR - p.e, m["chamfer_crossed"])
+        if self.max_contact_force is not None:
+            m["contact_force_limit"] = self.max_contact_force - np.nan_to_num(
+                res.peak_contact_force, nan=np.inf)
+        if self.force_direction_error is not None:
+            m["force_direction"] = res.jamming_angle - self.force_direction_error
+        return m
+
+    @staticmethod
+    def _wedge_margin(res: CaseResults) -> np.ndarray:
+        seg = res.segments
+        from ..model.configurations import TWO, TWO_REV
+
+        is2 = (seg.code == TWO) | (seg.code == TWO_REV)
+        start = np.where(is2, seg.start, np.inf).min(axis=1)
+        lw = res.frame.mu * res.frame.d
+        return np.where(np.isfinite(start), start - lw, res.depth)
+
+
+UNIT_OF = {"chamfer_crossed": "mm", "no_wedging": "mm", "insertion_force": "N",
+           "model_validity": "-", "contact_force_limit": "N", "force_direction": "rad"}
+
+
+def build_problem(spec: Spec) -> RobustProblem:
+    """The robust problem of a spec."""
+    bounds = {v: (getattr(spec, SPEC_KEY[v]).lo, getattr(spec, SPEC_KEY[v]).hi) for v in VARIABLES}
+    peg, hole = spec.peg_diameter, spec.hole_diameter
+    radii = ((peg.hi / 2, hole.lo / 2), (peg.lo / 2, hole.hi / 2))  # smallest, largest clearance
+    F = a = 0.0
+    if spec.payload is not None:
+        pl = spec.payload
+        acc = (G_MM_S2 * np.sin(pl.orientation) if pl.orientation is not None
+               else pl.lateral_acceleration)
+        F = pl.mass * acc / 1000.0  # kg mm/s^2 -> N
+        a = pl.com_distance
+    return RobustProblem(
+        spec=spec, bounds=bounds, lateral=spec.lateral_error.as_tuple(),
+        angular=spec.angular_error.as_tuple(), mu=spec.friction.as_tuple(), radii=radii,
+        w=spec.chamfer_width, alpha=spec.chamfer_angle, depth=spec.depth,
+        max_insertion_force=spec.max_insertion_force, max_contact_force=spec.max_contact_force,
+        force_direction_error=spec.force_direction_error, objective=spec.objective,
+        payload_force=float(F), payload_arm=float(a))

@@ -1,0 +1,79 @@
+"""The `design.json` document of a DesignResult (field names are the public contract)."""
+from __future__ import annotations
+
+import math
+
+from .. import __version__
+from ..evaluate import Support
+from .problem import Scenarios
+from .solve import DesignResult, violated
+
+
+def _f(x):
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def support_record(s: dict | None) -> dict | None:
+    return None if s is None else Support(s["Kx"], s["Kt"], s["Lg"]).record()
+
+
+def worst_case_record(result: DesignResult) -> dict | None:
+    """The certified worst case, re-evaluated at the design for its full record."""
+    if result.support is None or result.worst is None:
+        return None
+    w = result.worst.scenario
+    sc = Scenarios(*([w[k]] for k in ("eps0", "theta0", "mu", "r", "R")))
+    import numpy as np
+
+    sc = Scenarios(*(np.asarray(a, float) for a in (sc.eps0, sc.theta0, sc.mu, sc.r, sc.R)))
+    res = result.problem.evaluate(result.support, sc)
+    return {"eps0_mm": w["eps0"], "theta0_rad": w["theta0"], "mu": w["mu"],
+            "clearance_ratio": (w["R"] - w["r"]) / w["R"],
+            "peak_contact_force_N": _f(res.peak_contact_force[0]),
+            "peak_insertion_force_N": _f(res.peak_insertion_force[0]),
+            "configurations": res.configurations(0)}
+
+
+def design_record(result: DesignResult) -> dict:
+    pb = result.problem
+    obj_unit = "N"
+    cert = None
+    if result.worst is not None and result.support is not None:
+        cert = {"grid": f"{result.worst.grid} (eps0, theta0) x friction {sorted(set(pb.mu))} x "
+                        f"{len(set(pb.radii))} clearance extremes, + local polish",
+                "points": result.worst.n,
+                "worst_peak_contact_force_N": None, "worst_value": _f(result.worst.value),
+                "violations": [{"name": k, "margin": m} for k, (m, _) in violated(result.worst.margins).items()]}
+    wc = worst_case_record(result)
+    if cert is not None and wc is not None:
+        cert["worst_peak_contact_force_N"] = (wc["peak_contact_force_N"]
+                                              if pb.objective == "peak_contact_force" else None)
+        if cert["worst_peak_contact_force_N"] is None:
+            res = pb.evaluate(result.support, pb.grid_scenarios(41))
+            cert["worst_peak_contact_force_N"] = _f(float(np.nanmax(res.peak_contact_force)))
+    seed = result.seed
+    return {
+        "status": result.status,
+        "message": result.message,
+        "support": support_record(result.support),
+        "objective": {"name": pb.objective, "value": _f(result.objective), "unit": obj_unit},
+        "worst_case": wc,
+        "constraints": [{k: (_f(v) if k in ("margin", "sensitivity") else v) for k, v in c.items()}
+                        for c in result.constraints],
+        "sensitivities": result.sensitivities,
+        "seed": {"support": seed.get("support"), "objective": _f(seed.get("objective")),
+                 "status": seed.get("status"), "time_s": _f(seed.get("time_s")),
+                 "bound": seed.get("bound"),
+                 "gap": (None if seed.get("objective") is None or result.objective is None
+                         else _f(seed["objective"] - result.objective))},
+        "solver": {k: (_f(v) if isinstance(v, float) else v) for k, v in result.solver.items()},
+        "certification": cert,
+        "spec_sha256": pb.spec.sha256,
+        "version": __version__,
+    }
+
+
+import numpy as np  # noqa: E402  (used above inside functions)

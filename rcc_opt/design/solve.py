@@ -1,0 +1,411 @@
+"""Robust design: prechecks, GP seed, exchange (cutting-plane) loop over the NLP, certification.
+
+design(spec) -> DesignResult.  The worst case over the box is handled by a finite scenario set
+inside an exchange loop: solve the NLP on the set, search the whole box at the new design (dense
+vectorised grid plus local polish), add the worst points, re-solve, until the worst case found
+exceeds the scenario worst by less than ``rel_tol``.  The configuration templates of the NLP are
+re-identified at every outer iteration.  The design is then certified on a dense grid; the
+reported worst case is that certified value, and any violated constraint fails the design.
+"""
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .nlp import DesignNLP, identify_templates
+from .problem import SPEC_KEY, UNIT_OF, UNITS, VARIABLES, RobustProblem, Scenarios, build_problem
+
+REL_TOL = 1e-3  # exchange-loop tolerance on the worst case (relative)
+MARGIN_TOL = {"mm": 1e-6, "N": 1e-6, "rad": 1e-9, "-": 0.0}
+
+
+@dataclass(frozen=True)
+class Worst:
+    """Worst case of a design over a scenario set (certification or search)."""
+
+    value: float
+    index: int
+    scenario: dict
+    margins: dict  # constraint -> (min margin, scenario index)
+    grid: str
+    n: int
+
+
+@dataclass(frozen=True)
+class DesignResult:
+    """Outcome of a robust design (base units N, mm, rad)."""
+
+    status: str  # "optimal" | "infeasible" | "failed"
+    message: str
+    problem: RobustProblem
+    support: dict | None
+    objective: float | None
+    worst: Worst | None
+    constraints: list
+    seed: dict
+    solver: dict
+    sensitivities: list = field(default_factory=list)
+    history: list = field(default_factory=list)
+
+
+def _scenario_record(sc: Scenarios, i: int) -> dict:
+    return {"eps0": float(sc.eps0[i]), "theta0": float(sc.theta0[i]), "mu": float(sc.mu[i]),
+            "r": float(sc.r[i]), "R": float(sc.R[i])}
+
+
+def evaluate_worst(problem: RobustProblem, support: dict, sc: Scenarios, grid: str = "") -> Worst:
+    res = problem.evaluate(support, sc)
+    obj = problem.objective_values(res)
+    finite = np.where(np.isfinite(obj), obj, -np.inf)
+    i = int(np.argmax(finite))
+    margins = {k: (float(np.min(v)), int(np.argmin(v))) for k, v in problem.margins(res, support).items()}
+    return Worst(value=float(obj[i]) if np.isfinite(obj[i]) else float("nan"), index=i,
+                 scenario=_scenario_record(sc, i), margins=margins, grid=grid, n=len(sc))
+
+
+def violated(margins: dict) -> dict:
+    return {k: v for k, v in margins.items() if v[0] < -MARGIN_TOL[UNIT_OF[k]]}
+
+
+def polish(problem: RobustProblem, support: dict, sc: Scenarios, i: int, steps, rounds=2,
+           key=None) -> Scenarios:
+    """Local refinement around scenario i of a grid: finer grids in (eps0, theta0) around it,
+    maximising the objective (key=None) or minimising a constraint margin (key=name)."""
+    best = sc.take([i])
+    de, dt = steps
+    for _ in range(rounds):
+        e = np.clip(best.eps0[0] + np.linspace(-de, de, 9), *problem.lateral)
+        t = np.clip(best.theta0[0] + np.linspace(-dt, dt, 9), *problem.angular)
+        E, T = np.meshgrid(e, t, indexing="ij")
+        n = E.size
+        cand = Scenarios(E.ravel(), T.ravel(), np.full(n, best.mu[0]), np.full(n, best.r[0]),
+                         np.full(n, best.R[0]))
+        res = problem.evaluate(support, cand)
+        if key is None:
+            v = problem.objective_values(res)
+            j = int(np.nanargmax(np.where(np.isfinite(v), v, -np.inf)))
+        else:
+            j = int(np.argmin(problem.margins(res, support)[key]))
+        best = cand.take([j])
+        de, dt = de / 4, dt / 4
+    return best
+
+
+def search_worst(problem: RobustProblem, support: dict, n: int = 41):
+    """Worst objective and most-violated constraints at ``support``: grid + local polish.
+
+    Returns (worst over grid and polish, scenarios to add to the exchange set)."""
+    grid = problem.grid_scenarios(n)
+    w = evaluate_worst(problem, support, grid, grid=f"{n}x{n}")
+    steps = ((problem.lateral[1] - problem.lateral[0]) / (n - 1),
+             (problem.angular[1] - problem.angular[0]) / (n - 1))
+    adds = [polish(problem, support, grid, w.index, steps)]
+    for k, (m, i) in violated(w.margins).items():
+        adds.append(polish(problem, support, grid, i, steps, key=k))
+    extra = Scenarios.concat(*adds)
+    wx = evaluate_worst(problem, support, extra)
+    if np.isfinite(wx.value) and wx.value > w.value:
+        w = Worst(value=wx.value, index=-1, scenario=wx.scenario, margins=w.margins, grid=w.grid,
+                  n=w.n + len(extra))
+    margins = dict(w.margins)
+    for k, (m, i) in wx.margins.items():
+        if m < margins[k][0]:
+            margins[k] = (m, -1)
+    w = Worst(value=w.value, index=w.index, scenario=w.scenario, margins=margins, grid=w.grid,
+              n=w.n + len(extra))
+    return w, extra
+
+
+def precheck(problem: RobustProblem) -> list[tuple[str, str]]:
+    """What no support within the bounds can fix, with the numbers (empty if nothing found)."""
+    out = []
+    lo, hi = problem.lateral
+    cR_min = min(R - r for r, R in problem.radii)
+    reach = max(abs(lo), abs(hi)) if problem.payload_force == 0 else 0.5 * (hi - lo)
+    if reach - cR_min >= problem.w:
+        out.append(("chamfer_crossed",
+                    f"lateral error {reach:.4g} mm minus the radial clearance {cR_min:.4g} mm "
+                    f"is not less than the chamfer width {problem.w:.4g} mm: the tip lands beside "
+                    f"the chamfer whatever the support ([51]); widen the chamfer or reduce the "
+                    f"lateral error"))
+    mu_hi = max(problem.mu)
+    if np.tan(problem.alpha) <= mu_hi:
+        out.append(("chamfer_crossed",
+                    f"tan(chamfer angle) = {np.tan(problem.alpha):.4g} <= friction {mu_hi:.4g}: the "
+                    f"chamfer locks (B = sin a - mu cos a <= 0 [5]); use a steeper chamfer"))
+    phi = problem.force_direction_error
+    if phi is not None and np.tan(phi) >= 1 / mu_hi:
+        out.append(("force_direction",
+                    f"force direction error {np.degrees(phi):.4g} deg exceeds atan(1/mu) = "
+                    f"{np.degrees(np.arctan(1 / mu_hi)):.4g} deg, the most any L_g allows [61]"))
+    c_min = min((R - r) / R for r, R in problem.radii)
+    t_max = max(abs(a) for a in problem.angular)
+    if t_max >= c_min / mu_hi:
+        # [53] at eps0 = 0: the paper's simplified condition is independent of the support; in
+        # the full model a very soft K_theta can escape, so confirm it over the support bounds.
+        sup = support_grid(problem, 9)
+        r, R = min(problem.radii, key=lambda x: (x[1] - x[0]) / x[1])
+        from ..model.cases import evaluate_cases
+
+        wedged = np.ones(len(sup["Kx"]), bool)
+        for t0 in {t_max, -t_max}:
+            res = evaluate_cases(r=r, R=R, chamfer_width=problem.w, chamfer_angle=problem.alpha,
+                                 depth=problem.depth, mu=mu_hi, Kx=sup["Kx"], Kt=sup["Kt"],
+                                 Lg=sup["Lg"], eps0=0.0, theta0=t0)
+            wedged &= res.wedging | ~res.model_valid
+        if wedged.all():
+            out.append(("no_wedging",
+                        f"angular error {np.degrees(t_max):.4g} deg alone is not below the wedging "
+                        f"angle c/mu = {np.degrees(c_min / mu_hi):.4g} deg ([50], [53] with eps0 = 0; "
+                        f"every support of a 9^3 grid over the bounds wedges); reduce the angular "
+                        f"error or increase the clearance"))
+    return out
+
+
+def support_grid(problem: RobustProblem, n: int) -> dict:
+    axes = []
+    for v in VARIABLES:
+        lo, hi = problem.bounds[v]
+        if lo == hi:
+            axes.append(np.array([lo]))
+        elif v == "Lg":
+            axes.append(np.linspace(lo, hi, n))
+        else:
+            axes.append(np.geomspace(lo, hi, n))
+    pts = np.array(list(itertools.product(*axes)))
+    return {v: pts[:, k] for k, v in enumerate(VARIABLES)}
+
+
+def robust_value(problem: RobustProblem, supports: dict, sc: Scenarios) -> tuple[np.ndarray, np.ndarray]:
+    """Worst objective and worst normalised constraint margin of many supports over ``sc``."""
+    n = len(supports["Kx"])
+    m = len(sc)
+    rep = {k: np.repeat(v, m) for k, v in supports.items()}
+    tiled = Scenarios(*(np.tile(getattr(sc, f), n) for f in ("eps0", "theta0", "mu", "r", "R")))
+    res = problem.evaluate(rep, tiled)
+    obj = problem.objective_values(res).reshape(n, m)
+    worst = np.where(np.isfinite(obj), obj, np.inf).max(axis=1)
+    marg = problem.margins(res, rep)
+    scale = {"mm": problem.w, "N": problem.max_insertion_force, "rad": 1.0, "-": 1.0}
+    mm = np.min(np.stack([v.reshape(n, m).min(axis=1) / scale[UNIT_OF[k]]
+                          for k, v in marg.items()]), axis=0)
+    return worst, mm
+
+
+def midpoint(problem: RobustProblem) -> dict:
+    out = {}
+    for v in VARIABLES:
+        lo, hi = problem.bounds[v]
+        out[v] = np.sqrt(lo * hi) if v != "Lg" and lo > 0 else 0.5 * (lo + hi)
+    return out
+
+
+def _exchange(problem, start, scenarios, log, n_grid, max_outer=12):
+    """Exchange loop from one start; returns (support, nlp solution, scenarios, worst, info)."""
+    x = dict(start)
+    sc = scenarios
+    last = None
+    total_iter = 0
+    for outer in range(1, max_outer + 1):
+        tpl = identify_templates(problem, x, sc)
+        ref = evaluate_worst(problem, x, sc).value
+        nlp = DesignNLP(problem, sc, tpl, scale=ref if np.isfinite(ref) and ref > 0 else 1.0)
+        sol = nlp.solve(x)
+        total_iter += sol.iterations
+        if not sol.success and sol.max_violation > 1e-6:
+            log.append({"outer": outer, "status": sol.status, "scenarios": len(sc)})
+            return None, sol, sc, None, {"outer": outer, "iterations": total_iter, "nlp": nlp}
+        xn = sol.support
+        tpl_new = identify_templates(problem, xn, sc)
+        w, extra = search_worst(problem, xn, n_grid)
+        scen_worst = evaluate_worst(problem, xn, sc).value
+        log.append({"outer": outer, "status": sol.status, "iterations": sol.iterations,
+                    "scenarios": len(sc), "objective_nlp": sol.objective,
+                    "objective_scenarios": scen_worst, "objective_grid": w.value,
+                    "templates_changed": tpl_new != tpl, "support": dict(xn)})
+        last = (xn, sol, sc, w, {"outer": outer, "iterations": total_iter, "nlp": nlp})
+        consistent = tpl_new == tpl and abs(sol.objective - scen_worst) <= REL_TOL * max(scen_worst, 1e-9)
+        converged = (consistent and w.value <= scen_worst * (1 + REL_TOL) + 1e-9
+                     and not violated(w.margins))
+        if converged:
+            return last
+        if tpl_new == tpl or outer > 3:
+            sc = Scenarios.concat(sc, extra).unique()
+        x = xn
+    xn, sol, sc, w, info = last
+    info["not_converged"] = True
+    return last
+
+
+def design(spec, *, n_grid: int = 41, progress=None) -> DesignResult:
+    """Choose K_x, K_theta, L_g for the spec's whole error box (see module docstring)."""
+    t0 = time.perf_counter()
+    problem = build_problem(spec)
+    say = progress or (lambda msg: None)
+    reasons = precheck(problem)
+    seed = {"support": None, "objective": None, "status": "not run", "time_s": 0.0}
+    if reasons:
+        name, msg = reasons[0]
+        return DesignResult(status="infeasible", message=msg, problem=problem, support=None,
+                            objective=None, worst=None,
+                            constraints=[{"name": n, "margin": None, "unit": UNIT_OF.get(n, "-"),
+                                          "active": True, "sensitivity": None, "reason": m}
+                                         for n, m in reasons],
+                            seed=seed, solver={"status": "not run", "iterations": 0,
+                                               "outer_iterations": 0, "scenarios": 0,
+                                               "time_s": time.perf_counter() - t0})
+    seed = run_seed(spec, problem)
+    say(f"seed: {seed['status']} in {seed['time_s']:.3f} s")
+    starts = []
+    if seed.get("support_internal"):
+        starts.append(("seed", seed["support_internal"]))
+    starts.append(("bound midpoint", midpoint(problem)))
+    corners = problem.corner_scenarios()
+    sup = support_grid(problem, 7)
+    worst, marg = robust_value(problem, sup, corners)
+    feas = marg >= 0
+    pick = np.argmin(np.where(feas, worst, np.inf)) if feas.any() else np.argmax(marg)
+    starts.append(("best grid point", {v: float(sup[v][pick]) for v in VARIABLES}))
+    log: list = []
+    best = None
+    for name, start in starts:
+        say(f"NLP from {name}: {start}")
+        out = _exchange(problem, start, corners, log, n_grid)
+        xn, sol, sc, w, info = out
+        if xn is None:
+            continue
+        info["start"] = name
+        cert = certify(problem, xn, n_grid)
+        feasible = not violated(cert.margins)
+        if best is None or (feasible and (not best[0] or cert.value < best[2].value - 1e-9)):
+            best = (feasible, out, cert)
+        if feasible and not info.get("not_converged"):
+            break
+    elapsed = time.perf_counter() - t0
+    if best is None:
+        return _infeasible(problem, seed, log, elapsed, starts)
+    feasible, (xn, sol, sc, w, info), cert = best
+    status = "optimal" if feasible and not info.get("not_converged") else "failed"
+    if not feasible:
+        v = violated(cert.margins)
+        msg = "certification found violations: " + ", ".join(
+            f"{k} by {-m:.4g} {UNIT_OF[k]}" for k, (m, _) in v.items())
+    elif info.get("not_converged"):
+        msg = "the exchange loop did not converge; the design is certified but not proven optimal"
+    else:
+        msg = "optimal: certified on the dense grid"
+    constraints = constraint_records(problem, xn, cert, sol, sc)
+    return DesignResult(
+        status=status, message=msg, problem=problem, support=xn, objective=cert.value,
+        worst=cert, constraints=constraints, seed=seed,
+        solver={"status": sol.status, "iterations": info["iterations"],
+                "outer_iterations": info["outer"], "scenarios": len(sc), "time_s": elapsed,
+                "start": info.get("start"), "nlp_objective": sol.objective},
+        sensitivities=sensitivities(problem, sol, sc), history=log)
+
+
+def certify(problem: RobustProblem, support: dict, n: int = 41) -> Worst:
+    """Dense-grid certification (n x n over (eps0, theta0), friction and clearance extremes)."""
+    w, _ = search_worst(problem, support, n)
+    return w
+
+
+def run_seed(spec, problem) -> dict:
+    t0 = time.perf_counter()
+    try:
+        from .seed import solve_seed
+
+        s = solve_seed(spec)
+    except Exception as exc:  # the seed is an aid; the NLP has other starts
+        return {"support": None, "objective": None, "status": f"error: {exc}",
+                "time_s": time.perf_counter() - t0}
+    sup = s.support
+    internal = ({"Kx": sup["Kx_N_per_mm"], "Kt": sup["Ktheta_Nmm_per_rad"], "Lg": sup["Lg_mm"]}
+                if s.feasible else None)
+    return {"support": sup if s.feasible else None, "objective": s.objective if s.feasible else None,
+            "status": s.status, "time_s": s.time_s, "bound": getattr(s, "bound", ""),
+            "message": getattr(s, "message", ""), "support_internal": internal}
+
+
+def constraint_records(problem, support, cert: Worst, sol, sc) -> list:
+    out = []
+    lam = sol.lam
+    for name, (m, _) in cert.margins.items():
+        unit = UNIT_OF[name]
+        tol = {"mm": 1e-3, "N": 1e-3 * problem.max_insertion_force, "rad": 1e-6, "-": 0}[unit]
+        sens = None
+        # multipliers of the normalised limits e / limit <= 1: d(objective)/d(limit) =
+        # -lambda * scale / limit (CasADi's lam_g > 0 on an active upper bound)
+        if name == "insertion_force":
+            sens = -lam.get(name, 0.0) * sol.scale / problem.max_insertion_force
+        if name == "contact_force_limit" and problem.max_contact_force:
+            sens = -lam.get(name, 0.0) * sol.scale / problem.max_contact_force
+        out.append({"name": name, "margin": m, "unit": unit, "active": bool(abs(m) <= tol),
+                    "sensitivity": sens})
+    for v in VARIABLES:
+        lo, hi = problem.bounds[v]
+        if lo == hi:
+            continue
+        x = support[v]
+        rel = min(abs(x - lo), abs(hi - x)) / max(hi - lo, 1e-300)
+        side = "min" if abs(x - lo) <= abs(hi - x) else "max"
+        active = bool(rel < 1e-4)
+        out.append({"name": f"support.{SPEC_KEY[v]}.{side}", "margin": float(min(x - lo, hi - x)),
+                    "unit": UNITS[v], "active": active,
+                    "sensitivity": sol.bound_sensitivity.get(v) if active else None})
+    return out
+
+
+def sensitivities(problem: RobustProblem, sol, sc: Scenarios) -> list:
+    """d(objective)/d(box size) from the Lagrangian gradient w.r.t. the scenario data.
+
+    Scenario eps0 values scale with the lateral half-width (symmetric box) and theta0 with the
+    angular one, so dJ/dh = sum_j dL/deps0_j * eps0_j / h; friction: the scenarios at mu_max.
+    """
+    out = []
+    d = sol.d_scenarios
+    (e0, e1), (t0, t1) = problem.lateral, problem.angular
+    if e1 > 0:
+        v = float(np.sum(d[0] * sc.eps0) / e1) if e0 == -e1 else float(np.sum(d[0] * (sc.eps0 == e1)))
+        out.append({"parameter": "errors.lateral", "unit": "N per mm", "value": v,
+                    "text": f"allowing 0.1 mm more lateral error costs {0.1 * v:.3g} N of the objective"})
+    if t1 > 0:
+        v = float(np.sum(d[1] * sc.theta0) / t1) if t0 == -t1 else float(np.sum(d[1] * (sc.theta0 == t1)))
+        vd = v * np.pi / 180
+        out.append({"parameter": "errors.angular", "unit": "N per deg", "value": vd,
+                    "text": f"allowing 0.1 deg more angular error costs {0.1 * vd:.3g} N of the objective"})
+    mu_hi = max(problem.mu)
+    v = float(np.sum(d[2] * (sc.mu == mu_hi)))
+    out.append({"parameter": "contact.friction.max", "unit": "N per unit friction", "value": v,
+                "text": f"0.01 more friction costs {0.01 * v:.3g} N of the objective"})
+    return out
+
+
+def _infeasible(problem, seed, log, elapsed, starts) -> DesignResult:
+    """No start reached a feasible NLP point: report the constraint nearest to satisfiable."""
+    sup = support_grid(problem, 9)
+    corners = problem.corner_scenarios()
+    res_best = None
+    worst, marg = robust_value(problem, sup, corners)
+    i = int(np.argmax(marg))
+    x = {v: float(sup[v][i]) for v in VARIABLES}
+    w = evaluate_worst(problem, x, corners)
+    v = violated(w.margins) or {k: m for k, m in w.margins.items()}
+    name, (m, _) = min(v.items(), key=lambda kv: kv[1][0])
+    msg = (f"no support within the bounds satisfies every constraint; the least-violated design "
+           f"found ({_fmt_support(x)}) still violates {name} by {-m:.4g} {UNIT_OF[name]}")
+    return DesignResult(status="infeasible", message=msg, problem=problem, support=None,
+                        objective=None, worst=w,
+                        constraints=[{"name": k, "margin": mm, "unit": UNIT_OF[k],
+                                      "active": mm < 0, "sensitivity": None}
+                                     for k, (mm, _) in w.margins.items()],
+                        seed=seed, solver={"status": log[-1]["status"] if log else "not run",
+                                           "iterations": 0, "outer_iterations": len(log),
+                                           "scenarios": len(corners), "time_s": elapsed})
+
+
+def _fmt_support(x: dict) -> str:
+    return f"K_x = {x['Kx']:.4g} N/mm, K_theta = {x['Kt']:.4g} N mm/rad, L_g = {x['Lg']:.4g} mm"
