@@ -91,6 +91,7 @@ def _boundary(X, c0, c1, root, p):
 
 
 SCENARIO_FIELDS = ("eps0", "theta0", "mu", "r", "R")
+CHAMFER_MARGIN = 1e-5  # of the chamfer width
 
 
 def scenario_terms(problem: RobustProblem, data, tpl: Template, Kx, Kt, Lg):
@@ -110,7 +111,7 @@ def scenario_terms(problem: RobustProblem, data, tpl: Template, Kx, Kt, Lg):
     codes = tpl.codes
     Fz, fc, wedge, other = [], [], [], []
     if codes[0] == cf.BLOCKED:
-        other.append(("chamfer_crossed", (p.w - p.eps0p) / p.w))
+        other.append(("chamfer_crossed", (p.w - p.eps0p) / p.w - CHAMFER_MARGIN))
         return Fz, fc, wedge, other
     starts = [(-p.eps0p * p.tana) if codes[0] == CHAMFER else 0.0 * p.e]
     for k in range(1, len(codes)):
@@ -130,7 +131,9 @@ def scenario_terms(problem: RobustProblem, data, tpl: Template, Kx, Kt, Lg):
         a2, b2, g2 = cf.two_point_quadratic(p)
         wedge.append(1 - (b2 / g2) * lw + (a2 / g2) * lw**2)  # q(l_w)/g >= 0 [21]
         wedge.append(1 + cf.tip_tilt(p) * lw / p.cD)  # theta1 >= -cD/l_w [12], [14]
-        other.append(("chamfer_crossed", (p.w - p.eps0p) / p.w))  # [51]
+        # [51] is strict (eps0' < w): keep CHAMFER_MARGIN of the width so that the optimum, which
+        # may lie on this constraint, is certified crossed in floating point
+        other.append(("chamfer_crossed", (p.w - p.eps0p) / p.w - CHAMFER_MARGIN))
         den = p.Dd * p.B - p.Kx * p.Lg * p.r * p.A  # [7], [8]
         other.append(("chamfer_stable", den / (p.Dd * p.B) - 0.01))
     elif codes[0] == FREE and len(codes) > 1:
@@ -139,6 +142,28 @@ def scenario_terms(problem: RobustProblem, data, tpl: Template, Kx, Kt, Lg):
         a2, b2, g2 = cf.two_point_quadratic(q)
         wedge.append(1 - (b2 / g2) * l + (a2 / g2) * l**2)
     return Fz, fc, wedge, other
+
+
+_CACHE: dict = {}
+
+
+def template_function(problem: RobustProblem, tpl: Template):
+    """CasADi Function (Kx, Kt, Lg, scenario data) -> (F_z candidates, contact-force candidates,
+    wedging margins, other margins) of one template, built once and cached: the symbolic model
+    graph of a configuration sequence does not depend on the scenario's numbers."""
+    import casadi as ca
+
+    key = (tpl, problem.w, problem.alpha, problem.depth, problem.payload_force, problem.payload_arm)
+    if key not in _CACHE:
+        Kx, Kt, Lg = ca.SX.sym("Kx"), ca.SX.sym("Kt"), ca.SX.sym("Lg")
+        d = ca.SX.sym("d", len(SCENARIO_FIELDS))
+        Fz, fc, wedge, other = scenario_terms(problem, [d[i] for i in range(len(SCENARIO_FIELDS))],
+                                              tpl, Kx, Kt, Lg)
+        outs = [ca.vertcat(*v) if v else ca.SX(0, 1) for v in (Fz, fc, wedge, [e for _, e in other])]
+        _CACHE[key] = (ca.Function("tpl", [Kx, Kt, Lg, d], outs), [n for n, _ in other])
+        if len(_CACHE) > 512:
+            _CACHE.pop(next(iter(_CACHE)))
+    return _CACHE[key]
 
 
 @dataclass(frozen=True)
@@ -194,8 +219,10 @@ class DesignNLP:
         Fmax = problem.max_insertion_force
         fmax = problem.max_contact_force
         for j, tpl in enumerate(templates):
-            Fz, fc, wedge, other = scenario_terms(problem, [P[i, j] for i in range(5)], tpl,
-                                                  Kx, Kt, Lg)
+            fn, names = template_function(problem, tpl)
+            outs = fn(Kx, Kt, Lg, P[:, j])
+            Fz, fc, wedge = (ca.vertsplit(o) if o.numel() else [] for o in outs[:3])
+            other = list(zip(names, ca.vertsplit(outs[3]) if outs[3].numel() else []))
             for e in (fc if obj_is_contact else Fz):
                 add(t - e / self.scale, 0.0, ca.inf, "objective")
             for e in Fz:
@@ -233,13 +260,21 @@ class DesignNLP:
         nlp = {"x": zz, "p": Pv, "f": t, "g": ca.vertcat(*g)}
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-6, "ipopt.max_iter": 300,
-                "ipopt.mu_strategy": "adaptive"}
+                "ipopt.mu_strategy": "adaptive",
+                # 3 variables: a quasi-Newton Hessian is cheap and avoids second derivatives
+                # through the whole scenario graph
+                "ipopt.hessian_approximation": "limited-memory"}
         self.solver = ca.nlpsol("design", "ipopt", nlp, opts)
         G = ca.vertcat(*g)
         self.gfun = ca.Function("g", [zz, Pv], [G])
         lam = ca.SX.sym("lam", G.shape[0])
         # d(objective)/d(scenario data) = d/dp of the Lagrangian t + lam' g at the solution
         self.dLdp = ca.Function("dLdp", [zz, Pv, lam], [ca.jacobian(ca.dot(lam, G), Pv)])
+
+    def distance(self, a: dict, b: dict) -> float:
+        """Largest change of a scaled design variable between two supports."""
+        za, zb = self.z_of(a, 0.0), self.z_of(b, 0.0)
+        return float(max([abs(x - y) for x, y in zip(za[:-1], zb[:-1])], default=0.0))
 
     def z_of(self, support: dict, t: float) -> list:
         z = []
@@ -265,11 +300,16 @@ class DesignNLP:
         obj = [-gi for gi, n in zip(g, self.gname) if n == "objective"]
         return max(obj) if obj else 1.0
 
-    def solve(self, start: dict) -> NLPSolution:
+    def solve(self, start: dict, radius: float = np.inf) -> NLPSolution:
+        """Solve from ``start``; ``radius`` is a trust region on the scaled design variables
+        (log K, L_g / L_ref) around the start."""
         t0 = time.perf_counter()
         z0 = self.z_of(start, self.start_t(start) * 1.01 + 1e-6)
-        sol = self.solver(x0=z0, p=self.pval, lbx=self.lbx, ubx=self.ubx, lbg=self.lbg,
-                          ubg=self.ubg)
+        lbx, ubx = list(self.lbx), list(self.ubx)
+        for k in range(len(self.names)):
+            lbx[k] = max(lbx[k], z0[k] - radius)
+            ubx[k] = min(ubx[k], z0[k] + radius)
+        sol = self.solver(x0=z0, p=self.pval, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
         st = self.solver.stats()
         z = np.array(sol["x"]).ravel()
         gval = np.array(sol["g"]).ravel()

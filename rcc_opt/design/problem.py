@@ -142,14 +142,15 @@ class RobustProblem:
             # [49]: two-point contact may not begin shallower than mu d
             "no_wedging": self._wedge_margin(res),
             # [55], [56]: the insertion force needed never exceeds the machine's force
-            "insertion_force": self.max_insertion_force - np.nan_to_num(res.peak_insertion_force,
-                                                                        nan=np.inf),
+            # (a case that does not cross the chamfer fails chamfer_crossed, not this one)
+            "insertion_force": np.where(res.chamfer_crossed, self.max_insertion_force
+                                        - res.peak_insertion_force, self.max_insertion_force),
             "model_validity": np.where(res.model_valid, 1.0, -1.0),
         }
         m["chamfer_crossed"] = np.where(p.e <= p.cR, p.w + p.cR - p.e, m["chamfer_crossed"])
         if self.max_contact_force is not None:
-            m["contact_force_limit"] = self.max_contact_force - np.nan_to_num(
-                res.peak_contact_force, nan=np.inf)
+            m["contact_force_limit"] = np.where(res.chamfer_crossed, self.max_contact_force
+                                                - res.peak_contact_force, self.max_contact_force)
         if self.force_direction_error is not None:
             m["force_direction"] = res.jamming_angle - self.force_direction_error
         return m

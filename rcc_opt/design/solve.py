@@ -203,40 +203,61 @@ def midpoint(problem: RobustProblem) -> dict:
     return out
 
 
-def _exchange(problem, start, scenarios, log, n_grid, max_outer=12):
-    """Exchange loop from one start; returns (support, nlp solution, scenarios, worst, info)."""
+def _exchange(problem, start, scenarios, log, n_grid, max_outer=15):
+    """Exchange loop from one start; returns (support, nlp solution, scenarios, worst, info).
+
+    A trust region guards the fixed templates: a step after which a scenario's configuration
+    sequence differs is accepted only if the true (numeric) scenario worst improves; otherwise
+    the region shrinks and the step is retried from the same point.
+    """
     x = dict(start)
     sc = scenarios
     last = None
     total_iter = 0
+    radius = np.inf
+    fx = evaluate_worst(problem, x, sc).value
     for outer in range(1, max_outer + 1):
         tpl = identify_templates(problem, x, sc)
-        ref = evaluate_worst(problem, x, sc).value
-        nlp = DesignNLP(problem, sc, tpl, scale=ref if np.isfinite(ref) and ref > 0 else 1.0)
-        sol = nlp.solve(x)
+        nlp = DesignNLP(problem, sc, tpl, scale=fx if np.isfinite(fx) and fx > 0 else 1.0)
+        sol = nlp.solve(x, radius)
         total_iter += sol.iterations
         if not sol.success and sol.max_violation > 1e-6:
             log.append({"outer": outer, "status": sol.status, "scenarios": len(sc)})
-            return None, sol, sc, None, {"outer": outer, "iterations": total_iter, "nlp": nlp}
+            if last is None:
+                return None, sol, sc, None, {"outer": outer, "iterations": total_iter}
+            break
         xn = sol.support
+        fxn = evaluate_worst(problem, xn, sc).value
         tpl_new = identify_templates(problem, xn, sc)
+        entry = {"outer": outer, "status": sol.status, "iterations": sol.iterations,
+                 "scenarios": len(sc), "objective_nlp": sol.objective,
+                 "objective_scenarios": fxn, "templates_changed": tpl_new != tpl,
+                 "trust_radius": radius, "support": dict(xn)}
+        if tpl_new != tpl:
+            ok_xn = not violated(evaluate_worst(problem, xn, sc).margins)
+            if ok_xn and fxn < fx * (1 - 1e-9):
+                x, fx = xn, fxn  # the true worst improved: accept the step
+            else:
+                radius = 0.5 * min(radius, nlp.distance(x, xn))
+            log.append(entry)
+            if radius < 1e-7:
+                break
+            continue
         w, extra = search_worst(problem, xn, n_grid)
-        scen_worst = evaluate_worst(problem, xn, sc).value
-        log.append({"outer": outer, "status": sol.status, "iterations": sol.iterations,
-                    "scenarios": len(sc), "objective_nlp": sol.objective,
-                    "objective_scenarios": scen_worst, "objective_grid": w.value,
-                    "templates_changed": tpl_new != tpl, "support": dict(xn)})
-        last = (xn, sol, sc, w, {"outer": outer, "iterations": total_iter, "nlp": nlp})
-        consistent = tpl_new == tpl and abs(sol.objective - scen_worst) <= REL_TOL * max(scen_worst, 1e-9)
-        converged = (consistent and w.value <= scen_worst * (1 + REL_TOL) + 1e-9
-                     and not violated(w.margins))
-        if converged:
+        entry["objective_grid"] = w.value
+        log.append(entry)
+        last = (xn, sol, sc, w, {"outer": outer, "iterations": total_iter})
+        consistent = abs(sol.objective - fxn) <= REL_TOL * max(fxn, 1e-9)
+        if consistent and w.value <= fxn * (1 + REL_TOL) + 1e-9 and not violated(w.margins):
             return last
-        if tpl_new == tpl or outer > 3:
-            sc = Scenarios.concat(sc, extra).unique()
+        sc = Scenarios.concat(sc, extra).unique()
         x = xn
-    xn, sol, sc, w, info = last
-    info["not_converged"] = True
+        fx = evaluate_worst(problem, x, sc).value
+        radius = np.inf
+    if last is None:
+        w, extra = search_worst(problem, x, n_grid)
+        last = (x, sol, sc, w, {"outer": max_outer, "iterations": total_iter})
+    last[4]["not_converged"] = True
     return last
 
 
@@ -264,11 +285,20 @@ def design(spec, *, n_grid: int = 41, progress=None) -> DesignResult:
         starts.append(("seed", seed["support_internal"]))
     starts.append(("bound midpoint", midpoint(problem)))
     corners = problem.corner_scenarios()
-    sup = support_grid(problem, 7)
+    # the robust objective is not convex in (K_x, K_theta, L_g): screen a coarse support grid
+    # and start from the best points of distinct regions too (multi-start, best certified wins)
+    sup = support_grid(problem, 9)
     worst, marg = robust_value(problem, sup, corners)
     feas = marg >= 0
-    pick = np.argmin(np.where(feas, worst, np.inf)) if feas.any() else np.argmax(marg)
-    starts.append(("best grid point", {v: float(sup[v][pick]) for v in VARIABLES}))
+    order = np.argsort(np.where(feas, worst, np.inf)) if feas.any() else np.argsort(-marg)
+    picked = []
+    for i in order:
+        x = {v: float(sup[v][i]) for v in VARIABLES}
+        if all(abs(x["Lg"] - y["Lg"]) > 0.2 * max(problem.bounds["Lg"][1], 1e-9) for y in picked):
+            picked.append(x)
+        if len(picked) == 2:
+            break
+    starts += [(f"grid point {k + 1}", x) for k, x in enumerate(picked)]
     log: list = []
     best = None
     for name, start in starts:
@@ -280,15 +310,15 @@ def design(spec, *, n_grid: int = 41, progress=None) -> DesignResult:
         info["start"] = name
         cert = certify(problem, xn, n_grid)
         feasible = not violated(cert.margins)
-        if best is None or (feasible and (not best[0] or cert.value < best[2].value - 1e-9)):
-            best = (feasible, out, cert)
-        if feasible and not info.get("not_converged"):
-            break
+        good = feasible and not info.get("not_converged")
+        if best is None or (good and (not best[0] or cert.value < best[2].value - 1e-9)):
+            best = (good, out, cert)
     elapsed = time.perf_counter() - t0
     if best is None:
         return _infeasible(problem, seed, log, elapsed, starts)
-    feasible, (xn, sol, sc, w, info), cert = best
-    status = "optimal" if feasible and not info.get("not_converged") else "failed"
+    good, (xn, sol, sc, w, info), cert = best
+    feasible = not violated(cert.margins)
+    status = "optimal" if good else "failed"
     if not feasible:
         v = violated(cert.margins)
         msg = "certification found violations: " + ", ".join(

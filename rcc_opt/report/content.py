@@ -1,0 +1,442 @@
+"""The content of the design and evaluate reports, as blocks of :mod:`rcc_opt.report.doc`.
+
+The design report's numbers are read from the design.json document (``doc``, from
+:func:`rcc_opt.design.record.design_record`), so the report and the JSON agree digit for digit;
+what the JSON does not hold (the box map, the reference supports, the histories) is evaluated
+once here through the problem (``problem.evaluate``) and the model's ``history``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import __version__
+from . import figures as F
+from . import physics as P
+from .doc import Bullets, Equation, Equations, Figure, Heading, Para, Table, Title
+from .fmt import angle, deg, fmt, num, words
+
+N_GRID = 41  # the box map and the reference comparison: one 41 x 41 grid evaluation each
+MAX_CASES = 4  # evaluate report: histories of at most this many (worst) cases
+
+VAR_TEXT = {"Kx": ("lateral stiffness", "K_x", "N/mm", 1.0),
+            "Kt": ("angular stiffness", "K_theta", "N mm/rad", 1000.0),
+            "Lg": ("compliance-centre distance", "L_g", "mm", 1.0)}
+SPEC_VAR = {"lateral_stiffness": "Kx", "angular_stiffness": "Kt", "compliance_center": "Lg"}
+
+
+# ---------------------------------------------------------------------------------- helpers
+
+def ivl(iv, unit: str, sig: int = 4, angle_: bool = False) -> str:
+    f = (lambda x: deg(x, sig)) if angle_ else (lambda x: fmt(x, unit, sig))
+    if iv.fixed:
+        return f(iv.lo)
+    if angle_:
+        return f"{num(math.degrees(iv.lo), sig)} to {deg(iv.hi, sig)}"
+    return f"{num(iv.lo, sig)} to {fmt(iv.hi, unit, sig)}"
+
+
+def title_block(kind: str, spec) -> Title:
+    lines = []
+    if spec.description:
+        lines.append(spec.description)
+    lines.append(f"spec: {spec.source or 'built-in (' + spec.name + ')'}")
+    lines.append(f"spec sha256: {spec.sha256}")
+    lines.append(f"rcc_opt {__version__}, model: Whitney (1982) closed forms")
+    return Title(f"RCC {kind} report: {spec.name}", lines)
+
+
+def spec_table(spec) -> Table:
+    """The spec restated with units."""
+    rows = [
+        ["peg diameter", "d = 2r", ivl(spec.peg_diameter, "mm", 6), "peg.diameter"],
+        ["hole diameter", "D = 2R", ivl(spec.hole_diameter, "mm", 6), "hole.diameter"],
+        ["clearance ratio (R - r)/R [4]", "c", ivl(spec.clearance_ratio, "", 4), "derived"],
+        ["chamfer width", "w", fmt(spec.chamfer_width, "mm"), "hole.chamfer_width"],
+        ["chamfer angle (from horizontal)", "alpha", deg(spec.chamfer_angle), "hole.chamfer_angle"],
+        ["insertion depth", "-", fmt(spec.depth, "mm"), "hole.depth"],
+        ["friction coefficient", "mu", ivl(spec.friction, ""), "contact.friction"],
+        ["lateral error box", "eps0", ivl(spec.lateral_error, "mm"), "errors.lateral"],
+        ["angular error box", "theta0", ivl(spec.angular_error, "rad", angle_=True),
+         "errors.angular"],
+    ]
+    if spec.cases:
+        rows.append(["explicit cases (eps0, theta0)", "-",
+                     "; ".join(f"({fmt(e, 'mm')}, {deg(t)})" for e, t in spec.cases),
+                     "errors.case"])
+    if spec.distribution is not None:
+        rows.append(["error distribution", "-", spec.distribution.get("kind", "-"),
+                     "errors.distribution"])
+    for key, unit in (("lateral_stiffness", "N/mm"), ("angular_stiffness", "N mm/rad"),
+                      ("compliance_center", "mm")):
+        iv = getattr(spec, key)
+        name, sym, _, _ = VAR_TEXT[SPEC_VAR[key]]
+        rows.append([name + ("" if iv.fixed else " (design variable)"), sym, ivl(iv, unit),
+                     f"support.{key}"])
+    rows.append(["machine insertion force", "F_max", fmt(spec.max_insertion_force, "N"),
+                 "machine.max_insertion_force"])
+    if spec.force_direction_error is not None:
+        rows.append(["force direction error", "phi", angle(spec.force_direction_error),
+                     "machine.force_direction_error"])
+    rows.append(["objective (minimise the worst case of)", "-", words(spec.objective),
+                 "objective.minimize"])
+    if spec.max_contact_force is not None:
+        rows.append(["contact force limit", "-", fmt(spec.max_contact_force, "N"),
+                     "limits.max_contact_force"])
+    if spec.payload is not None:
+        p = spec.payload
+        rows.append(["payload mass", "m", fmt(p.mass, "kg"), "payload.mass"])
+        rows.append(["payload centre of mass above the compliance centre", "a",
+                     fmt(p.com_distance, "mm"), "payload.com_distance"])
+        if p.orientation is not None:
+            rows.append(["insertion axis to gravity", "-", deg(p.orientation), "payload.orientation"])
+        else:
+            rows.append(["payload lateral acceleration", "-", fmt(p.lateral_acceleration, "mm/s^2"),
+                         "payload.lateral_acceleration"])
+    return Table(["quantity", "symbol", "value", "TOML key"], rows, "The spec, restated in base units")
+
+
+def equations(res, i: int, title: str) -> list:
+    """The equations of the model with the numbers of case i substituted."""
+    q = P.case_constants(res, i)
+    p = P.frame_of(res, i)
+    n6 = lambda x: num(x, 6)  # noqa: E731 (radii need more digits for the clearance)
+
+    def v(x, sig=4):  # a number inside an expression: negatives in parentheses
+        s = num(x, sig)
+        return f"({s})" if s.startswith("-") else s
+
+    eqs = [
+        Equation("Whitney (1982) [4], clearance ratio",
+                 f'c = (R - r)/R = ({n6(q["R"])} - {n6(q["r"])})/{n6(q["R"])} = {num(q["c"])}'),
+        Equation("[14], diametral clearance",
+                 f'c D = 2 (R - r) = {v(q["cD"])} "mm"'),
+        Equation("[15], wobble limit",
+                 f'theta_m = sqrt(2 c) = sqrt(2 dot {v(q["c"])}) = {num(q["theta_m"])} "rad"'),
+        Equation("[50], wedging angle",
+                 f'theta_w = c / mu = {v(q["c"])} / {v(q["mu"])} = {num(q["theta_w"])} "rad"'),
+        Equation("[49], wedging depth",
+                 f'l_w = mu d = {v(q["mu"])} dot {v(q["d"])} "mm" = {num(q["l_w"])} "mm"'),
+        Equation("[54], wedging slope of the support",
+                 f'''s = L_g / (L_g^2 + K_theta / K_x) = {v(p.Lg)} / ({v(p.Lg)}^2 + {v(p.Kt)} / '''
+                 f'''{v(p.Kx)}) = {num(q["s"])} "1/mm"'''),
+    ]
+    lhs = abs(p.th0 + q["s"] * p.e)
+    eqs.append(Equation(
+        "[53], simplified no-wedging condition at this case",
+        f'abs(theta_0 + s epsilon_0) = abs({v(p.th0)} + {v(q["s"])} dot {v(p.e)}) = {num(lhs)} "rad" '
+        f'{"lt" if lhs < q["theta_w"] else "gt.eq"} theta_w = {num(q["theta_w"])} "rad"'))
+    tp = P.two_point_numbers(res, i)
+    blocks: list = [Heading(title, 1),
+                    Para(f"The closed forms of Whitney (1982) with the numbers of {case_words(res, i)} "
+                         f"substituted (mirror-normalised frame: eps0 >= 0; any payload sag "
+                         f"included; N, mm, rad).")]
+    if tp is not None and tp["kind"] == "two_point":
+        eqs.append(Equation(
+            "[22], coefficients of a l^2 - b l + g = 0",
+            f'a = {v(tp["a"])} "N", quad b = {v(tp["b"])} "N mm", quad g = {v(tp["g"])} "N mm"^2'))
+        eqs.append(Equation(
+            "[23], onset of two-point contact",
+            f'l_2 = (b - sqrt(b^2 - 4 a g)) / (2 a) = ({v(tp["b"])} - sqrt({v(tp["b"])}^2 - 4 dot '
+            f'{v(tp["a"])} dot {v(tp["g"])})) / (2 dot {v(tp["a"])}) = {num(tp["l2"])} "mm"'))
+    elif tp is not None:
+        eqs.append(Equation(
+            "[12], tilt at the chamfer bottom",
+            f'theta_1 = {num(tp["theta1"])} "rad"'))
+        eqs.append(Equation(
+            "onset of reverse two-point contact (tip riding the wall meets the far lip, "
+            "[14] with [12]; not derived in the paper)",
+            f'l_2 = (c D) / abs(theta_1) = {v(q["cD"])} / {v(abs(tp["theta1"]))} = '
+            f'{num(tp["l2"])} "mm"'))
+    if tp is not None:
+        f = tp["frame"]
+        mirror = ", mirrored frame" if tp["kind"] != "two_point" else ""
+        num_ = (4 * tp["Dd"] + 2 * f.mu * f.d * tp["F"]) * f.cD
+        den_ = num_ / tp["lstar_raw"]
+        eqs.append(Equation(
+            "[82], depth of the two-point peak insertion force, with D = K_x L_g^2 + K_theta = "
+            f"{num(tp['Dd'])} N mm/rad, E = K_x L_g eps0'' = {num(tp['E'])} N mm, "
+            f"F = -K_x L_g = {num(tp['F'])} N{mirror}",
+            'l^* = ((4 D + 2 mu d F) c D) / (2 D theta_0 + E (2 - mu d / L_g) + F (theta_0 mu d - c D))'))
+        eqs.append(Equation(
+            "[82], numerator",
+            f'(4 D + 2 mu d F) c D = (4 dot {v(tp["Dd"])} + 2 dot {v(f.mu)} dot {v(f.d)} dot '
+            f'{v(tp["F"])}) dot {v(f.cD)} = {num(num_)}'))
+        eqs.append(Equation(
+            "[82], denominator",
+            f'2 dot {v(tp["Dd"])} dot {v(f.th0)} + {v(tp["E"])} (2 - {v(f.mu)} dot {v(f.d)} / {v(f.Lg)}) '
+            f'+ {v(tp["F"])} ({v(f.th0)} dot {v(f.mu)} dot {v(f.d)} - {v(f.cD)}) = {num(den_)}'))
+        raw = f'l^* = {v(num_)} / {v(den_)} = {num(tp["lstar_raw"])} "mm"'
+        if abs(tp["lstar"] - tp["lstar_raw"]) > 1e-9 * max(1.0, abs(tp["lstar"])):
+            raw += f', "clamped to" [l_2, min(l\'_2, "depth")]: l^* = {num(tp["lstar"])} "mm"'
+        eqs.append(Equation("[82], value (the depth of the peak of F_z in two-point contact)", raw))
+    blocks.append(Equations(eqs))
+    if tp is None:
+        blocks.append(Para("No two-point contact at this case: the onset l2 [23] and the peak "
+                           "depth l* [82] do not arise."))
+    return blocks
+
+
+def case_words(res, i: int) -> str:
+    return (f"the case eps0 = {fmt(res.eps0[i], 'mm')}, theta0 = {deg(res.theta0[i])}, "
+            f"mu = {num(res.frame.mu[i])}, c = {num(P.case_constants(res, i)['c'])}")
+
+
+def figure_blocks(res, idx, labels, what: str) -> list:
+    """Histories, life cycle and jamming diagram of cases ``idx`` of ``res``."""
+    from ..model.cases import history
+
+    hs = [history(res, i) for i in idx]
+    return [
+        Figure("fig_history", f"Insertion force F_z (with the largest normal contact force, "
+                              f"dashed), lateral force F_x, moment M about the tip and tilt "
+                              f"theta against depth for {what}; the background shows the contact "
+                              f"configuration (Whitney 1982, Figs. 20-25).",
+               F.history_figure(hs, labels)),
+        Figure("fig_lifecycle", "Life-cycle plot (Whitney 1982, Figs. 6, 8): |theta| against "
+                                "depth with the two-point geometry theta = cD/l [14], the wobble "
+                                "limit theta_m = sqrt(2c) [15], the wedging angle theta_w = c/mu "
+                                "[50] and l_w = mu d [49]; circles mark the two-point onset l2.",
+               F.lifecycle_figure(res, idx, labels, hs), "75%"),
+        Figure("fig_jamming", "Jamming diagram (Whitney 1982, Fig. 11): the parallelograms "
+                              "|M/(r F_z) + mu (1 + lambda) F_x/F_z| <= lambda, |F_x/F_z| <= 1/mu "
+                              "[55], [56] at several depths (lambda = l/(2 r mu) [29]) and the "
+                              "force ratios of each case during contact, coloured by depth.",
+               F.jamming_figure(res, idx, labels, hs)),
+    ]
+
+
+# ---------------------------------------------------------------------------------- design
+
+def _bound_text(c: dict) -> str:
+    """'raising the minimum lateral stiffness by 1 N/mm costs X N'."""
+    parts = c["name"].split(".")  # support.<key>.<min|max>
+    var = SPEC_VAR[parts[1]]
+    name, sym, unit, step = VAR_TEXT[var]
+    s = c.get("sensitivity")
+    if s is None:
+        return f"{words(c['name'])} is active (no sensitivity available)"
+    if parts[2] == "min":
+        dv, verb = s * step, "raising the minimum"
+    else:
+        dv, verb = -s * step, "lowering the maximum"
+    cost = "costs" if dv >= 0 else "saves"
+    return f"{verb} {name} {sym} by {num(step)} {unit} {cost} {fmt(abs(dv), 'N')} of the objective"
+
+
+def design_document(result, doc: dict) -> list:
+    """The blocks of a design report (``doc`` = design_record(result))."""
+    pb = result.problem
+    spec = pb.spec
+    b: list = [title_block("design", spec)]
+    status = doc["status"]
+    b.append(Heading("Summary"))
+    msg = doc["message"].rstrip()
+    b.append(Para(f"Status: {status}. {msg}{'' if msg.endswith('.') else '.'}"))
+    s, o = doc["support"], doc["objective"]
+    if s is not None:
+        b.append(Table(["quantity", "value"], [
+            ["lateral stiffness K_x", fmt(s["Kx_N_per_mm"], "N/mm")],
+            ["angular stiffness K_theta", fmt(s["Ktheta_Nmm_per_rad"], "N mm/rad")],
+            ["compliance-centre distance L_g (above the peg tip)", fmt(s["Lg_mm"], "mm")],
+            [f"certified worst-case {words(o['name'])}", fmt(o["value"], o["unit"])],
+        ], "The chosen support"))
+    b.append(Heading("Specification"))
+    b.append(spec_table(spec))
+
+    b.append(Heading("Constraints and margins"))
+    rows = []
+    reasons = any(c.get("reason") for c in doc["constraints"])
+    for c in doc["constraints"]:
+        rows.append([c["name"] if "." in c["name"] else words(c["name"]),
+                     fmt(c["margin"], "" if c["unit"] == "-" else c["unit"]),
+                     "yes" if c["active"] else "no",
+                     "-" if c.get("sensitivity") is None else num(c["sensitivity"])]
+                    + ([c.get("reason", "")] if reasons else []))
+    b.append(Table(["constraint", "margin (>= 0 holds)", "active", "d objective / d limit (N per unit)"]
+                   + (["reason"] if reasons else []), rows, "Every constraint at the chosen support (smallest margin over "
+                                     "the certification grid)"))
+    b.append(Heading("Active constraints and sensitivities"))
+    items = []
+    for c in doc["constraints"]:
+        if not c["active"]:
+            continue
+        if c["name"].startswith("support."):
+            items.append(_bound_text(c) + ".")
+        else:
+            extra = f" ({c['reason']})" if c.get("reason") else ""
+            items.append(f"{words(c['name'])} is active{extra}.")
+    if not items:
+        items.append("no constraint is active: the optimum is interior")
+    items.extend(x["text"] + "." for x in doc.get("sensitivities", []))
+    b.append(Bullets(items))
+
+    b.append(Heading("Seed versus NLP"))
+    sd, sv = doc["seed"], doc["solver"]
+    if sd.get("status") == "not run" and sv.get("status") == "not run":
+        b.append(Para("Neither the seed nor the NLP ran: the prechecks found the spec infeasible."))
+    else:
+        _seed_vs_nlp(b, sd, sv, s, o, status)
+    cert = doc.get("certification")
+    b.append(Heading("Certification"))
+    if cert is None:
+        b.append(Para("Not certified (no design)."))
+    else:
+        viol = cert["violations"]
+        b.append(Table(["item", "value"], [
+            ["grid", cert["grid"]],
+            ["points evaluated", str(cert["points"])],
+            [f"worst {words(o['name'])}", fmt(cert["worst_value"], "N")],
+        ] + ([] if pb.objective == "peak_contact_force" else [
+            ["worst peak contact force", fmt(cert["worst_peak_contact_force_N"], "N")]]) + [
+            ["violated constraints", ", ".join(f"{words(x['name'])} by {num(-x['margin'])}"
+                                              for x in viol) or "none"],
+        ], "Certification of the chosen support"))
+
+    if result.support is None:
+        return b
+
+    # --- one 41 x 41 grid evaluation of the chosen support: box map, comparison, worst cases
+    x = result.support
+    grid = pb.grid_scenarios(N_GRID)
+    gres = pb.evaluate(x, grid)
+    wc = doc["worst_case"]
+    b.append(Heading("Certified worst case"))
+    where = [f"eps0 = {fmt(wc['eps0_mm'], 'mm')} ({P.box_position(wc['eps0_mm'], *pb.lateral)} "
+             f"of the lateral box)",
+             f"theta0 = {angle(wc['theta0_rad'])} ({P.box_position(wc['theta0_rad'], *pb.angular)} "
+             f"of the angular box)",
+             f"mu = {num(wc['mu'])} ({P.box_position(wc['mu'], *pb.mu)} of the friction range)"]
+    cs = sorted((R - r) / R for r, R in set(pb.radii))
+    where.append(f"c = {num(wc['clearance_ratio'])} ("
+                 + ("fixed" if len(cs) == 1 else ("smallest" if math.isclose(
+                     wc['clearance_ratio'], cs[0], rel_tol=1e-9) else "largest")) + " clearance)")
+    b.append(Bullets(where + [
+        f"configurations: {' > '.join(words(c) for c in wc['configurations'])}",
+        f"peak contact force {fmt(wc['peak_contact_force_N'], 'N')}, peak insertion force "
+        f"{fmt(wc['peak_insertion_force_N'], 'N')}"]))
+    box = P.box_map(pb, x, gres, N_GRID, result.worst)
+    b.append(Figure("fig_error_box",
+                    f"The error box (white) in the (eps0, theta0) plane over the peak contact force "
+                    f"({N_GRID} x {N_GRID} grid, worst of the friction and clearance extremes), the "
+                    f"wedging limit |theta0 + s eps0| = c/mu [53], [54] (s = {fmt(box['s'], '1/mm')}, "
+                    f"c = {num(box['c'])}, mu = {num(box['mu'])}), the chamfer limits "
+                    f"|eps0| = w + cR [51] and the certified worst case (star)"
+                    + (f"; the limits are shifted by the payload sag (tip {fmt(box['sag'][0], 'mm')}, "
+                       f"tilt {angle(box['sag'][1])})." if any(box["sag"]) else "."),
+                    F.error_box_figure(box), "72%"))
+
+    b.append(Heading("Reference supports on the same box"))
+    rows = []
+    for name, sup, note in P.reference_supports(result):
+        if sup is None:
+            rows.append([name, "-", "-", "-", "-", "-", "-", note])
+            continue
+        r = gres if name.startswith("chosen") else pb.evaluate(sup, grid)
+        g = P.grid_summary(pb, sup, r)
+        rows.append([name] + _support_cells({"Kx_N_per_mm": sup["Kx"], "Ktheta_Nmm_per_rad": sup["Kt"],
+                                             "Lg_mm": sup["Lg"]})
+                     + [fmt(g["worst_objective"], "N"), fmt(g["worst_insertion_force"], "N"),
+                        ", ".join(words(k) for k in g["violated"]) or "none", note])
+    b.append(Table(["support", "K_x", "K_theta", "L_g", f"worst {words(pb.objective)}",
+                    "worst insertion force", "violated", "note"], rows,
+                   f"Reference supports on the {N_GRID} x {N_GRID} grid of the box at the friction "
+                   f"and clearance extremes (no local polish, so the chosen support's value may sit "
+                   f"slightly below its certified {fmt(o['value'], 'N')})"))
+
+    sc, labels = P.worst_scenarios(pb, result, grid, gres)
+    wres = pb.evaluate(x, sc)
+    idx = list(range(len(sc)))
+    b.extend(equations(wres, 0, "Equations at the certified worst case"))
+    b.append(Heading("Insertion at the worst cases"))
+    b.append(Para("Case A is the certified worst case; case B is the worst point of the "
+                  f"{N_GRID} x {N_GRID} grid in the other sign family (aligned: eps0 theta0 >= 0, "
+                  "opposed: eps0 theta0 < 0; the mirror image (eps0, theta0) -> (-eps0, -theta0) "
+                  "of a case behaves the same without payload)."))
+    b.extend(figure_blocks(wres, idx, labels, "the worst cases of the chosen support"))
+    return b
+
+
+def _seed_vs_nlp(b, sd, sv, s, o, status):
+    """The seed-versus-NLP table and the gap."""
+    b.append(Table(["stage", "objective", "K_x", "K_theta", "L_g", "status", "iterations", "time"], [
+        ["GP seed (closed-form bound)", fmt(sd["objective"], "N")]
+        + _support_cells(sd["support"]) + [str(sd["status"]), "-", fmt(sd["time_s"], "s", 3)],
+        [f"NLP (exchange loop, start: {sv.get('start') or '-'})", fmt(sv.get("nlp_objective"), "N")]
+        + _support_cells(s) + [str(sv.get("status")),
+                               f"{sv.get('iterations')} IPOPT, {sv.get('outer_iterations')} outer",
+                               fmt(sv.get("time_s"), "s", 3)],
+        ["certified (dense grid)", fmt(o["value"], "N")] + _support_cells(s)
+        + [status, "-", "-"],
+    ], "The GP seed against the NLP"))
+    gap = sd.get("gap")
+    b.append(Para(f"Gap, seed minus certified objective: {fmt(gap, 'N')}"
+                  + (f" ({num(100 * gap / o['value'], 3)} % of the certified value)"
+                     if gap is not None and o["value"] else "")
+                  + f"; the NLP used {sv.get('scenarios')} scenarios. Seed: {sd.get('bound') or '-'}."))
+
+
+def _support_cells(s: dict | None) -> list[str]:
+    if s is None:
+        return ["-", "-", "-"]
+    return [fmt(s["Kx_N_per_mm"], "N/mm"), fmt(s["Ktheta_Nmm_per_rad"], "N mm/rad"),
+            fmt(s["Lg_mm"], "mm")]
+
+
+# ---------------------------------------------------------------------------------- evaluate
+
+def evaluate_document(evaluation) -> list:
+    """The blocks of an evaluate report (numbers from ``evaluation.record()``)."""
+    spec = evaluation.spec
+    rec = evaluation.record()
+    res = evaluation.cases
+    b: list = [title_block("evaluation", spec)]
+    if evaluation.notes:
+        b.append(Heading("Notes"))
+        b.append(Bullets(list(evaluation.notes)))
+    b.append(Heading("Specification"))
+    b.append(spec_table(spec))
+    s = rec["support"]
+    b.append(Heading("Support"))
+    b.append(Table(["quantity", "value"], [
+        ["lateral stiffness K_x", fmt(s["Kx_N_per_mm"], "N/mm")],
+        ["angular stiffness K_theta", fmt(s["Ktheta_Nmm_per_rad"], "N mm/rad")],
+        ["compliance-centre distance L_g (above the peg tip)", fmt(s["Lg_mm"], "mm")],
+    ], "The support evaluated"))
+    b.append(Heading("Cases"))
+    cases = rec["cases"]
+    b.append(Table(["#", "eps0", "theta0", "mu", "configurations", "l2", "l2'", "theta2", "l*"], [
+        [str(k + 1), fmt(c["eps0_mm"], "mm"), deg(c["theta0_rad"]), num(c["mu"]),
+         " > ".join(words(x) for x in c["configurations"]), fmt(c["l2_mm"], "mm"),
+         fmt(c["l2p_mm"], "mm"), fmt(c["theta2_rad"], "rad"), fmt(c["lstar_mm"], "mm")]
+        for k, c in enumerate(cases)], "Cases: contact sequence and two-point events "
+                                       "(l2, l2' [23], [24], theta2 = cD/l2 [14], l* [82])"))
+    yn = lambda v: "yes" if v else "no"  # noqa: E731
+    b.append(Table(["#", "peak F_z", "at", "peak normal force", "at", "chamfer crossed",
+                    "wedging [49]", "wedging (cone)", "jamming", "wobble ok", "jamming angle",
+                    "model valid"], [
+        [str(k + 1), fmt(c["peak_insertion_force_N"], "N"), fmt(c["peak_insertion_depth_mm"], "mm"),
+         fmt(c["peak_contact_force_N"], "N"), fmt(c["peak_contact_depth_mm"], "mm"),
+         yn(c["chamfer_crossed"]), yn(c["wedging"]), yn(c["wedging_exact"]), yn(c["jamming"]),
+         yn(c["wobble_ok"]), deg(c["jamming_angle_rad"]), yn(c["model_valid"])]
+        for k, c in enumerate(cases)], "Cases: peak forces and the success conditions"))
+    f = np.where(np.isfinite(res.peak_contact_force), res.peak_contact_force, -np.inf)
+    order, seen = [], set()
+    for i in np.argsort(-f, kind="stable"):  # worst first, one of each mirror pair
+        p = res.frame
+        key = (round(float(p.e[i]), 9), round(float(p.th0[i]), 12), round(float(p.mu[i]), 9))
+        if key not in seen and len(order) < MAX_CASES:
+            seen.add(key)
+            order.append(int(i))
+    worst = order[0]
+    b.extend(equations(res, worst, f"Equations at case {worst + 1} (largest peak contact force)"))
+    b.append(Heading("Insertion histories"))
+    labels = [f"case {i + 1}\neps0 = {num(res.eps0[i], 3)} mm, theta0 = "
+              f"{num(math.degrees(res.theta0[i]), 3)} deg, mu = {num(res.frame.mu[i], 3)}"
+              for i in order]
+    what = ("every case" if len(order) == len(res) else
+            f"the {len(order)} cases of largest peak contact force (mirror images "
+            f"(eps0, theta0) -> (-eps0, -theta0) shown once)")
+    b.extend(figure_blocks(res, order, labels, what))
+    return b

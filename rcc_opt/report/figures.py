@@ -1,0 +1,239 @@
+"""Report figures (matplotlib, Agg backend, imported lazily).
+
+Every builder takes result objects (a :class:`~rcc_opt.model.cases.CaseResults` and the indices
+of the cases to draw, the depth histories of :func:`~rcc_opt.model.cases.history`, or the
+problem's grid evaluation) and returns a :class:`matplotlib.figure.Figure`; nothing here
+re-derives a force.  Units: N, mm, rad (angles on the tilt axes in rad, as in Whitney 1982).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+# One colour per configuration, shared by every figure (the near family warm, far family cool).
+CONFIG_COLORS = {
+    "chamfer": "#f4c27a",
+    "one_point_lip": "#9ecae1",
+    "one_point_tip": "#c6dbef",
+    "line": "#d9d9d9",
+    "two_point": "#fc9272",
+    "two_point_reverse": "#fcbba1",
+    "one_point_lip_far": "#a1d99b",
+    "one_point_tip_far": "#c7e9c0",
+    "line_far": "#bdbdbd",
+    "blocked": "#969696",
+}
+CASE_COLORS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def new_figure(figsize, **adjust):
+    """A Figure not registered with pyplot (no global state, freed with the object).  Fixed
+    margins (``adjust``: subplots_adjust arguments) instead of a layout engine: the layout
+    engines redo the tick layout several times per save, which triples the rendering time."""
+    _plt()
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    if adjust:
+        fig.subplots_adjust(**adjust)
+    return fig
+
+
+def save(fig, path, **kw):
+    fig.savefig(path, dpi=kw.pop("dpi", 110), **kw)
+    return path
+
+
+def _segments(h):
+    """Contiguous runs of one configuration in a history: [(name, depth0, depth1)]."""
+    names = h["configuration"].to_numpy()
+    l = h["depth"].to_numpy()
+    out = []
+    start = 0
+    for k in range(1, len(names) + 1):
+        if k == len(names) or names[k] != names[start]:
+            out.append((names[start], l[start], l[k - 1]))
+            start = k
+    return [s for s in out if s[0] != "free" and s[2] > s[1]]
+
+
+def history_figure(histories, labels):
+    """Whitney (1982) Figs. 20-25 style: F_z, F_x, M and theta against depth, one column per
+    case, the background shaded by contact configuration.  ``histories``: DataFrames of
+    :func:`rcc_opt.model.cases.history`."""
+    n = len(histories)
+    W = 3.3 * n + 0.9
+    fig = new_figure((W, 7.8), left=0.85 / W, right=1 - 0.15 / W, top=0.93, bottom=0.15,
+                     hspace=0.12, wspace=0.45)
+    axes = fig.subplots(4, n, sharex="col", squeeze=False)
+    rows = (("F_z", "insertion force F_z (N)"), ("F_x", "lateral force F_x (N)"),
+            ("M", "moment M (N mm)"), ("theta", "tilt theta (rad)"))
+    # fewer, shorter tick labels: the tick layout is most of the rendering time
+    seen = {}
+    for j, (h, lab) in enumerate(zip(histories, labels)):
+        segs = _segments(h)
+        for i, (key, ylabel) in enumerate(rows):
+            ax = axes[i, j]
+            for name, a, b in segs:
+                p = ax.axvspan(a, b, color=CONFIG_COLORS.get(name, "#eeeeee"), alpha=0.6, lw=0)
+                seen.setdefault(name, p)
+            ax.plot(h["depth"], h[key], color="k", lw=1.2)
+            if key == "F_z":
+                ax.plot(h["depth"], h["contact_force"], color="#d62728", lw=1.0, ls="--",
+                        label="largest normal force (N)")
+            ax.axhline(0, color="0.5", lw=0.5)
+            ax.set_ylabel(ylabel)
+            ax.grid(alpha=0.3, lw=0.5)
+        axes[0, j].set_title(lab, fontsize=8)
+        axes[-1, j].set_xlabel("depth l (mm)")
+    axes[0, 0].legend(loc="upper right", fontsize=7)
+    fig.legend([seen[k] for k in seen], [k.replace("_", " ") for k in seen], loc="lower center",
+               ncol=min(len(seen), 5), fontsize=8, title="configuration", title_fontsize=8)
+    return fig
+
+
+def lifecycle_figure(res, idx, labels, histories):
+    """Life-cycle plot (Whitney 1982, Figs. 6, 8): |theta| against depth l on log axes, with the
+    wobble limit theta_m = sqrt(2c) [15], the wedging angle theta_w = c/mu [50], the two-point
+    geometry theta = cD/l [14] and the wedging depth l_w = mu d [49] of each case."""
+    from .physics import case_constants
+
+    fig = new_figure((6.4, 4.4), left=0.12, right=0.97, top=0.96, bottom=0.12)
+    ax = fig.subplots()
+    lmax = float(max(res.depth[i] for i in idx))
+    lines = {}  # each limit drawn once: (kind, value) -> label
+    tmax = 0.0
+    for k, (i, lab, h) in enumerate(zip(idx, labels, histories)):
+        col = CASE_COLORS[k % len(CASE_COLORS)]
+        q = case_constants(res, i)
+        l = h["depth"].to_numpy()
+        th = np.abs(h["theta"].to_numpy())
+        ok = (l > 0) & (th > 1e-9)
+        ax.plot(l[ok], th[ok], color=col, lw=1.6, label=lab.split("\n")[0])
+        if np.isfinite(res.l2[i]):
+            ax.plot([res.l2[i]], [abs(res.theta2[i])], "o", color=col, ms=6, mfc="none")
+        tmax = max(tmax, q["theta_m"])
+        lines.setdefault(("cD", round(q["cD"], 9)), f"two-point geometry theta = cD/l (cD = {q['cD']:.3g} mm)")
+        lines.setdefault(("m", round(q["theta_m"], 9)), f"wobble limit theta_m = sqrt(2c) = {q['theta_m']:.3g} rad")
+        lines.setdefault(("w", round(q["theta_w"], 9)),
+                         f"wedging angle theta_w = c/mu = {q['theta_w']:.3g} rad (mu = {q['mu']:.3g})")
+        lines.setdefault(("lw", round(q["l_w"], 9)), f"l_w = mu d = {q['l_w']:.3g} mm")
+    styles = {"m": ("0.3", "-."), "w": ("#d62728", "--"), "lw": ("#555555", ":"), "cD": ("0.45", (0, (1, 2)))}
+    n_w = 0
+    for (kind, val), lab in lines.items():
+        col, ls = styles[kind]
+        if kind == "w":  # one colour per wedging angle (they differ with friction)
+            col = ("#d62728", "#ff7f0e", "#9467bd", "#8c564b")[n_w % 4]
+            n_w += 1
+        if kind == "cD":
+            ll = np.geomspace(val / (1.5 * tmax), lmax, 100)
+            ax.plot(ll, val / ll, color=col, lw=1.0, ls=ls, label=lab)
+        elif kind == "lw":
+            ax.axvline(val, color=col, lw=0.9, ls=ls, label=lab)
+        else:
+            ax.axhline(val, color=col, lw=0.9, ls=ls, label=lab)
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
+
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    for axis in (ax.xaxis, ax.yaxis):  # plain labels (mathtext 10^n is slow), no minor ticks
+        axis.set_major_locator(LogLocator(base=10))
+        axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        axis.set_minor_locator(NullLocator())
+    ax.set_xlim(1e-2, lmax * 1.05)
+    ax.set_ylim(top=3 * tmax)
+    ax.set_xlabel("depth l (mm)")
+    ax.set_ylabel("peg tilt |theta| (rad)")
+    ax.grid(alpha=0.3, lw=0.4)  # major only: minor log gridlines double the drawing time
+    ax.legend(fontsize=6.5, loc="lower left")
+    return fig
+
+
+def jamming_figure(res, idx, labels, histories, n_lambda=4):
+    """Jamming diagram (Whitney 1982, Fig. 11): the parallelogram
+    |M/(r F_z) + mu (1 + lambda) F_x/F_z| <= lambda, |F_x/F_z| <= 1/mu [55], [56] at several
+    depths (lambda = l/(2 r mu) [29]) with each case's force ratios during contact."""
+    from .physics import case_constants
+
+    n = len(idx)
+    W = 4.0 * n + 0.6
+    fig = new_figure((W, 4.4), left=0.8 / W, right=1 - 0.35 / W, top=0.89, bottom=0.12,
+                     wspace=0.5)
+    axes = fig.subplots(1, n, squeeze=False)[0]
+    import matplotlib
+
+    for ax, i, lab, h in zip(axes, idx, labels, histories):
+        q = case_constants(res, i)
+        mu, r = q["mu"], q["r"]
+        d = h[(h["depth"] > 0) & (h["F_z"] > 1e-9)]
+        depth = float(res.depth[i])
+        l2, ls = res.l2[i], res.lstar[i]
+        if np.isfinite(l2):
+            ds = sorted({float(l2), float(ls), 0.5 * depth, depth})
+        else:
+            ds = [depth / 8, depth / 4, depth / 2, depth]
+        ds = ds[:n_lambda]
+        cmap = matplotlib.colormaps["viridis"]
+        for k, l in enumerate(ds):
+            lam = l / (2 * r * mu)
+            x = np.array([1 / mu, 1 / mu, -1 / mu, -1 / mu, 1 / mu])
+            y = np.array([lam, -lam, -lam, lam, lam]) - mu * (1 + lam) * x
+            ax.plot(x, y, color=cmap(k / max(len(ds) - 1, 1)), lw=1.0,
+                    label=f"l = {l:.3g} mm (lambda = {lam:.3g})")
+        if len(d):
+            X = d["F_x"].to_numpy() / d["F_z"].to_numpy()
+            Y = d["M"].to_numpy() / (r * d["F_z"].to_numpy())
+            sc = ax.scatter(X, Y, c=d["depth"], s=6, cmap="magma", zorder=3)
+            cb = fig.colorbar(sc, ax=ax, shrink=0.8)
+            cb.set_label("depth l (mm)")
+        ax.set_xlabel("F_x / F_z (-)")
+        ax.set_ylabel("M / (r F_z) (-)")
+        ax.set_title(lab, fontsize=8)
+        ax.grid(alpha=0.3, lw=0.5)
+        ax.legend(fontsize=6, loc="upper right")
+    return fig
+
+
+def error_box_figure(box):
+    """The error box in the (eps0, theta0) plane: heat map of the peak contact force (largest
+    over friction and clearance extremes, from the problem's 41 x 41 grid evaluation), the
+    wedging limit |theta0 + s eps0| < c/mu [53], [54] and the chamfer limits |eps0| < w + cR
+    [51] of the design (shifted by the payload sag, if any), the certified worst case marked.
+    ``box``: the dict of :func:`rcc_opt.report.physics.box_map`."""
+    fig = new_figure((6.4, 5.2), left=0.12, right=0.98, top=0.97, bottom=0.21)
+    ax = fig.subplots()
+    e, t, F = box["eps0"], np.degrees(box["theta0"]), box["peak_contact_force"]
+    m = ax.pcolormesh(e, t, F.T, shading="nearest", cmap="viridis")
+    cb = fig.colorbar(m, ax=ax)
+    cb.set_label("peak contact force, worst of friction and clearance (N)")
+    ax.plot([e[0], e[-1], e[-1], e[0], e[0]], [t[0], t[0], t[-1], t[-1], t[0]], color="k", lw=1.2,
+            label="error box")
+    xl = box["chamfer_limit"]
+    x_span = max(abs(e[0]), abs(e[-1]), abs(xl[0]), abs(xl[1])) * 1.12
+    x = np.linspace(-x_span, x_span, 50)
+    for sgn in (1, -1):
+        ax.plot(x, np.degrees(sgn * box["theta_w"] - box["s"] * (x + box["sag"][0]) - box["sag"][1]),
+                color="#d62728", lw=1.3, ls="--",
+                label="wedging limit |theta0 + s eps0| = c/mu [53]" if sgn > 0 else None)
+    for k, xv in enumerate(xl):
+        ax.axvline(xv, color="#ff7f0e", lw=1.3, ls="-.",
+                   label="chamfer limit |eps0| = w + cR [51]" if k == 0 else None)
+    w = box["worst"]
+    if w is not None:
+        ax.plot([w[0]], [np.degrees(w[1])], marker="*", color="#d62728", ms=14, mec="w",
+                label="certified worst case", ls="none")
+    t_span = max(abs(t[0]), abs(t[-1]), np.degrees(box["theta_w"])) * 1.25
+    ax.set_xlim(-x_span, x_span)
+    ax.set_ylim(-t_span, t_span)
+    ax.set_xlabel("initial lateral error eps0 (mm)")
+    ax.set_ylabel("initial angular error theta0 (deg)")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2)
+    return fig

@@ -1,0 +1,85 @@
+"""Number formatting and escaping shared by the markdown and typst renderers.
+
+Every number a report prints goes through :func:`fmt`, so the markdown, the PDF and the
+tests agree on the digits (the tests format design.json values with the same function).
+"""
+from __future__ import annotations
+
+import math
+
+SIG = 4  # significant figures of every reported quantity unless told otherwise
+
+
+def num(x, sig: int = SIG) -> str:
+    """``x`` to ``sig`` significant figures: fixed notation for 1e-3 <= |x| < 1e6 (no trailing
+    zeros), else ``1.234e-5``; ``-`` for None / nan; ``inf`` spelled out."""
+    if x is None:
+        return "-"
+    if isinstance(x, bool):
+        return "yes" if x else "no"
+    x = float(x)
+    if math.isnan(x):
+        return "-"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    if x == 0:
+        return "0"
+    ax = abs(x)
+    if 1e-3 <= ax < 1e6:
+        exp = math.floor(math.log10(ax))
+        decimals = max(sig - 1 - exp, 0)
+        s = f"{round(x, decimals):.{decimals}f}"
+        if "." in s:
+            s = s.rstrip("0").rstrip(".")
+        # rounding may carry into a new digit (9.9996 -> 10.000): fine, still sig figures
+        return "0" if s in ("-0", "") else s
+    m, e = f"{x:.{sig - 1}e}".split("e")
+    if "." in m:
+        m = m.rstrip("0").rstrip(".")
+    return f"{m}e{int(e)}"
+
+
+def fmt(x, unit: str = "", sig: int = SIG) -> str:
+    """A quantity with its unit: ``fmt(3.8587, "mm") == "3.859 mm"``."""
+    s = num(x, sig)
+    return f"{s} {unit}" if unit and s != "-" else s
+
+
+def deg(x_rad, sig: int = SIG) -> str:
+    """An angle given in rad, printed in degrees."""
+    return fmt(None if x_rad is None else math.degrees(x_rad), "deg", sig)
+
+
+def angle(x_rad, sig: int = SIG) -> str:
+    """An angle in rad and deg: ``0.008727 rad (0.5 deg)``."""
+    if x_rad is None or (isinstance(x_rad, float) and math.isnan(x_rad)):
+        return "-"
+    return f"{fmt(x_rad, 'rad', sig)} ({deg(x_rad, sig)})"
+
+
+def words(name: str) -> str:
+    """A code name in words: ``two_point_reverse`` -> ``two point reverse``."""
+    return str(name).replace("_", " ")
+
+
+# -- escaping ---------------------------------------------------------------------------------
+
+_TYPST_SPECIAL = set('\\#$*_@<>[]`~/=-+\'"{}')
+
+
+def typst_text(s: str) -> str:
+    """Escape ``s`` for typst markup (every markup-active character gets a backslash)."""
+    return "".join("\\" + ch if ch in _TYPST_SPECIAL else ch for ch in str(s))
+
+
+def typst_string(s: str) -> str:
+    """A typst string literal."""
+    return '"' + str(s).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+_MD_SPECIAL = set("\\`*_[]<>|#")
+
+
+def md_text(s: str) -> str:
+    """Escape ``s`` for markdown text and table cells."""
+    return "".join("\\" + ch if ch in _MD_SPECIAL else ch for ch in str(s))

@@ -1,0 +1,121 @@
+"""Write reports: markdown (PNG figures beside it) and PDF (typst, vector figures).
+
+Everything is built in a temporary folder inside the output folder first (figures, report.md,
+report.typ, report.pdf), then moved into place file by file with :func:`os.replace`; if any step
+fails the temporary folder is removed and the output folder holds no new report file.
+"""
+from __future__ import annotations
+
+import io
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+from ..io import write_bytes_atomic, write_json_atomic, write_text_atomic
+from .doc import Figure, render_markdown, render_typst
+
+FORMATS = ("md", "pdf")
+
+
+def compile_typst(typ_path: Path) -> bytes:
+    """Compile a typst file to PDF bytes with the bundled compiler and fonts (nothing fetched)."""
+    import typst
+
+    return typst.compile(str(typ_path), root=str(typ_path.parent), ignore_system_fonts=True)
+
+
+def _figure_bytes(fig, fmt: str) -> bytes:
+    buf = io.BytesIO()
+    kw = {"dpi": 100} if fmt == "png" else {}
+    fig.savefig(buf, format=fmt, **kw)
+    return buf.getvalue()
+
+
+def write_blocks(blocks: list, out_dir, formats=FORMATS) -> list[Path]:
+    """Render ``blocks`` into ``out_dir`` as report.md (+ figure PNGs) and/or report.pdf.
+
+    Returns the paths written (final locations)."""
+    formats = tuple(formats)
+    bad = [f for f in formats if f not in FORMATS]
+    if bad or not formats:
+        raise ValueError(f"report formats must be among {FORMATS}, got {formats}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".report-", dir=out))
+    try:
+        final: list[str] = []
+        figs = [b for b in blocks if isinstance(b, Figure)]
+        for f in figs:
+            if "md" in formats:
+                write_bytes_atomic(tmp / f"{f.stem}.png", _figure_bytes(f.fig, "png"))
+                final.append(f"{f.stem}.png")
+            if "pdf" in formats:
+                write_bytes_atomic(tmp / f"{f.stem}.svg", _figure_bytes(f.fig, "svg"))
+        if "md" in formats:
+            write_text_atomic(tmp / "report.md", render_markdown(blocks))
+            final.append("report.md")
+        if "pdf" in formats:
+            typ = write_text_atomic(tmp / "report.typ", render_typst(blocks, "svg"))
+            write_bytes_atomic(tmp / "report.pdf", compile_typst(typ))
+            final.append("report.pdf")
+        paths = []
+        for name in final:  # every file is complete: move them into place
+            os.replace(tmp / name, out / name)
+            paths.append(out / name)
+        return paths
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def write_design_report(result, doc: dict, out_dir, formats=FORMATS) -> list[Path]:
+    """Design report of a :class:`~rcc_opt.design.solve.DesignResult` into ``out_dir``.
+
+    ``doc`` is ``design_record(result)`` (the design.json document); the report prints its
+    numbers.  Returns the paths written (report.md, fig_*.png, report.pdf)."""
+    from .content import design_document
+
+    return write_blocks(design_document(result, doc), out_dir, formats)
+
+
+def write_evaluate_report(evaluation, out_dir, formats=FORMATS) -> list[Path]:
+    """Evaluate report of an :class:`~rcc_opt.evaluate.Evaluation` into ``out_dir``."""
+    from .content import evaluate_document
+
+    return write_blocks(evaluate_document(evaluation), out_dir, formats)
+
+
+def spec_paths(paths) -> list[Path]:
+    """TOML files of ``paths`` (a folder stands for its ``*.toml``, sorted)."""
+    out = []
+    for p in map(Path, paths):
+        out.extend(sorted(p.glob("*.toml")) if p.is_dir() else [p])
+    return out
+
+
+def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
+    """For each spec: design (if it has design variables) or evaluate, then write the report
+    and design.json / evaluation.json into ``out_root/<spec name>/``.  Returns every path
+    written.  The report is written before the JSON, so a failed report leaves neither."""
+    from ..design.record import design_record
+    from ..design.solve import design
+    from ..evaluate import evaluate_spec
+    from ..spec import load_spec
+
+    say = progress or (lambda msg: None)
+    written: list[Path] = []
+    for path in spec_paths(paths):
+        spec = load_spec(path)
+        out = Path(out_root) / spec.name
+        if spec.design_variables:
+            say(f"{spec.name}: design")
+            result = design(spec)
+            doc = design_record(result)
+            written += write_design_report(result, doc, out, formats)
+            written.append(write_json_atomic(out / "design.json", doc))
+        else:
+            say(f"{spec.name}: evaluate")
+            ev = evaluate_spec(spec)
+            written += write_evaluate_report(ev, out, formats)
+            written.append(write_json_atomic(out / "evaluation.json", ev.record()))
+    return written

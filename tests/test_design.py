@@ -1,0 +1,130 @@
+"""Robust design: optimality against brute force, certification, seed direction, CLI contract."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rcc_opt.design.brute import brute_force
+from rcc_opt.design.problem import build_problem
+from rcc_opt.design.solve import certify, design, violated
+from rcc_opt.spec import load_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+SPECS = sorted(p for p in (ROOT / "problems").glob("design_*.toml") if "infeasible" not in p.name)
+
+
+@pytest.fixture(scope="module")
+def results():
+    return {p.stem: design(load_spec(p)) for p in SPECS}
+
+
+def test_there_are_at_least_six_design_specs():
+    assert len(SPECS) >= 6
+
+
+@pytest.mark.parametrize("path", SPECS, ids=lambda p: p.stem)
+def test_design_is_certified_and_beats_brute_force(results, path):
+    r = results[path.stem]
+    assert r.status == "optimal", r.message
+    assert not violated(r.worst.margins)
+    assert r.worst.grid == "41x41" and r.worst.n >= 41 * 41
+    pb = build_problem(load_spec(path))
+    x, cert = brute_force(pb, n=17, keep=3, zooms=3, screen_grid=5)
+    assert cert is not None
+    # at least as good as the grid search (same certification), within 0.5 %
+    assert r.objective <= cert.value * 1.005, (r.support, x, r.objective, cert.value)
+
+
+@pytest.mark.parametrize("name", ["design_paper", "design_horizontal_payload"])
+def test_no_better_feasible_neighbour(results, name):
+    """Perturb the optimum within its bounds: no feasible neighbour is better beyond tolerance."""
+    r = results[name]
+    pb = r.problem
+    rng = np.random.default_rng(7)
+    for _ in range(12):
+        x = {}
+        for v, val in r.support.items():
+            lo, hi = pb.bounds[v]
+            if lo == hi:
+                x[v] = lo
+            elif v == "Lg":
+                x[v] = float(np.clip(val + rng.normal(0, 0.03 * (hi - lo)), lo, hi))
+            else:
+                x[v] = float(np.clip(val * np.exp(rng.normal(0, 0.05)), lo, hi))
+        c = certify(pb, x)
+        if not violated(c.margins):
+            assert c.value >= r.objective * (1 - 1e-3), (x, c.value, r.objective)
+
+
+def test_seed_bounds_the_nlp_from_above(results):
+    """The GP seed's objective is an upper bound on the closed-form worst case at the seed
+    support (documented in seed.py), and the NLP improves on the seed support."""
+    for name, r in results.items():
+        s = r.seed
+        if s.get("support_internal") is None:
+            continue
+        exact_at_seed = certify(r.problem, s["support_internal"]).value
+        assert s["objective"] >= exact_at_seed * (1 - 1e-6), name
+        assert r.objective <= exact_at_seed * (1 + 1e-6), name
+
+
+def test_payload_optimum_is_interior(results):
+    r = results["design_horizontal_payload"]
+    lo, hi = r.problem.bounds["Kx"]
+    assert lo * 1.01 < r.support["Kx"] < hi * 0.99
+    act = [c["name"] for c in r.constraints if c["active"]]
+    assert "chamfer_crossed" in act
+
+
+def test_no_rcc_costs_force(results):
+    assert results["design_no_rcc"].objective > results["design_paper"].objective * 1.5
+
+
+def test_infeasible_spec_names_the_constraint():
+    r = design(load_spec(ROOT / "problems" / "design_infeasible.toml"))
+    assert r.status == "infeasible"
+    assert r.constraints[0]["name"] == "chamfer_crossed"
+    assert "2.5 mm" in r.message and "chamfer width 2 mm" in r.message
+
+
+def _cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "rcc_opt", *args], capture_output=True, text=True,
+                          cwd=cwd, timeout=600)
+
+
+def test_cli_design_contract(tmp_path):
+    out = tmp_path / "d"
+    p = _cli("design", str(ROOT / "problems" / "design_paper.toml"), "--out", str(out), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads((out / "design.json").read_text())
+    assert set(doc) >= {"status", "support", "objective", "worst_case", "constraints", "seed",
+                        "solver", "certification", "spec_sha256", "version"}
+    assert set(doc["support"]) == {"Kx_N_per_mm", "Ktheta_Nmm_per_rad", "Lg_mm"}
+    assert set(doc["objective"]) == {"name", "value", "unit"}
+    assert set(doc["worst_case"]) >= {"eps0_mm", "theta0_rad", "mu", "clearance_ratio",
+                                      "peak_contact_force_N", "peak_insertion_force_N",
+                                      "configurations"}
+    for c in doc["constraints"]:
+        assert set(c) >= {"name", "margin", "unit", "active", "sensitivity"}
+    assert set(doc["seed"]) >= {"support", "objective", "status", "time_s"}
+    assert set(doc["solver"]) >= {"status", "iterations", "outer_iterations", "scenarios", "time_s"}
+    assert set(doc["certification"]) >= {"grid", "worst_peak_contact_force_N", "violations"}
+    assert doc["status"] == "optimal" and doc["certification"]["violations"] == []
+    assert doc["spec_sha256"] == load_spec(ROOT / "problems" / "design_paper.toml").sha256
+
+
+def test_cli_design_exit_codes(tmp_path):
+    p = _cli("design", str(ROOT / "problems" / "design_infeasible.toml"), "--out", str(tmp_path / "i"),
+             cwd=tmp_path)
+    assert p.returncode == 3
+    assert json.loads((tmp_path / "i" / "design.json").read_text())["status"] == "infeasible"
+    bad = tmp_path / "bad.toml"
+    bad.write_text((ROOT / "problems" / "design_paper.toml").read_text().replace(
+        'chamfer_angle = "45 deg"', 'chamfer_angle = "95 deg"'))
+    p = _cli("design", str(bad), "--out", str(tmp_path / "b"), cwd=tmp_path)
+    assert p.returncode == 2
+    assert "hole.chamfer_angle" in p.stderr and "Traceback" not in p.stderr
+    assert not (tmp_path / "b").exists()

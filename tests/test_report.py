@@ -1,0 +1,229 @@
+"""Reports: every file written, numbers equal to design.json, PDF text, labelled figures,
+atomic failure.  The built-in design problem is solved once (module fixture)."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from rcc_opt import __version__
+from rcc_opt.report import design_document, evaluate_document, fmt, write_design_report
+from rcc_opt.report import write as report_write
+from rcc_opt.report.doc import Figure, math_to_text, render_markdown, render_typst, Para, Table
+from rcc_opt.report.fmt import num, typst_text
+
+UNIT = re.compile(r"\((N|mm|rad|deg|N mm|-|1/mm)\)$")
+DESIGN_SECTIONS = ["Summary", "Specification", "Constraints and margins",
+                   "Active constraints and sensitivities", "Seed versus NLP", "Certification",
+                   "Certified worst case", "Reference supports on the same box",
+                   "Equations at the certified worst case", "Insertion at the worst cases"]
+FIGURES = ["fig_error_box", "fig_history", "fig_lifecycle", "fig_jamming"]
+
+
+@pytest.fixture(scope="module")
+def designed():
+    from rcc_opt.design.record import design_record
+    from rcc_opt.design.solve import design
+    from rcc_opt.spec import builtin_spec
+
+    result = design(builtin_spec("design"))
+    assert result.status == "optimal", result.message
+    return result, design_record(result)
+
+
+@pytest.fixture(scope="module")
+def report_dir(designed, tmp_path_factory):
+    result, doc = designed
+    out = tmp_path_factory.mktemp("design_report")
+    paths = write_design_report(result, doc, out, ("md", "pdf"))
+    return out, paths
+
+
+@pytest.fixture(scope="module")
+def evaluation():
+    from rcc_opt.evaluate import evaluate_spec
+    from rcc_opt.spec import load_spec
+
+    root = Path(__file__).resolve().parents[1]
+    return evaluate_spec(load_spec(root / "problems" / "whitney1982_lg45.toml"))
+
+
+# -------------------------------------------------------------------------------- formatting
+
+@pytest.mark.parametrize("x, text", [(1.0, "1"), (5000.0, "5000"), (53000.0, "53000"),
+                                     (3.858665825382155, "3.859"), (0.008726646, "0.008727"),
+                                     (-1.35, "-1.35"), (7.694e-4, "7.694e-4"), (1.3e-10, "1.3e-10"),
+                                     (None, "-"), (float("nan"), "-"), (0.0, "0")])
+def test_num(x, text):
+    assert num(x) == text
+
+
+def test_fmt_units():
+    assert fmt(3.8587, "mm") == "3.859 mm"
+    assert fmt(None, "mm") == "-"
+
+
+def test_typst_escaping_roundtrips_through_the_compiler(tmp_path):
+    import pypdf
+    import typst
+
+    nasty = "a #b $c$ *d* _e_ @f <g> [h] `i` ~j // k \\ l = m - n + o 'p' \"q\" {r}"
+    src = tmp_path / "t.typ"
+    src.write_text(render_typst([Para(nasty), Table(["#", "$"], [[nasty, "x_1"]])]))
+    pdf = tmp_path / "t.pdf"
+    typst.compile(str(src), output=str(pdf), ignore_system_fonts=True)
+    text = pypdf.PdfReader(str(pdf)).pages[0].extract_text()
+    assert "#b" in text and "@f" in text and "<g>" in text and "[h]" in text
+    assert typst_text("#") == "\\#"
+
+
+def test_math_to_text():
+    assert math_to_text('theta_m = sqrt(2 c) = 0.07 "rad"') == "θ_m = √(2 c) = 0.07 rad"
+
+
+# -------------------------------------------------------------------------------- design report
+
+def test_every_report_file_exists(report_dir):
+    out, paths = report_dir
+    names = {p.name for p in paths}
+    assert names == {"report.md", "report.pdf", *(f + ".png" for f in FIGURES)}
+    for p in paths:
+        assert p.exists() and p.stat().st_size > 1000, p
+        assert p.parent == out
+    assert not list(out.glob(".report-*")), "temporary folder left behind"
+    assert not list(out.glob("*.svg")) and not list(out.glob("*.typ"))
+
+
+def test_markdown_numbers_equal_design_json(designed, report_dir):
+    result, doc = designed
+    md = (report_dir[0] / "report.md").read_text()
+    s = doc["support"]
+    for text in (fmt(s["Kx_N_per_mm"], "N/mm"), fmt(s["Ktheta_Nmm_per_rad"], "N mm/rad"),
+                 fmt(s["Lg_mm"], "mm"), fmt(doc["objective"]["value"], "N"),
+                 fmt(doc["worst_case"]["peak_insertion_force_N"], "N"),
+                 fmt(doc["seed"]["objective"], "N"), fmt(doc["seed"]["gap"], "N")):
+        assert text in md, text
+    rows = {r.split("|")[1].strip(): r.split("|")[2].strip()
+            for r in md.splitlines() if r.startswith("| ") and r.count("|") == 3}
+    assert rows["lateral stiffness K\\_x"] == fmt(s["Kx_N_per_mm"], "N/mm")
+    assert rows["compliance-centre distance L\\_g (above the peg tip)"] == fmt(s["Lg_mm"], "mm")
+    assert rows["certified worst-case peak contact force"] == fmt(doc["objective"]["value"], "N")
+    # spec, hash and version named
+    spec = result.problem.spec
+    assert spec.sha256 in md and __version__ in md and spec.name.replace("_", "\\_") in md
+    for sens in doc["sensitivities"]:
+        assert sens["text"] in md
+    assert "raising the minimum lateral stiffness K\\_x by 1 N/mm costs" in md
+    # relative figure links that resolve
+    for link in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md):
+        assert not Path(link).is_absolute() and (report_dir[0] / link).exists()
+    for sec in DESIGN_SECTIONS:
+        assert f"## {sec}" in md, sec
+
+
+def test_pdf_text_holds_the_design(designed, report_dir):
+    import pypdf
+
+    result, doc = designed
+    reader = pypdf.PdfReader(str(report_dir[0] / "report.pdf"))
+    text = "\n".join(p.extract_text() for p in reader.pages)
+    flat = re.sub(r"\s+", " ", text)
+    s = doc["support"]
+    for value in (num(s["Kx_N_per_mm"]), num(s["Ktheta_Nmm_per_rad"]), num(s["Lg_mm"]),
+                  num(doc["objective"]["value"]), doc["spec_sha256"][:16]):
+        assert value in flat, value
+    for sec in DESIGN_SECTIONS:
+        assert sec in flat, sec
+    assert f"1 / {len(reader.pages)}" in flat  # page numbers
+    assert "(1)" in flat and "Figure 1" in flat  # numbered equations and figure captions
+
+
+def test_reference_supports_compared(designed, report_dir):
+    md = (report_dir[0] / "report.md").read_text()
+    table = md.split("## Reference supports on the same box")[1].split("## ")[0]
+    for name in ("chosen", "GP seed", "bound midpoint", "no RCC", "Draper 4B"):
+        assert name in table
+    # the chosen support is no worse on the grid than its certified value
+    result, doc = designed
+    chosen = [r for r in table.splitlines() if r.startswith("| chosen")][0].split("|")
+    assert float(chosen[5].split()[0]) <= doc["objective"]["value"] * (1 + 1e-9)
+
+
+def test_figures_have_labelled_axes_with_units(designed):
+    result, doc = designed
+    figs = [b for b in design_document(result, doc) if isinstance(b, Figure)]
+    assert [f.stem for f in figs] == FIGURES
+    for f in figs:
+        axes = f.fig.get_axes()
+        assert axes, f.stem
+        for ax in axes:
+            assert UNIT.search(ax.get_ylabel()), (f.stem, ax.get_ylabel())
+            if ax.get_label() == "<colorbar>":
+                continue
+            shared = ax.get_shared_x_axes().get_siblings(ax)
+            xl = [a.get_xlabel() for a in shared if a.get_xlabel()]
+            assert xl and all(UNIT.search(x) for x in xl), (f.stem, xl)
+        assert f.caption
+
+
+def test_failed_pdf_leaves_no_report_files(designed, tmp_path, monkeypatch):
+    result, doc = designed
+
+    def boom(path):
+        raise RuntimeError("typst failed")
+
+    monkeypatch.setattr(report_write, "compile_typst", boom)
+    out = tmp_path / "out"
+    with pytest.raises(RuntimeError, match="typst failed"):
+        write_design_report(result, doc, out, ("md", "pdf"))
+    assert list(out.iterdir()) == []
+
+
+def test_markdown_only(designed, tmp_path):
+    result, doc = designed
+    paths = write_design_report(result, doc, tmp_path, ("md",))
+    assert {p.name for p in paths} == {"report.md", *(f + ".png" for f in FIGURES)}
+    with pytest.raises(ValueError):
+        write_design_report(result, doc, tmp_path, ("html",))
+
+
+# -------------------------------------------------------------------------------- evaluate report
+
+def test_evaluate_report(evaluation, tmp_path):
+    import pypdf
+
+    paths = report_write.write_evaluate_report(evaluation, tmp_path, ("md", "pdf"))
+    assert {p.name for p in paths} == {"report.md", "report.pdf", "fig_history.png",
+                                       "fig_lifecycle.png", "fig_jamming.png"}
+    md = (tmp_path / "report.md").read_text()
+    rec = evaluation.record()
+    for c in rec["cases"]:
+        for key, unit in (("peak_insertion_force_N", "N"), ("peak_contact_force_N", "N"),
+                          ("l2_mm", "mm"), ("lstar_mm", "mm")):
+            assert fmt(c[key], unit) in md, key
+    # the paper's worked example: l2 = 5.83 mm, l* = 10.3 mm, peak F_z 9.34 N (EQUATIONS.md)
+    assert "5.836 mm" in md and "10.3 mm" in md and "9.341 N" in md
+    assert evaluation.spec.sha256 in md
+    text = " ".join(p.extract_text() for p in pypdf.PdfReader(str(tmp_path / "report.pdf")).pages)
+    assert "Cases" in text and "Support" in text and "53000" in text
+    for f in (b for b in evaluate_document(evaluation) if isinstance(b, Figure)):
+        for ax in f.fig.get_axes():
+            assert UNIT.search(ax.get_ylabel()), (f.stem, ax.get_ylabel())
+
+
+def test_report_specs_evaluates_a_fixed_spec(tmp_path):
+    import json
+
+    root = Path(__file__).resolve().parents[1]
+    paths = report_write.report_specs([root / "problems" / "whitney1982_lg1.toml"], tmp_path, ("md",))
+    out = tmp_path / "whitney1982_lg1"
+    assert out / "evaluation.json" in paths and (out / "report.md").exists()
+    doc = json.loads((out / "evaluation.json").read_text())
+    assert fmt(doc["support"]["Lg_mm"], "mm") in (out / "report.md").read_text()
+    assert not (out / "design.json").exists()
+
+
+def test_markdown_render_is_plain_text_safe():
+    md = render_markdown([Table(["a|b"], [["x_y*z"]])])
+    assert "a\\|b" in md and "x\\_y\\*z" in md
