@@ -40,10 +40,30 @@ def print_table(rows: list[dict], columns: list[tuple[str, str]], out=sys.stdout
 
 # ---------------------------------------------------------------- evaluate
 
+def _formats(text: str):
+    """--format md|pdf|md,pdf (or none): the report files to write."""
+    if text == "none":
+        return ()
+    parts = tuple(dict.fromkeys(x.strip() for x in text.split(",") if x.strip()))
+    bad = [x for x in parts if x not in ("md", "pdf")]
+    if bad or not parts:
+        raise argparse.ArgumentTypeError(
+            f"--format = {text!r}: must be md, pdf, md,pdf or none; fix: e.g. --format md")
+    return parts
+
+
+def _add_report_options(p, what):
+    p.add_argument("--out", metavar="DIR", help=f"output folder (default reports/<spec name>/) for "
+                                                f"{what} and the report")
+    p.add_argument("--format", type=_formats, default=("md", "pdf"), metavar="md|pdf|md,pdf",
+                   help="report files to write (default md,pdf; 'none' for no report)")
+
+
 def _setup_evaluate(p):
     p.add_argument("spec", nargs="?", help="TOML spec (default: the built-in Whitney 1982 problem)")
     p.add_argument("--json", action="store_true", help="print one JSON document to stdout")
     p.add_argument("--history", metavar="DIR", help="write each case's depth history as CSV")
+    _add_report_options(p, "evaluation.json")
 
 
 def _run_evaluate(args):
@@ -54,6 +74,13 @@ def _run_evaluate(args):
     spec = _load(args.spec, "evaluate")
     ev = evaluate_spec(spec)
     doc = ev.record()
+    out = Path(args.out) if args.out else Path("reports") / spec.name
+    if args.format:
+        from .io import write_json_atomic
+        from .report import write_evaluate_report
+
+        write_evaluate_report(ev, out, formats=args.format)
+        write_json_atomic(out / "evaluation.json", doc)
     if args.history:
         out = Path(args.history)
         for i in range(len(ev.cases)):
@@ -80,6 +107,8 @@ def _run_evaluate(args):
                        ("ok", "ok"), ("configurations", "configurations")])
     if args.history:
         print(f"histories written to {args.history}/case_NN.csv")
+    if args.format:
+        print(f"wrote {out / 'evaluation.json'} and the report ({', '.join(args.format)}) in {out}")
     return EXIT_OK
 
 
@@ -113,7 +142,7 @@ def _run_verify(args):
 
 def _setup_design(p):
     p.add_argument("spec", nargs="?", help="TOML spec (default: the built-in design problem)")
-    p.add_argument("--out", metavar="DIR", help="output folder (default reports/<spec name>/)")
+    _add_report_options(p, "design.json")
     p.add_argument("--grid", type=int, default=41, help="certification grid per axis (default 41)")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
 
@@ -134,8 +163,13 @@ def _run_design(args):
     doc = design_record(result)
     out = Path(args.out) if args.out else Path("reports") / spec.name
     write_json_atomic(out / "design.json", doc)
+    if args.format:
+        from .report import write_design_report
+
+        write_design_report(result, doc, out, formats=args.format)
     print_design_summary(doc, spec)
-    print(f"wrote {out / 'design.json'}")
+    print(f"wrote {out / 'design.json'}" + (f" and the report ({', '.join(args.format)})"
+                                           if args.format else ""))
     return {"optimal": EXIT_OK, "infeasible": EXIT_INFEASIBLE}.get(doc["status"], EXIT_FAILED)
 
 
@@ -163,10 +197,29 @@ def print_design_summary(doc: dict, spec) -> None:
               f"{sv['outer_iterations']} outer, {sv['scenarios']} scenarios, {sv['time_s']:.2f} s")
 
 
+# ---------------------------------------------------------------- report
+
+def _setup_report(p):
+    p.add_argument("paths", nargs="+", help="spec files or folders of *.toml specs")
+    p.add_argument("--out", metavar="DIR", default="reports", help="output root (default reports/)")
+    p.add_argument("--format", type=_formats, default=("md", "pdf"), metavar="md|pdf|md,pdf",
+                   help="report files to write (default md,pdf)")
+
+
+def _run_report(args):
+    from .report import report_specs
+
+    say = lambda m: print(m, file=sys.stderr)  # noqa: E731
+    written = report_specs(args.paths, Path(args.out), formats=args.format or ("md",), progress=say)
+    print(f"wrote {len(written)} files under {args.out}")
+    return EXIT_OK
+
+
 COMMANDS = {
     "design": ("choose K_x, K_theta, L_g for the whole error box (robust NLP)", _setup_design, _run_design),
     "evaluate": ("evaluate a given support over the spec's error box", _setup_evaluate, _run_evaluate),
     "verify": ("compare the closed forms with the exact-geometry solver", _setup_verify, _run_verify),
+    "report": ("design or evaluate every spec given and write its report", _setup_report, _run_report),
 }
 
 

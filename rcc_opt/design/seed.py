@@ -350,8 +350,13 @@ class _GP:
     def solve(self):
         import cvxpy as cp
 
+        import warnings
+
         try:
-            self.problem.solve(gp=True, solver=cp.CLARABEL)
+            with warnings.catch_warnings():
+                # cvxpy warns "may be inaccurate" and says so in the status, which is recorded
+                warnings.simplefilter("ignore", UserWarning)
+                self.problem.solve(gp=True, solver=cp.CLARABEL)
         except cp.SolverError as exc:  # pragma: no cover - solver failure path
             return f"solver_error ({exc})"
         return self.problem.status

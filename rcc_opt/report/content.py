@@ -360,7 +360,8 @@ def design_document(result, doc: dict) -> list:
 
 def _seed_vs_nlp(b, sd, sv, s, o, status):
     """The seed-versus-NLP table and the gap."""
-    b.append(Table(["stage", "objective", "K_x", "K_theta", "L_g", "status", "iterations", "time"], [
+    b.append(Table(["stage", "objective", "K_x", "K_theta", "L_g", "status", "iterations",
+                    "time"], [
         ["GP seed (closed-form bound)", fmt(sd["objective"], "N")]
         + _support_cells(sd["support"]) + [str(sd["status"]), "-", fmt(sd["time_s"], "s", 3)],
         [f"NLP (exchange loop, start: {sv.get('start') or '-'})", fmt(sv.get("nlp_objective"), "N")]
@@ -369,7 +370,7 @@ def _seed_vs_nlp(b, sd, sv, s, o, status):
                                fmt(sv.get("time_s"), "s", 3)],
         ["certified (dense grid)", fmt(o["value"], "N")] + _support_cells(s)
         + [status, "-", "-"],
-    ], "The GP seed against the NLP"))
+    ], "The GP seed against the NLP (the NLP time is that of the whole design run)"))
     gap = sd.get("gap")
     b.append(Para(f"Gap, seed minus certified objective: {fmt(gap, 'N')}"
                   + (f" ({num(100 * gap / o['value'], 3)} % of the certified value)"

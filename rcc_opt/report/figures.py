@@ -25,20 +25,23 @@ CONFIG_COLORS = {
 CASE_COLORS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
 
 
-def _plt():
+def _mpl():
+    """Import matplotlib on first use, Agg backend (pyplot is never needed: the builders make
+    bare Figure objects, so no global figure state is kept)."""
+    import sys
+
     import matplotlib
 
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
+    if "matplotlib.pyplot" not in sys.modules:
+        matplotlib.use("Agg")
+    return matplotlib
 
 
 def new_figure(figsize, **adjust):
     """A Figure not registered with pyplot (no global state, freed with the object).  Fixed
     margins (``adjust``: subplots_adjust arguments) instead of a layout engine: the layout
     engines redo the tick layout several times per save, which triples the rendering time."""
-    _plt()
+    _mpl()
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=figsize)
@@ -191,7 +194,7 @@ def jamming_figure(res, idx, labels, histories, n_lambda=4):
         if len(d):
             X = d["F_x"].to_numpy() / d["F_z"].to_numpy()
             Y = d["M"].to_numpy() / (r * d["F_z"].to_numpy())
-            sc = ax.scatter(X, Y, c=d["depth"], s=6, cmap="magma", zorder=3)
+            sc = ax.scatter(X, Y, c=d["depth"], s=6, cmap="magma", zorder=3, rasterized=True)
             cb = fig.colorbar(sc, ax=ax, shrink=0.8)
             cb.set_label("depth l (mm)")
         ax.set_xlabel("F_x / F_z (-)")
@@ -211,7 +214,7 @@ def error_box_figure(box):
     fig = new_figure((6.4, 5.2), left=0.12, right=0.98, top=0.97, bottom=0.21)
     ax = fig.subplots()
     e, t, F = box["eps0"], np.degrees(box["theta0"]), box["peak_contact_force"]
-    m = ax.pcolormesh(e, t, F.T, shading="nearest", cmap="viridis")
+    m = ax.pcolormesh(e, t, F.T, shading="nearest", cmap="viridis", rasterized=True)
     cb = fig.colorbar(m, ax=ax)
     cb.set_label("peak contact force, worst of friction and clearance (N)")
     ax.plot([e[0], e[-1], e[-1], e[0], e[0]], [t[0], t[0], t[-1], t[-1], t[0]], color="k", lw=1.2,
