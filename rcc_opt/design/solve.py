@@ -243,6 +243,10 @@ def _exchange(problem, start, scenarios, log, n_grid, max_outer=15):
             if radius < 1e-7:
                 break
             continue
+        if n_grid is None:  # phase 1: the scenario set only, no search of the box
+            log.append(entry)
+            w = evaluate_worst(problem, xn, sc)
+            return xn, sol, sc, w, {"outer": outer, "iterations": total_iter}
         w, extra = search_worst(problem, xn, n_grid)
         entry["objective_grid"] = w.value
         log.append(entry)
@@ -255,14 +259,19 @@ def _exchange(problem, start, scenarios, log, n_grid, max_outer=15):
         fx = evaluate_worst(problem, x, sc).value
         radius = np.inf
     if last is None:
-        w, extra = search_worst(problem, x, n_grid)
+        w = (evaluate_worst(problem, x, sc) if n_grid is None else search_worst(problem, x, n_grid)[0])
         last = (x, sol, sc, w, {"outer": max_outer, "iterations": total_iter})
     last[4]["not_converged"] = True
     return last
 
 
-def design(spec, *, n_grid: int = 41, progress=None) -> DesignResult:
-    """Choose K_x, K_theta, L_g for the spec's whole error box (see module docstring)."""
+def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = None,
+           use_seed: bool = True) -> DesignResult:
+    """Choose K_x, K_theta, L_g for the spec's whole error box (see module docstring).
+
+    warm_start: a support {"Kx", "Kt", "Lg"} (e.g. a study's neighbouring point) tried first.
+    use_seed: start from the GP seed (False: bound midpoint and grid starts only; benchmarks).
+    """
     t0 = time.perf_counter()
     problem = build_problem(spec)
     say = progress or (lambda msg: None)
@@ -278,8 +287,9 @@ def design(spec, *, n_grid: int = 41, progress=None) -> DesignResult:
                             seed=seed, solver={"status": "not run", "iterations": 0,
                                                "outer_iterations": 0, "scenarios": 0,
                                                "time_s": time.perf_counter() - t0})
-    seed = run_seed(spec, problem)
-    say(f"seed: {seed['status']} in {seed['time_s']:.3f} s")
+    if use_seed:
+        seed = run_seed(spec, problem)
+        say(f"seed: {seed['status']} in {seed['time_s']:.3f} s")
     starts = []
     if seed.get("support_internal"):
         starts.append(("seed", seed["support_internal"]))
@@ -299,11 +309,24 @@ def design(spec, *, n_grid: int = 41, progress=None) -> DesignResult:
         if len(picked) == 2:
             break
     starts += [(f"grid point {k + 1}", x) for k, x in enumerate(picked)]
+    if warm_start is not None:
+        starts.insert(0, ("warm start", dict(warm_start)))
     log: list = []
-    best = None
+    # phase 1: every start on the corner scenarios only (cheap); phase 2: the full exchange
+    # loop with the box search from the best phase-1 designs, until one certifies
+    phase1 = []
     for name, start in starts:
-        say(f"NLP from {name}: {start}")
-        out = _exchange(problem, start, corners, log, n_grid)
+        xn, sol, sc, w, info = _exchange(problem, start, corners, log, None, max_outer=8)
+        if xn is None:
+            continue
+        ok = not violated(w.margins)
+        phase1.append((not ok, w.value if np.isfinite(w.value) else np.inf, name, xn))
+        say(f"start {name}: {'feasible' if ok else 'infeasible'} on the corners, "
+            f"{w.value:.5g} N")
+    phase1.sort(key=lambda t: (t[0], t[1]))
+    best = None
+    for _, _, name, x1 in phase1[:3]:
+        out = _exchange(problem, x1, corners, log, n_grid)
         xn, sol, sc, w, info = out
         if xn is None:
             continue
@@ -313,6 +336,8 @@ def design(spec, *, n_grid: int = 41, progress=None) -> DesignResult:
         good = feasible and not info.get("not_converged")
         if best is None or (good and (not best[0] or cert.value < best[2].value - 1e-9)):
             best = (good, out, cert)
+        if good:
+            break
     elapsed = time.perf_counter() - t0
     if best is None:
         return _infeasible(problem, seed, log, elapsed, starts)
