@@ -1,0 +1,90 @@
+"""The command line as a user scripts it: subcommands, JSON contract, exit codes, files."""
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = sorted((ROOT / "problems").glob("*.toml"))
+
+
+def cli(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "rcc_opt", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+def test_help_lists_subcommands(tmp_path):
+    p = cli("--help", cwd=tmp_path)
+    assert p.returncode == 0
+    for c in ("design", "evaluate", "verify", "report"):
+        assert c in p.stdout
+
+
+def test_evaluate_json_contract_and_paper_values(tmp_path):
+    p = cli("evaluate", str(ROOT / "problems" / "whitney1982_lg45.toml"), "--json", "--format", "none",
+            cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)
+    assert set(doc["support"]) == {"Kx_N_per_mm", "Ktheta_Nmm_per_rad", "Lg_mm"}
+    keys = {"eps0_mm", "theta0_rad", "mu", "configurations", "l2_mm", "l2p_mm", "theta2_rad",
+            "lstar_mm", "peak_insertion_force_N", "peak_insertion_depth_mm", "peak_contact_force_N",
+            "peak_contact_depth_mm", "wedging", "jamming", "chamfer_crossed"}
+    assert all(keys <= set(c) for c in doc["cases"])
+    c = doc["cases"][0]
+    assert c["eps0_mm"] == 1.35 and c["configurations"][:3] == ["chamfer", "one_point_lip", "two_point"]
+    assert c["l2_mm"] == pytest.approx(5.83, abs=0.01)  # 0.5002 in = 12.70508 mm: l2 = 5.836
+    assert c["peak_insertion_force_N"] == pytest.approx(9.34, abs=0.01)
+    lg1 = json.loads(cli("evaluate", str(ROOT / "problems" / "whitney1982_lg1.toml"), "--json",
+                         "--format", "none", cwd=tmp_path).stdout)
+    assert lg1["cases"][0]["l2_mm"] is None and "line" in lg1["cases"][0]["configurations"]
+
+
+def test_evaluate_history_csv(tmp_path):
+    p = cli("evaluate", "--history", str(tmp_path / "h"), "--format", "none", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    files = sorted((tmp_path / "h").glob("case_*.csv"))
+    assert files
+    rows = list(csv.DictReader(files[0].open()))
+    assert {"depth", "configuration", "theta", "U", "F_z", "F_x", "M", "f_near_lip",
+            "jamming_margin"} <= set(rows[0])
+
+
+@pytest.mark.parametrize("path", PROBLEMS, ids=lambda p: p.stem)
+def test_every_problem_spec_evaluates(tmp_path, path):
+    p = cli("evaluate", str(path), "--json", "--format", "none", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["cases"]
+
+
+@pytest.mark.parametrize("edit,key", [
+    (('chamfer_angle = "45 deg"', 'chamfer_angle = "95 deg"'), "hole.chamfer_angle"),
+    (('diameter = "0.4989 in"', 'diameter = "0.6 in"'), "peg.diameter"),
+    (('friction = 0.1', 'friction = -0.1'), "contact.friction"),
+    (('lateral_stiffness = "7 N/mm"', 'lateral_stiffness = "7 N"'), "support.lateral_stiffness"),
+    (('[machine]', '[machine]\ncolour = "red"'), "machine.colour"),
+])
+def test_bad_spec_exit_2_with_key_and_nothing_written(tmp_path, edit, key):
+    bad = tmp_path / "bad.toml"
+    bad.write_text((ROOT / "problems" / "whitney1982_lg45.toml").read_text().replace(*edit, 1))
+    for cmd in ("evaluate", "design"):
+        out = tmp_path / f"out_{cmd}"
+        p = cli(cmd, str(bad), "--out", str(out), cwd=tmp_path)
+        assert p.returncode == 2, (cmd, p.stdout, p.stderr)
+        assert key in p.stderr and "Traceback" not in p.stderr
+        assert not out.exists()
+
+
+def test_missing_spec_file(tmp_path):
+    p = cli("evaluate", "nope.toml", cwd=tmp_path)
+    assert p.returncode == 2 and "nope.toml" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_verify_prints_differences(tmp_path):
+    p = cli("verify", str(ROOT / "problems" / "whitney1982_lg1.toml"), "--json", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    rows = json.loads(p.stdout)
+    assert all(r["same_sequence"] for r in rows)
+    assert all(r["peak_Fz_rel"] < 0.05 and r["peak_f_rel"] < 0.05 for r in rows)
