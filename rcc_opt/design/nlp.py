@@ -145,6 +145,7 @@ def scenario_terms(problem: RobustProblem, data, tpl: Template, Kx, Kt, Lg):
 
 
 _CACHE: dict = {}
+_NLP_CACHE: dict = {}
 
 
 def template_function(problem: RobustProblem, tpl: Template):
@@ -166,6 +167,23 @@ def template_function(problem: RobustProblem, tpl: Template):
     return _CACHE[key]
 
 
+class _LazySens:
+    """d(objective)/d(scenario data), (5, N) in N per unit, computed on first use only."""
+
+    def __init__(self, nlp, z, lam_g):
+        self._args = (nlp, z, lam_g)
+        self._val = None
+
+    def __array__(self, dtype=None, copy=None):
+        if self._val is None:
+            nlp, z, lam_g = self._args
+            self._val = nlp.dLdp(z, lam_g).reshape(len(SCENARIO_FIELDS), -1, order="F") * nlp.scale
+        return self._val if dtype is None else self._val.astype(dtype)
+
+    def __getitem__(self, k):
+        return np.asarray(self)[k]
+
+
 @dataclass(frozen=True)
 class NLPSolution:
     support: dict
@@ -182,7 +200,12 @@ class NLPSolution:
 
 
 class DesignNLP:
-    """Build and solve the NLP for a scenario set and its templates."""
+    """Build and solve the NLP for a scenario set and its templates.
+
+    The scenario data are NLP parameters, and each template's closed-form graph is one cached
+    CasADi Function mapped over the scenarios that share it (MX, no inlining), so building an
+    NLP costs little and an NLP with the same templates is reused from a cache.
+    """
 
     def __init__(self, problem: RobustProblem, scenarios: Scenarios, templates: list[Template],
                  scale: float):
@@ -190,6 +213,13 @@ class DesignNLP:
 
         self.problem = problem
         self.scale = max(scale, 1e-9)
+        self.pval = np.stack([getattr(scenarios, f) for f in SCENARIO_FIELDS]).ravel(order="F")
+        key = (id(problem), tuple(templates))
+        cached = _NLP_CACHE.get(key)
+        if cached is not None:
+            self.__dict__.update(cached)
+            self.scale = max(scale, 1e-9)
+            return
         b = problem.bounds
         self.Lref = max(b["Lg"][1], 1.0)
         z = []
@@ -199,49 +229,55 @@ class DesignNLP:
             if lo == hi:
                 vals[v] = lo
             else:
-                sym = ca.SX.sym(v)
+                sym = ca.MX.sym(v)
                 z.append((v, sym))
                 vals[v] = ca.exp(sym) if v != "Lg" else sym * self.Lref
-        t = ca.SX.sym("t")
-        P = ca.SX.sym("p", len(SCENARIO_FIELDS), len(scenarios))
-        self.pval = np.stack([getattr(scenarios, f) for f in SCENARIO_FIELDS]).ravel(order="F")
+        t = ca.MX.sym("t")
+        s_obj = ca.MX.sym("scale")  # objective scale, a parameter so that the NLP can be reused
+        N = len(scenarios)
+        P = ca.MX.sym("p", len(SCENARIO_FIELDS), N)
         self.names = [v for v, _ in z]
         Kx, Kt, Lg = vals["Kx"], vals["Kt"], vals["Lg"]
         g, lbg, ubg, gname = [], [], [], []
 
         def add(expr, lo, hi, name):
             g.append(expr)
-            lbg.append(lo)
-            ubg.append(hi)
-            gname.append(name)
+            n = expr.shape[0]
+            lbg.extend([lo] * n)
+            ubg.extend([hi] * n)
+            gname.extend([name] * n)
 
         obj_is_contact = problem.objective == "peak_contact_force"
         Fmax = problem.max_insertion_force
         fmax = problem.max_contact_force
+        groups: dict = {}
         for j, tpl in enumerate(templates):
+            groups.setdefault(tpl, []).append(j)
+        for tpl, cols in groups.items():
             fn, names = template_function(problem, tpl)
-            outs = fn(Kx, Kt, Lg, P[:, j])
-            Fz, fc, wedge = (ca.vertsplit(o) if o.numel() else [] for o in outs[:3])
-            other = list(zip(names, ca.vertsplit(outs[3]) if outs[3].numel() else []))
-            for e in (fc if obj_is_contact else Fz):
-                add(t - e / self.scale, 0.0, ca.inf, "objective")
-            for e in Fz:
-                add(e / Fmax, -ca.inf, 1.0, "insertion_force")
-            if fmax is not None:
-                for e in fc:
-                    add(e / fmax, -ca.inf, 1.0, "contact_force_limit")
-            for e in wedge:
-                add(e, 0.0, ca.inf, "no_wedging")
-            for name, e in other:
-                add(e, 0.0, ca.inf, name)
+            outs = fn.map(len(cols))(Kx, Kt, Lg, P[:, cols])
+            Fz, fc, wedge, other = (ca.vec(o) for o in outs)
+            obj = fc if obj_is_contact else Fz
+            if obj.shape[0]:
+                add(t - obj / s_obj, 0.0, ca.inf, "objective")
+            if Fz.shape[0]:
+                add(Fz / Fmax, -ca.inf, 1.0, "insertion_force")
+            if fmax is not None and fc.shape[0]:
+                add(fc / fmax, -ca.inf, 1.0, "contact_force_limit")
+            if wedge.shape[0]:
+                add(wedge, 0.0, ca.inf, "no_wedging")
+            if other.shape[0]:
+                k = len(names)
+                for r in range(k):  # names repeat per scenario column (column-major vec)
+                    add(other[r::k], 0.0, ca.inf, names[r])
         # model validity of the one-point formulas: K_theta > K_x (mu r)^2/4 [10]-[11]
         mur = max(problem.mu) * max(r for r, _ in problem.radii)
-        add(Kt / (Kx * mur**2 / 4) - 1.01, 0.0, ca.inf, "model_validity")
+        add(Kt / (Kx * mur**2 / 4) - 1.01 + 0 * t, 0.0, ca.inf, "model_validity")
         if problem.force_direction_error is not None:
             # [69] with lambda = 1: tan(phi) = 1/(L_g/r - 2 mu) >= tan(phi_err) unless 1/mu binds
             r_min = min(r for r, _ in problem.radii)
             Lmax = r_min * (2 * min(problem.mu) + 1 / np.tan(problem.force_direction_error))
-            add(Lg / Lmax, -ca.inf, 1.0, "force_direction")
+            add(Lg / Lmax + 0 * t, -ca.inf, 1.0, "force_direction")
         self.gname = gname
         zz = ca.vertcat(*[s for _, s in z], t)
         self.lbx, self.ubx = [], []
@@ -256,8 +292,9 @@ class DesignNLP:
         self.lbx.append(-ca.inf)
         self.ubx.append(ca.inf)
         self.lbg, self.ubg = lbg, ubg
-        Pv = ca.vec(P)
-        nlp = {"x": zz, "p": Pv, "f": t, "g": ca.vertcat(*g)}
+        Pv = ca.vertcat(ca.vec(P), s_obj)
+        G = ca.vertcat(*g)
+        nlp = {"x": zz, "p": Pv, "f": t, "g": G}
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-6, "ipopt.max_iter": 300,
                 "ipopt.mu_strategy": "adaptive",
@@ -265,11 +302,26 @@ class DesignNLP:
                 # through the whole scenario graph
                 "ipopt.hessian_approximation": "limited-memory"}
         self.solver = ca.nlpsol("design", "ipopt", nlp, opts)
-        G = ca.vertcat(*g)
         self.gfun = ca.Function("g", [zz, Pv], [G])
-        lam = ca.SX.sym("lam", G.shape[0])
-        # d(objective)/d(scenario data) = d/dp of the Lagrangian t + lam' g at the solution
-        self.dLdp = ca.Function("dLdp", [zz, Pv, lam], [ca.jacobian(ca.dot(lam, G), Pv)])
+        self._G, self._zz, self._Pv = G, zz, Pv
+        self._dLdp = None
+        _NLP_CACHE[key] = {k: v for k, v in self.__dict__.items() if k not in ("pval", "scale")}
+        if len(_NLP_CACHE) > 64:
+            _NLP_CACHE.pop(next(iter(_NLP_CACHE)))
+
+    @property
+    def p_all(self):
+        return np.concatenate([self.pval, [self.scale]])
+
+    def dLdp(self, z, lam_g):
+        """d(objective)/d(scenario data): d/dp of the Lagrangian t + lam' g at the solution."""
+        import casadi as ca
+
+        if self._dLdp is None:
+            lam = ca.MX.sym("lam", self._G.shape[0])
+            self._dLdp = ca.Function("dLdp", [self._zz, self._Pv, lam],
+                                     [ca.jacobian(ca.dot(lam, self._G), self._Pv)])
+        return np.array(self._dLdp(z, self.p_all, lam_g)).ravel()[:-1]
 
     def distance(self, a: dict, b: dict) -> float:
         """Largest change of a scaled design variable between two supports."""
@@ -296,7 +348,7 @@ class DesignNLP:
         return out
 
     def start_t(self, support: dict) -> float:
-        g = np.array(self.gfun(self.z_of(support, 0.0), self.pval)).ravel()
+        g = np.array(self.gfun(self.z_of(support, 0.0), self.p_all)).ravel()
         obj = [-gi for gi, n in zip(g, self.gname) if n == "objective"]
         return max(obj) if obj else 1.0
 
@@ -309,7 +361,7 @@ class DesignNLP:
         for k in range(len(self.names)):
             lbx[k] = max(lbx[k], z0[k] - radius)
             ubx[k] = min(ubx[k], z0[k] + radius)
-        sol = self.solver(x0=z0, p=self.pval, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
+        sol = self.solver(x0=z0, p=self.p_all, lbx=lbx, ubx=ubx, lbg=self.lbg, ubg=self.ubg)
         st = self.solver.stats()
         z = np.array(sol["x"]).ravel()
         gval = np.array(sol["g"]).ravel()
@@ -319,8 +371,7 @@ class DesignNLP:
         lam = {}
         for name, l_, gi in zip(self.gname, lam_g, gval):
             lam[name] = lam.get(name, 0.0) + float(l_)
-        dp = np.array(self.dLdp(z, self.pval, lam_g)).reshape(len(SCENARIO_FIELDS), -1, order="F")
-        d_scen = dp * self.scale  # objective N per unit of each scenario datum
+        self._last = (z, lam_g)
         lam_x = np.array(sol["lam_x"]).ravel()
         # d(objective)/d(bound) of each design variable: log variables -> per unit of K
         bound_sens = {}
@@ -333,5 +384,5 @@ class DesignNLP:
         return NLPSolution(support=self.support_of(z), objective=float(z[-1]) * self.scale,
                            status=st["return_status"], success=bool(st["success"]),
                            iterations=int(st["iter_count"]), time_s=time.perf_counter() - t0,
-                           lam=lam, max_violation=viol, scale=self.scale, d_scenarios=d_scen,
-                           bound_sensitivity=bound_sens)
+                           lam=lam, max_violation=viol, scale=self.scale,
+                           d_scenarios=_LazySens(self, z, lam_g), bound_sensitivity=bound_sens)

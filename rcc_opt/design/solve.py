@@ -331,7 +331,9 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
         if xn is None:
             continue
         info["start"] = name
-        cert = certify(problem, xn, n_grid)
+        # the exchange loop's last box search is the certification at this design (same grid,
+        # same polish); rerun it only if the loop stopped early
+        cert = w if (w is not None and w.grid == f"{n_grid}x{n_grid}") else certify(problem, xn, n_grid)
         feasible = not violated(cert.margins)
         good = feasible and not info.get("not_converged")
         if best is None or (good and (not best[0] or cert.value < best[2].value - 1e-9)):
