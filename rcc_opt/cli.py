@@ -215,11 +215,110 @@ def _run_report(args):
     return EXIT_OK
 
 
+# ---------------------------------------------------------------- trade (parametric study)
+
+def _setup_trade(p):
+    p.add_argument("spec", help="TOML spec with a [study] table")
+    _add_report_options(p, "study.csv, study.parquet, points/")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: all cores; 1 = serial)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="run on an existing Dask cluster, e.g. tcp://host:8786")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the finished points of an interrupted study in --out, solve the rest")
+    p.add_argument("--grid", type=int, default=41, help="certification grid per axis (default 41)")
+
+
+def _run_trade(args):
+    from .study import run_study
+
+    if args.grid < 41:
+        print(f"error: --grid = {args.grid}: the certification grid must be at least 41 per axis; "
+              f"fix: omit --grid or give 41 or more", file=sys.stderr)
+        return EXIT_SPEC
+    if args.workers is not None and args.workers < 1:
+        print(f"error: --workers = {args.workers}: must be at least 1; fix: e.g. --workers 2",
+              file=sys.stderr)
+        return EXIT_SPEC
+    spec = _load(args.spec, "design")
+    res = run_study(spec, args.out, workers=args.workers, scheduler=args.scheduler,
+                    resume=args.resume, n_grid=args.grid, formats=args.format)
+    df = res.table
+    counts = df["status"].value_counts().to_dict()
+    print(f"{spec.name}: {len(df)} points ({', '.join(f'{v} {k}' for k, v in counts.items())}); "
+          f"{res.computed} solved in {res.elapsed_s:.1f} s ({res.executor})")
+    cols = [("point", "#"), *[(k, k) for k in res.plan.keys], ("status", "status"),
+            ("Kx", "Kx N/mm"), ("Ktheta", "Ktheta Nmm/rad"), ("Lg", "Lg mm"),
+            ("objective", "objective N")]
+    if "pareto" in df:
+        cols.append(("pareto", "front"))
+    cols.append(("active", "active"))
+    rows = [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()}
+            for r in df.to_dict("records")]
+    print_table(rows, cols)
+    print(f"wrote {res.out / 'study.csv'}, study.parquet, points/"
+          + (f" and the report ({', '.join(args.format)})" if args.format else ""))
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------- yield (Monte Carlo)
+
+def _setup_yield(p):
+    p.add_argument("spec", nargs="?", help="TOML spec (default: the built-in design problem)")
+    p.add_argument("--samples", type=int, default=100000, metavar="N",
+                   help="Monte Carlo samples (default 100000)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder (default reports/<spec name>/yield/) for yield.json and the report")
+    p.add_argument("--format", type=_formats, default=("md", "pdf"), metavar="md|pdf|md,pdf",
+                   help="report files to write (default md,pdf; 'none' for no report)")
+
+
+def _run_yield(args):
+    from .io import write_json_atomic
+    from .study.mc import DesignUnavailable, estimate_yield
+
+    if args.samples < 1:
+        print(f"error: --samples = {args.samples}: must be at least 1; fix: e.g. --samples 100000",
+              file=sys.stderr)
+        return EXIT_SPEC
+    spec = _load(args.spec, "design")
+    try:
+        res = estimate_yield(spec, samples=args.samples, seed=args.seed, figure=bool(args.format))
+    except DesignUnavailable as exc:
+        print(f"{spec.name}: no support to sample: design {exc.status} - {exc.message}")
+        return EXIT_INFEASIBLE if exc.status == "infeasible" else EXIT_FAILED
+    doc = res.doc
+    out = Path(args.out) if args.out else Path("reports") / spec.name / "yield"
+    if args.format:
+        from .study.report import write_yield_report
+
+        write_yield_report(spec, doc, res.figure, out, formats=args.format)
+    write_json_atomic(out / "yield.json", doc)
+    y, s, f = doc["yield"], doc["support"], doc["peak_contact_force_N"]
+    print(f"{spec.name}: yield {y['fraction']:.6g} ({y['successes']} of {doc['samples']}), "
+          f"95% Wilson interval [{y['ci95'][0]:.6g}, {y['ci95'][1]:.6g}]")
+    print(f"  support ({doc['support_source']}): K_x = {s['Kx_N_per_mm']:.4g} N/mm, K_theta = "
+          f"{s['Ktheta_Nmm_per_rad']:.4g} N mm/rad, L_g = {s['Lg_mm']:.4g} mm")
+    print(f"  distribution: {doc['distribution']['kind']}; failures: " + ", ".join(
+        f"{k.replace('_', ' ')} {v:.4g}" for k, v in doc["failures"].items()))
+    if f["n"]:
+        print(f"  peak contact force (N), {f['n']} insertions crossing the chamfer: p50 "
+              f"{f['p50']:.4g}, p95 {f['p95']:.4g}, p99 {f['p99']:.4g}, max {f['max']:.4g}")
+    for n in doc["notes"]:
+        print("note:", n)
+    print(f"wrote {out / 'yield.json'}" + (f" and the report ({', '.join(args.format)})"
+                                          if args.format else ""))
+    return EXIT_OK
+
+
 COMMANDS = {
     "design": ("choose K_x, K_theta, L_g for the whole error box (robust NLP)", _setup_design, _run_design),
     "evaluate": ("evaluate a given support over the spec's error box", _setup_evaluate, _run_evaluate),
     "verify": ("compare the closed forms with the exact-geometry solver", _setup_verify, _run_verify),
     "report": ("design or evaluate every spec given and write its report", _setup_report, _run_report),
+    "trade": ("parametric trade study: a robust design per point of the spec's [study]", _setup_trade, _run_trade),
+    "yield": ("Monte Carlo insertion yield of a support under the spec's error distribution", _setup_yield, _run_yield),
 }
 
 

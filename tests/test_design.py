@@ -128,3 +128,37 @@ def test_cli_design_exit_codes(tmp_path):
     assert p.returncode == 2
     assert "hole.chamfer_angle" in p.stderr and "Traceback" not in p.stderr
     assert not (tmp_path / "b").exists()
+
+
+def test_insertion_force_objective_and_limits():
+    base = load_spec(ROOT / "problems" / "design_paper.toml")
+    spec = base.with_value("objective.minimize", "peak_insertion_force")
+    r = design(spec)
+    assert r.status == "optimal"
+    res = r.problem.evaluate(r.support, r.problem.grid_scenarios(41))
+    assert r.objective >= np.nanmax(res.peak_insertion_force) - 1e-9
+    # a contact-force limit below what any support can reach: infeasible, with the constraint
+    tight = base.with_value("limits.max_contact_force", "0.5 N")
+    r2 = design(tight)
+    assert r2.status == "infeasible", r2.message
+    assert "contact_force_limit" in r2.message
+
+
+def test_force_direction_error_limits_compliance_centre():
+    base = load_spec(ROOT / "problems" / "design_paper.toml")
+    free = design(base)
+    spec = base.with_value("machine.force_direction_error", "20 deg")
+    r = design(spec)
+    # [69]: tan(phi) = 1/(L_g/r - 2 mu) >= tan(20 deg) -> L_g <= r (2 mu + cot 20 deg) = 18.7 mm
+    r_min = min(rr for rr, _ in r.problem.radii)
+    lmax = r_min * (2 * 0.1 + 1 / np.tan(np.radians(20)))
+    assert free.support["Lg"] > lmax  # the limit binds
+    assert r.status == "optimal"
+    assert r.support["Lg"] <= lmax * (1 + 1e-6)
+    assert r.worst.margins["force_direction"][0] >= -1e-9
+    assert r.objective >= free.objective * (1 - 1e-3)
+    # with L_g confined to 60-100 mm no support slides at 7 deg: infeasible before solving
+    far = load_spec(ROOT / "problems" / "design_no_rcc.toml").with_value(
+        "machine.force_direction_error", "7 deg")
+    r3 = design(far)
+    assert r3.status == "infeasible" and r3.constraints[0]["name"] == "force_direction"

@@ -46,7 +46,9 @@ def design_record(result: DesignResult) -> dict:
                         f"{len(set(pb.radii))} clearance extremes, + local polish",
                 "points": result.worst.n,
                 "worst_peak_contact_force_N": None, "worst_value": _f(result.worst.value),
-                "violations": [{"name": k, "margin": m} for k, (m, _) in violated(result.worst.margins).items()]}
+                "violations": [{"name": k, "margin": m} for k, (m, _) in violated(result.worst.margins).items()],
+                # the exact friction-cone test beside the paper's criterion (reported, not imposed)
+                "wedging_exact_points": result.worst.wedging_exact}
     wc = worst_case_record(result)
     if cert is not None and wc is not None:
         cert["worst_peak_contact_force_N"] = (wc["peak_contact_force_N"]

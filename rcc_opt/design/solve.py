@@ -32,6 +32,7 @@ class Worst:
     margins: dict  # constraint -> (min margin, scenario index)
     grid: str
     n: int
+    wedging_exact: int = 0  # grid points where the exact friction-cone test finds a wedge
 
 
 @dataclass(frozen=True)
@@ -63,7 +64,8 @@ def evaluate_worst(problem: RobustProblem, support: dict, sc: Scenarios, grid: s
     i = int(np.argmax(finite))
     margins = {k: (float(np.min(v)), int(np.argmin(v))) for k, v in problem.margins(res, support).items()}
     return Worst(value=float(obj[i]) if np.isfinite(obj[i]) else float("nan"), index=i,
-                 scenario=_scenario_record(sc, i), margins=margins, grid=grid, n=len(sc))
+                 scenario=_scenario_record(sc, i), margins=margins, grid=grid, n=len(sc),
+                 wedging_exact=int(np.sum(res.wedging_exact)))
 
 
 def violated(margins: dict) -> dict:
@@ -109,13 +111,13 @@ def search_worst(problem: RobustProblem, support: dict, n: int = 41):
     wx = evaluate_worst(problem, support, extra)
     if np.isfinite(wx.value) and wx.value > w.value:
         w = Worst(value=wx.value, index=-1, scenario=wx.scenario, margins=w.margins, grid=w.grid,
-                  n=w.n + len(extra))
+                  n=w.n + len(extra), wedging_exact=w.wedging_exact)
     margins = dict(w.margins)
     for k, (m, i) in wx.margins.items():
         if m < margins[k][0]:
             margins[k] = (m, -1)
     w = Worst(value=w.value, index=w.index, scenario=w.scenario, margins=margins, grid=w.grid,
-              n=w.n + len(extra))
+              n=w.n + len(extra), wedging_exact=w.wedging_exact + wx.wedging_exact)
     return w, extra
 
 
@@ -141,6 +143,16 @@ def precheck(problem: RobustProblem) -> list[tuple[str, str]]:
         out.append(("force_direction",
                     f"force direction error {np.degrees(phi):.4g} deg exceeds atan(1/mu) = "
                     f"{np.degrees(np.arctan(1 / mu_hi)):.4g} deg, the most any L_g allows [61]"))
+    if phi is not None and phi > 0:
+        # [69] (lambda = 1): sliding needs L_g <= r (2 mu + cot(phi)); L_g is bounded below
+        r_min = min(r for r, _ in problem.radii)
+        lmax = r_min * (2 * min(problem.mu) + 1 / np.tan(phi))
+        if problem.bounds["Lg"][0] > lmax:
+            out.append(("force_direction",
+                        f"force direction error {np.degrees(phi):.4g} deg needs L_g <= "
+                        f"r (2 mu + cot phi) = {lmax:.4g} mm ([66], [69]), but "
+                        f"support.compliance_center.min = {problem.bounds['Lg'][0]:.4g} mm; lower "
+                        f"the compliance centre or align the insertion force better"))
     c_min = min((R - r) / R for r, R in problem.radii)
     t_max = max(abs(a) for a in problem.angular)
     if t_max >= c_min / mu_hi:

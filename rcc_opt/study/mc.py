@@ -1,0 +1,176 @@
+"""Monte Carlo insertion yield: errors, friction and clearance drawn at random, one vectorised
+evaluation of every sample, the fraction that succeeds with a Wilson 95 % interval.
+
+Sampling (base units mm, rad), from ``[errors.distribution]`` (``spec.distribution``):
+
+* ``kind = "normal"``: eps0 ~ N(box centre, lateral_sigma), theta0 ~ N(box centre,
+  angular_sigma), not truncated (errors beyond the box are what a yield measures);
+* ``kind = "uniform"`` (also when the spec has no distribution, with a note): eps0, theta0
+  uniform over the [errors] box;
+* friction: N(centre of contact.friction, friction_sigma) clipped at 0 when friction_sigma is
+  given, else uniform over the contact.friction interval (constant when fixed);
+* clearance: when clearance_sigma is given the diametral clearance D - d ~ N(mean hole - mean
+  peg, clearance_sigma) (clipped to stay positive) around the mean peg diameter; else the peg
+  and the hole diameters uniform over their tolerance bands, independently.
+
+The support is the spec's when it is fixed, else the robust design of the spec.  Success is
+``CaseResults.success()``: chamfer crossed, no wedging, no jamming (and model valid).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..spec import SpecError
+
+Z95 = 1.959963984540054
+PERCENTILES = (1, 5, 25, 50, 75, 95, 99, 99.9)
+
+
+def wilson(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion k/n."""
+    if n <= 0:
+        return (0.0, 1.0)
+    p = k / n
+    den = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / den
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def sample(spec, n: int, seed: int = 0):
+    """(Scenarios of n samples, description dict, notes)."""
+    from ..design.problem import Scenarios
+
+    rng = np.random.default_rng(seed)
+    d = spec.distribution
+    notes = []
+    if d is None:
+        d = {"kind": "uniform"}
+        notes.append("the spec has no [errors.distribution]: errors uniform over the [errors] box")
+    le, ae = spec.lateral_error, spec.angular_error
+    desc = {}
+    if d["kind"] == "normal":
+        eps0 = rng.normal(le.mid, d["lateral_sigma"], n)
+        theta0 = rng.normal(ae.mid, d["angular_sigma"], n)
+        desc["eps0"] = f"normal, mean {le.mid:.6g} mm, sigma {d['lateral_sigma']:.6g} mm"
+        desc["theta0"] = f"normal, mean {ae.mid:.6g} rad, sigma {d['angular_sigma']:.6g} rad"
+    else:
+        eps0 = rng.uniform(le.lo, le.hi, n)
+        theta0 = rng.uniform(ae.lo, ae.hi, n)
+        desc["eps0"] = f"uniform on [{le.lo:.6g}, {le.hi:.6g}] mm"
+        desc["theta0"] = f"uniform on [{ae.lo:.6g}, {ae.hi:.6g}] rad"
+    fr = spec.friction
+    fs = d.get("friction_sigma")
+    if fs is not None:
+        mu = np.clip(rng.normal(fr.mid, fs, n), 0.0, None)
+        desc["mu"] = f"normal, mean {fr.mid:.6g}, sigma {fs:.6g}, clipped at 0"
+    else:
+        mu = rng.uniform(fr.lo, fr.hi, n)
+        desc["mu"] = (f"uniform on [{fr.lo:.6g}, {fr.hi:.6g}]" if not fr.fixed else f"{fr.lo:.6g}")
+    cs = d.get("clearance_sigma")
+    pd_, hd = spec.peg_diameter, spec.hole_diameter
+    if cs is not None:
+        peg = np.full(n, pd_.mid)
+        cd_mean = hd.mid - pd_.mid
+        cd = np.clip(rng.normal(cd_mean, cs, n), 1e-6 * pd_.mid, None)
+        hole = peg + cd
+        desc["clearance"] = (f"diametral clearance normal, mean {cd_mean:.6g} mm, sigma "
+                             f"{cs:.6g} mm (peg {pd_.mid:.6g} mm)")
+    else:
+        peg = rng.uniform(pd_.lo, pd_.hi, n)
+        hole = rng.uniform(hd.lo, hd.hi, n)
+        desc["clearance"] = (f"peg diameter uniform on [{pd_.lo:.6g}, {pd_.hi:.6g}] mm, hole on "
+                             f"[{hd.lo:.6g}, {hd.hi:.6g}] mm")
+        bad = hole <= peg
+        if bad.any():
+            notes.append(f"{int(bad.sum())} samples had no clearance (hole <= peg) and count as "
+                         f"failures")
+    sc = Scenarios(eps0=eps0, theta0=theta0, mu=mu, r=peg / 2, R=hole / 2)
+    return sc, {"kind": d["kind"], "description": desc}, notes
+
+
+@dataclass
+class YieldResult:
+    doc: dict  # the yield.json document
+    figure: object  # matplotlib Figure (histogram) or None
+    support: dict
+
+
+def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict | None = None,
+                   n_grid: int = 41, figure: bool = True) -> YieldResult:
+    """The insertion yield of ``spec`` (see the module docstring); ``support`` overrides."""
+    from ..design.problem import build_problem
+
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise SpecError("--samples", samples, "must be a positive integer", "e.g. --samples 100000",
+                        show_value=True)
+    problem = build_problem(spec)
+    source = "given"
+    design_info = None
+    if support is None:
+        if spec.design_variables:
+            from ..design.solve import design
+
+            r = design(spec, n_grid=n_grid)
+            if r.status != "optimal" or r.support is None:
+                raise DesignUnavailable(r.status, r.message)
+            support = r.support
+            source = "designed (robust design of the spec)"
+            design_info = {"status": r.status, "objective": r.objective, "message": r.message}
+        else:
+            support = {"Kx": spec.lateral_stiffness.lo, "Kt": spec.angular_stiffness.lo,
+                       "Lg": spec.compliance_center.lo}
+            source = "the spec's"
+    support = {k: float(support[k]) for k in ("Kx", "Kt", "Lg")}
+    sc, dist, notes = sample(spec, samples, seed)
+    valid = sc.R > sc.r
+    res = problem.evaluate(support, sc)
+    ok = res.success() & valid
+    k = int(ok.sum())
+    lo, hi = wilson(k, samples)
+    crossed = res.chamfer_crossed & valid
+    f = res.peak_contact_force[crossed]
+    f = f[np.isfinite(f)]
+    pct = {}
+    for p in PERCENTILES:
+        pct[f"p{p:g}"] = float(np.percentile(f, p)) if f.size else None
+    pct["max"] = float(f.max()) if f.size else None
+    pct["mean"] = float(f.mean()) if f.size else None
+    pct["n"] = int(f.size)
+    if f.size:
+        counts, edges = np.histogram(f, bins=50)
+    else:
+        counts, edges = np.zeros(0, int), np.zeros(1)
+    doc = {
+        "spec": spec.name, "spec_sha256": spec.sha256, "samples": samples, "seed": seed,
+        "support_source": source,
+        "support": {"Kx_N_per_mm": support["Kx"], "Ktheta_Nmm_per_rad": support["Kt"],
+                    "Lg_mm": support["Lg"]},
+        "design": design_info,
+        "distribution": dist,
+        "yield": {"fraction": k / samples, "successes": k, "ci95": [lo, hi], "method": "Wilson"},
+        "failures": {"chamfer_not_crossed": float(np.mean(~crossed)),
+                     "wedging": float(np.mean(crossed & res.wedging)),
+                     "jamming": float(np.mean(crossed & res.jamming)),
+                     "model_invalid": float(np.mean(crossed & ~res.model_valid))},
+        "peak_contact_force_N": pct,
+        "histogram": {"edges_N": edges.tolist(), "counts": counts.astype(int).tolist()},
+        "notes": notes,
+    }
+    fig = None
+    if figure and f.size:
+        from .report import histogram_figure
+
+        fig = histogram_figure(f, edges, counts, pct)
+    return YieldResult(doc=doc, figure=fig, support=support)
+
+
+class DesignUnavailable(RuntimeError):
+    """The spec's support is free and its design is not optimal (no support to sample)."""
+
+    def __init__(self, status: str, message: str):
+        self.status, self.message = status, message
+        super().__init__(f"design {status}: {message}")

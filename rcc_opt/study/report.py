@@ -1,0 +1,204 @@
+"""Study report and yield report: blocks of :mod:`rcc_opt.report.doc`, rendered by
+:func:`rcc_opt.report.write_blocks` (markdown + PNG, PDF through typst)."""
+from __future__ import annotations
+
+import numpy as np
+
+from .. import __version__
+from ..report.doc import Bullets, Figure, Heading, Para, Table, Title
+from ..report.figures import new_figure
+from ..report.fmt import fmt, num
+from ..report.write import write_blocks
+
+UNIT = {"length": "mm", "angle": "rad", "force": "N", "lateral_stiffness": "N/mm",
+        "angular_stiffness": "N mm/rad", "mass": "kg", "acceleration": "mm/s^2",
+        "dimensionless": ""}
+OUT = (("Kx", "K_x (N/mm)", True), ("Ktheta", "K_theta (N mm/rad)", True),
+       ("Lg", "L_g (mm)", False), ("objective", "objective (N)", False))
+STATUS_STYLE = {"infeasible": ("x", "#d62728"), "failed": ("s", "#ff7f0e")}
+
+
+def _label(axis) -> str:
+    u = UNIT.get(axis.kind, "")
+    return f"{axis.key} ({u})" if u else axis.key
+
+
+def sweep_figure(df, axis):
+    """K_x, K_theta, L_g and the objective against one swept key; infeasible/failed marked."""
+    sub = df[df["sweep"].isin([axis.key, "factorial"])] if "sweep" in df else df
+    fig = new_figure((7.2, 5.4), left=0.11, right=0.98, top=0.93, bottom=0.11, hspace=0.35,
+                     wspace=0.3)
+    axes = fig.subplots(2, 2).ravel()
+    x = sub[axis.key].to_numpy(float)
+    ok = (sub["status"] == "optimal").to_numpy()
+    log_x = axis.from_range and len(x) > 2 and np.all(x > 0) and np.allclose(
+        np.diff(np.log(np.sort(x))), np.diff(np.log(np.sort(x)))[0])
+    factorial = bool(len(sub)) and sub["sweep"].iloc[0] == "factorial"
+    for ax, (col, lab, logy) in zip(axes, OUT):
+        y = sub[col].to_numpy(float)
+        if factorial:
+            # one line per chain (the other keys fixed)
+            for _, g in sub[ok].groupby("chain"):
+                ax.plot(g[axis.key], g[col], "o-", ms=4, lw=1)
+        else:
+            ax.plot(x[ok], y[ok], "o-", ms=4, lw=1.2, color="#1f77b4", label="optimal")
+        for st, (m, c) in STATUS_STYLE.items():
+            bad = (sub["status"] == st).to_numpy()
+            if bad.any():
+                ax.plot(x[bad], np.full(bad.sum(), np.nanmin(y[ok]) if ok.any() else 0.0), m,
+                        color=c, ms=7, label=st, clip_on=False)
+        if logy and ok.any() and np.all(y[ok] > 0):
+            ax.set_yscale("log")
+        if log_x:
+            ax.set_xscale("log")
+        ax.set_xlabel(_label(axis), fontsize=8)
+        ax.set_ylabel(lab, fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    if any((sub["status"] == st).any() for st in STATUS_STYLE):
+        axes[-1].legend(fontsize=7)
+    fig.suptitle(f"optimal support against {axis.key}", fontsize=9)
+    return fig
+
+
+def pareto_figure(df, axis, sense):
+    fig = new_figure((6.0, 4.0), left=0.12, right=0.97, top=0.9, bottom=0.14)
+    ax = fig.subplots()
+    ok = (df["status"] == "optimal").to_numpy()
+    x = df[axis.key].to_numpy(float)
+    y = df["objective"].to_numpy(float)
+    front = df["pareto"].to_numpy(bool)
+    ax.plot(x[ok], y[ok], "o", color="#9ecae1", ms=6, label="optimal designs")
+    o = np.argsort(x[front])
+    ax.plot(x[front][o], y[front][o], "o-", color="#d62728", ms=5, lw=1.2,
+            label="Pareto front (non-dominated)")
+    for st, (m, c) in STATUS_STYLE.items():
+        bad = (df["status"] == st).to_numpy()
+        if bad.any():
+            ax.plot(x[bad], np.full(bad.sum(), np.nanmin(y[ok]) if ok.any() else 0.0), m, color=c,
+                    ms=7, label=st, clip_on=False)
+    if axis.from_range and np.all(x > 0) and len(x) > 2 and x.max() / x.min() > 5:
+        ax.set_xscale("log")
+    ax.set_xlabel(f"{_label(axis)}, {sense}d", fontsize=8)
+    ax.set_ylabel("certified worst-case objective (N)", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(f"objective against {axis.key} (epsilon constraint)", fontsize=9)
+    return fig
+
+
+def study_document(spec, plan, df, info: dict) -> list:
+    lines = []
+    if spec.description:
+        lines.append(spec.description)
+    lines += [f"spec: {spec.source or spec.name}", f"spec sha256: {spec.sha256}",
+              f"rcc_opt {__version__}; study {plan.study_hash}"]
+    b: list = [Title(f"RCC trade study: {spec.name}", lines)]
+    n = len(df)
+    counts = df["status"].value_counts().to_dict()
+    what = (f"a Pareto front of the objective ({spec.objective.replace('_', ' ')}) against "
+            f"{plan.keys[0]} by epsilon constraints ({plan.sense} {plan.keys[0]})"
+            if plan.mode == "pareto" else
+            f"a {'factorial' if plan.combine == 'factorial' and len(plan.axes) > 1 else 'one-at-a-time'}"
+            f" sweep of {', '.join(plan.keys)}")
+    b.append(Para(f"The study is {what}: {n} points, each a full robust design of the spec with "
+                  f"the point's values (K_x, K_theta, L_g chosen for the whole error box and "
+                  f"certified on a {plan.n_grid} x {plan.n_grid} grid). Status: "
+                  + ", ".join(f"{v} {k}" for k, v in counts.items()) + "."))
+    b.append(Heading("Swept values"))
+    rows = [[a.key, UNIT.get(a.kind, "") or "-", ", ".join(num(v) for v in a.base),
+             a.path] for a in plan.axes]
+    b.append(Table(["key", "unit", "values (base units)", "spec"], rows))
+    b.append(Heading("Results"))
+    head = ["#", *plan.keys, "status", "K_x N/mm", "K_theta N mm/rad", "L_g mm", "objective N"]
+    if plan.mode == "pareto":
+        head.append("front")
+    head.append("active constraints")
+    rows = []
+    for _, r in df.iterrows():
+        row = [str(r["point"]), *[num(r[k]) for k in plan.keys], r["status"], num(r["Kx"]),
+               num(r["Ktheta"]), num(r["Lg"]), num(r["objective"])]
+        if plan.mode == "pareto":
+            row.append("yes" if r["pareto"] else "")
+        row.append(r["active"].replace(";", ", ") or "-")
+        rows.append(row)
+    b.append(Table(head, rows, "one row per point, in the order of study.csv"))
+    bad = df[df["status"] != "optimal"]
+    if len(bad):
+        b.append(Heading("Infeasible and failed points"))
+        b.append(Bullets([f"point {r['point']} ({', '.join(f'{k} = {num(r[k])}' for k in plan.keys)}): "
+                          f"{r['status']}: {r['message']}" for _, r in bad.iterrows()]))
+    b.append(Heading("Figures"))
+    for k, a in enumerate(plan.axes):
+        b.append(Figure(f"fig_sweep_{k}", f"Optimal K_x, K_theta, L_g and the certified worst-case "
+                                          f"objective against {a.key}; infeasible points are marked "
+                                          f"x, failed points squares.", sweep_figure(df, a)))
+    if plan.mode == "pareto":
+        b.append(Figure("fig_pareto", f"Pareto front: certified worst-case objective against "
+                                      f"{plan.keys[0]}; red: non-dominated designs.",
+                        pareto_figure(df, plan.axes[0], plan.sense)))
+    b.append(Heading("Run"))
+    t = df["solve_time_s"]
+    b.append(Bullets([f"executor: {info.get('executor', '-')}; points solved in this run: "
+                      f"{info.get('computed', '-')} of {n}; wall time {fmt(info.get('elapsed_s'), 's')}",
+                      f"chunks (warm-start chain pieces, at most {plan.chunk_size} points): "
+                      f"{len(plan.chunks)}; design time per point {fmt(t.min(), 's')} to "
+                      f"{fmt(t.max(), 's')} (total {fmt(t.sum(), 's')})",
+                      "files: study.csv, study.parquet (the table), points/NNNN.json (one "
+                      "record per point), study.json (the plan)"]))
+    return b
+
+
+def write_study_report(spec, plan, df, out, formats=("md", "pdf"), info=None):
+    return write_blocks(study_document(spec, plan, df, info or {}), out, formats)
+
+
+# ------------------------------------------------------------------------------ yield
+
+def histogram_figure(values, edges, counts, pct: dict):
+    fig = new_figure((6.0, 3.6), left=0.12, right=0.97, top=0.9, bottom=0.15)
+    ax = fig.subplots()
+    ax.stairs(counts, edges, fill=True, color="#9ecae1", edgecolor="#3182bd")
+    for name, v, ls in (("p50", pct.get("p50"), "-"), ("p95", pct.get("p95"), "--"),
+                        ("p99", pct.get("p99"), ":")):
+        if v is not None:
+            ax.axvline(v, color="#d62728", ls=ls, lw=1, label=f"{name} = {num(v)} N")
+    ax.set_xlabel("peak normal contact force (N)", fontsize=8)
+    ax.set_ylabel("samples", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.legend(fontsize=7)
+    ax.set_title("peak contact force of the insertions that cross the chamfer", fontsize=9)
+    return fig
+
+
+def yield_document(spec, doc: dict, fig) -> list:
+    y = doc["yield"]
+    s = doc["support"]
+    lines = ([spec.description] if spec.description else []) + [
+        f"spec: {spec.source or spec.name}", f"spec sha256: {spec.sha256}", f"rcc_opt {__version__}"]
+    b: list = [Title(f"RCC insertion yield: {spec.name}", lines)]
+    d = doc["distribution"]
+    b.append(Para(f"{doc['samples']} insertions (seed {doc['seed']}) with errors drawn from a "
+                  f"{d['kind']} distribution; support {doc['support_source']}: K_x = "
+                  f"{num(s['Kx_N_per_mm'])} N/mm, K_theta = {num(s['Ktheta_Nmm_per_rad'])} N mm/rad, "
+                  f"L_g = {num(s['Lg_mm'])} mm. An insertion succeeds when the chamfer is crossed, "
+                  f"without wedging and without jamming (and inside the model's validity)."))
+    b.append(Table(["quantity", "value"], [
+        ["yield", f"{num(y['fraction'], 6)} ({y['successes']} of {doc['samples']})"],
+        ["95 % Wilson interval", f"{num(y['ci95'][0], 6)} to {num(y['ci95'][1], 6)}"],
+        *[[f"fraction {k.replace('_', ' ')}", num(v, 4)] for k, v in doc["failures"].items()]]))
+    rows = [[k, fmt(v, "N")] for k, v in doc["peak_contact_force_N"].items() if k != "n"]
+    b.append(Table(["peak contact force percentile", "value"], rows,
+                   f"over the {doc['peak_contact_force_N']['n']} insertions that cross the chamfer"))
+    b.append(Table(["sampled quantity", "how"], [[k, v] for k, v in d["description"].items()]))
+    if fig is not None:
+        b.append(Figure("fig_yield_histogram", "Distribution of the peak normal contact force.",
+                        fig))
+    for n in doc.get("notes", []):
+        b.append(Para("Note: " + n))
+    return b
+
+
+def write_yield_report(spec, doc, fig, out, formats=("md", "pdf")):
+    return write_blocks(yield_document(spec, doc, fig), out, formats)

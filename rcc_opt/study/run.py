@@ -1,0 +1,384 @@
+"""Run a study: every point a full robust design, chunk by chunk, on any executor; resumable.
+
+Executors (identical tables: the chunks, hence the warm-start chains, depend only on the spec):
+
+* serial (``workers=1``, or fewer than two chunks to run): in this process;
+* local processes (``workers=N``): a ``dask.distributed.LocalCluster`` of N single-threaded
+  worker processes bound to 127.0.0.1, started and closed here;
+* an existing Dask cluster (``scheduler="tcp://host:8786"``).
+
+A task is one chunk: the base spec as a plain dict (never a solver object), the chunk's points
+and the records already known.  The worker builds its own problems and solvers.  Each finished
+point is written atomically as ``points/NNNN.json``: by the worker itself when the output folder
+is visible to it (a local cluster; a worker killed mid-chunk loses none of the points it
+finished, and the retried task reuses them), and by the client when the chunk's result arrives.
+``resume=True`` keeps the point files of an interrupted run of the same study (same spec
+contents, grid and version: ``study.json`` holds the hash) and solves only the missing points,
+warm-started from the stored neighbour exactly as in an uninterrupted run.
+
+Point file (``points/NNNN.json``)::
+
+    {"index", "study_hash", "sweep", "chain", "assign": [[key, raw value], ...],
+     "inputs": {key: base-unit value}, "status": "optimal"|"infeasible"|"failed", "message",
+     "support": {"Kx", "Kt", "Lg"} | null, "objective": N | null,
+     "worst": {"eps0", "theta0", "mu"} | null,
+     "constraints": [{"name", "margin", "unit", "active"}], "iterations", "solve_time_s",
+     "warm_start": bool, "spec_sha256"}
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..io import write_bytes_atomic, write_json_atomic
+from ..spec import SpecError, Spec, parse_spec
+from .plan import Plan, Point, plan_study, point_spec
+from .progress import Progress
+
+POINT_DIR = "points"
+
+
+# ------------------------------------------------------------------------------ one point
+
+def _f(x):
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _point_record(p: dict, r, elapsed: float, warm: bool, study_hash: str, sha: str) -> dict:
+    support = None if r.support is None else {k: float(r.support[k]) for k in ("Kx", "Kt", "Lg")}
+    worst = None
+    if r.worst is not None:
+        worst = {k: float(r.worst.scenario[k]) for k in ("eps0", "theta0", "mu")}
+    cons = [{"name": c["name"], "margin": _f(c.get("margin")), "unit": c.get("unit"),
+             "active": bool(c.get("active"))} for c in r.constraints]
+    return {"index": p["index"], "study_hash": study_hash, "sweep": p["sweep"], "chain": p["chain"],
+            "assign": [list(a) for a in p["assign"]], "inputs": p["inputs"], "status": r.status,
+            "message": r.message, "support": support,
+            "objective": _f(r.objective) if r.status == "optimal" else None,
+            "worst": worst, "constraints": cons, "iterations": int(r.solver.get("iterations") or 0),
+            "solve_time_s": elapsed, "warm_start": warm, "spec_sha256": sha}
+
+
+def solve_point(base: Spec, p: dict, warm: dict | None, n_grid: int, study_hash: str) -> dict:
+    """Design one point; a failure of any kind is a record (status "failed"), never a raise."""
+    from ..design.solve import design
+
+    t0 = time.perf_counter()
+    sha = ""
+    try:
+        spec = point_spec(base, tuple(tuple(a) for a in p["assign"]))
+        sha = spec.sha256
+        r = design(spec, n_grid=n_grid, warm_start=warm)
+        rec = _point_record(p, r, time.perf_counter() - t0, warm is not None, study_hash, sha)
+    except Exception as exc:  # noqa: BLE001 - recorded, the study goes on
+        rec = {"index": p["index"], "study_hash": study_hash, "sweep": p["sweep"],
+               "chain": p["chain"], "assign": [list(a) for a in p["assign"]],
+               "inputs": p["inputs"], "status": "failed",
+               "message": f"{type(exc).__name__}: {exc}", "support": None, "objective": None,
+               "worst": None, "constraints": [], "iterations": 0,
+               "solve_time_s": time.perf_counter() - t0, "warm_start": warm is not None,
+               "spec_sha256": sha}
+    return json.loads(json.dumps(rec, allow_nan=False))  # exactly what a point file holds
+
+
+def point_path(points_dir, index: int) -> Path:
+    return Path(points_dir) / f"{index:04d}.json"
+
+
+def read_point(points_dir, index: int, study_hash: str) -> dict | None:
+    """A stored point record of this study, or None (absent, unreadable or another study)."""
+    try:
+        rec = json.loads(point_path(points_dir, index).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(rec, dict) or rec.get("study_hash") != study_hash or rec.get("index") != index:
+        return None
+    return rec
+
+
+def write_point(points_dir, rec: dict) -> None:
+    write_json_atomic(point_path(points_dir, rec["index"]), rec)
+
+
+def _warm(rec: dict | None) -> dict | None:
+    return rec["support"] if rec is not None and rec["status"] == "optimal" else None
+
+
+def solve_chunk(job: dict) -> list[dict]:
+    """Task body: solve a chunk's points in order, each warm-started from the one before.
+
+    job: {"raw", "name", "source", "points": [point dicts], "known": {index: record},
+    "n_grid", "study_hash", "points_dir"}.  Runs in a worker: builds everything from the dict.
+    """
+    base = parse_spec(job["raw"], name=job["name"], source=job["source"])
+    pdir = job.get("points_dir")
+    shared = bool(pdir) and os.path.isdir(pdir)
+    known = {int(k): v for k, v in (job.get("known") or {}).items()}
+    out, prev = [], None
+    for p in job["points"]:
+        i = p["index"]
+        rec = known.get(i)
+        if rec is None and shared:  # a retry after a worker died: reuse what it finished
+            rec = read_point(pdir, i, job["study_hash"])
+        if rec is None:
+            rec = solve_point(base, p, _warm(prev), job["n_grid"], job["study_hash"])
+            if shared:
+                try:
+                    write_point(pdir, rec)
+                except OSError:
+                    pass
+        out.append(rec)
+        prev = rec
+    return out
+
+
+# ------------------------------------------------------------------------------ the table
+
+def _margin_name(name: str) -> str:
+    # support bound records are named by their nearest side; one column per variable
+    if name.startswith("support.") and name.rsplit(".", 1)[-1] in ("min", "max"):
+        name = name.rsplit(".", 1)[0]
+    return f"margin.{name}"
+
+
+def study_table(plan: Plan, records: list[dict]):
+    """The study DataFrame, one row per point in point order (see :func:`run_study`)."""
+    import numpy as np
+    import pandas as pd
+
+    rows, margin_cols = [], []
+    for rec in sorted(records, key=lambda r: r["index"]):
+        row = {"point": rec["index"], "sweep": rec["sweep"], "chain": rec["chain"]}
+        for k in plan.keys:
+            v = rec["inputs"].get(k)
+            row[k] = np.nan if v is None else float(v)
+        s = rec["support"] or {}
+        w = rec["worst"] or {}
+        row.update({"status": rec["status"], "Kx": s.get("Kx", np.nan), "Ktheta": s.get("Kt", np.nan),
+                    "Lg": s.get("Lg", np.nan),
+                    "objective": np.nan if rec["objective"] is None else rec["objective"],
+                    "worst_eps0": w.get("eps0", np.nan), "worst_theta0": w.get("theta0", np.nan),
+                    "worst_mu": w.get("mu", np.nan)})
+        for c in rec["constraints"]:
+            col = _margin_name(c["name"])
+            if col not in margin_cols:
+                margin_cols.append(col)
+            row[col] = np.nan if c["margin"] is None else c["margin"]
+        row["active"] = ";".join(c["name"] for c in rec["constraints"] if c["active"])
+        row.update({"iterations": rec["iterations"], "solve_time_s": rec["solve_time_s"],
+                    "message": rec["message"]})
+        rows.append(row)
+    head = ["point", "sweep", "chain", *plan.keys, "status", "Kx", "Ktheta", "Lg", "objective",
+            "worst_eps0", "worst_theta0", "worst_mu"]
+    cols = head + margin_cols + ["active", "iterations", "solve_time_s", "message"]
+    df = pd.DataFrame(rows).reindex(columns=cols)
+    for c in ["Kx", "Ktheta", "Lg", "objective", "worst_eps0", "worst_theta0", "worst_mu",
+              *plan.keys, *margin_cols, "solve_time_s"]:
+        df[c] = df[c].astype(float)
+    df["point"] = df["point"].astype(int)
+    df["chain"] = df["chain"].astype(int)
+    df["iterations"] = df["iterations"].astype(int)
+    if plan.mode == "pareto":
+        df.insert(df.columns.get_loc("objective") + 1, "pareto",
+                  pareto_mask(df[plan.keys[0]].to_numpy(), df["objective"].to_numpy(),
+                              df["status"].to_numpy() == "optimal", plan.sense))
+    return df
+
+
+def pareto_mask(q, obj, ok, sense: str):
+    """Non-dominated points: objective smaller is better; q better when larger ("maximize")."""
+    import numpy as np
+
+    q = np.asarray(q, float) * (1.0 if sense == "maximize" else -1.0)
+    out = np.zeros(len(q), bool)
+    for i in np.flatnonzero(ok):
+        dom = ok & (obj <= obj[i]) & (q >= q[i]) & ((obj < obj[i]) | (q > q[i]))
+        out[i] = not dom.any()
+    return out
+
+
+# ------------------------------------------------------------------------------ executors
+
+def _jobs(spec: Spec, plan: Plan, known: dict, points_dir: str | None) -> list[dict]:
+    jobs = []
+    for cid, chunk in enumerate(plan.chunks):
+        if all(i in known for i in chunk):
+            continue
+        pts = []
+        for i in chunk:
+            p: Point = plan.points[i]
+            pts.append({"index": p.index, "sweep": p.sweep, "chain": p.chain,
+                        "assign": [list(a) for a in p.assign], "inputs": dict(p.inputs)})
+        jobs.append({"chunk": cid, "raw": spec.raw, "name": spec.name, "source": spec.source,
+                     "points": pts, "known": {str(i): known[i] for i in chunk if i in known},
+                     "n_grid": plan.n_grid, "study_hash": plan.study_hash,
+                     "points_dir": points_dir})
+    return jobs
+
+
+def _run_serial(jobs, on_point):
+    for job in jobs:
+        # point by point, so the progress bar and the point files follow each design
+        known = dict(job["known"])
+        for p in job["points"]:
+            if str(p["index"]) in known:
+                continue
+            sub = dict(job, points=[q for q in job["points"] if q["index"] <= p["index"]],
+                       known=known, points_dir=None)
+            rec = solve_chunk(sub)[-1]
+            known[str(p["index"])] = rec
+            on_point(rec)
+
+
+def _run_dask(jobs, on_point, client):
+    from distributed import as_completed
+
+    import uuid
+
+    tag = uuid.uuid4().hex[:8]
+    futs = [client.submit(solve_chunk, job, key=f"rcc-study-{tag}-chunk{job['chunk']:04d}",
+                          pure=False, retries=2) for job in jobs]
+    for fut in as_completed(futs):
+        for rec in fut.result():
+            on_point(rec)
+        fut.release()
+
+
+def default_workers() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover
+        return max(1, os.cpu_count() or 1)
+
+
+@dataclass
+class StudyResult:
+    plan: Plan
+    table: object  # pandas DataFrame
+    out: Path
+    paths: list
+    executor: str
+    computed: int  # points solved in this run
+    elapsed_s: float
+
+
+def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
+              scheduler: str | None = None, resume: bool = False, n_grid: int = 41,
+              progress: bool | None = None, formats=("md", "pdf"), client=None) -> StudyResult:
+    """Run the spec's study; write points/, study.json, study.csv, study.parquet and the report.
+
+    Table columns, one row per point in point order: ``point``, ``sweep`` (the key varied, or
+    "factorial"), ``chain``, one column per study key (base units, named by the key), ``status``,
+    ``Kx`` (N/mm), ``Ktheta`` (N mm/rad), ``Lg`` (mm), ``objective`` (N), [``pareto`` (bool,
+    pareto mode: non-dominated)], ``worst_eps0`` (mm), ``worst_theta0`` (rad), ``worst_mu``, one
+    ``margin.<constraint>`` column per constraint met (its unit: mm, N, rad or -; support bounds:
+    distance to the nearer bound), ``active`` (";"-joined names of the active constraints),
+    ``iterations`` (IPOPT), ``solve_time_s``, ``message``.  Every column but solve_time_s is
+    independent of the executor.
+    """
+    from ..spec import load_spec
+
+    t0 = time.perf_counter()
+    if not isinstance(spec, Spec):
+        spec = load_spec(spec)
+    plan = plan_study(spec, n_grid)
+    out = Path(out) if out is not None else Path("reports") / spec.name
+    pdir = out / POINT_DIR
+    manifest = out / "study.json"
+    if resume:
+        try:
+            old = json.loads(manifest.read_text())
+        except (OSError, ValueError):
+            old = None
+        if old is not None and old.get("study_hash") != plan.study_hash:
+            raise SpecError("--resume", str(out), "the points in this folder belong to another study "
+                                                  "(the spec, the grid or the version changed)",
+                            "run without --resume to start afresh, or give another --out")
+    else:
+        if pdir.is_dir():
+            for f in pdir.glob("*.json"):
+                f.unlink()
+    pdir.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(manifest, {"study_hash": plan.study_hash, "spec": spec.name,
+                                 "source": spec.source, "spec_sha256": spec.sha256,
+                                 "mode": plan.mode, "combine": plan.combine, "keys": list(plan.keys),
+                                 "n_points": len(plan.points), "chunk": plan.chunk_size,
+                                 "chunks": [list(c) for c in plan.chunks], "n_grid": n_grid})
+    known = {}
+    if resume:
+        for p in plan.points:
+            rec = read_point(pdir, p.index, plan.study_hash)
+            if rec is not None:
+                known[p.index] = rec
+    jobs = _jobs(spec, plan, known, str(pdir.resolve()))
+    todo = sum(1 for j in jobs for p in j["points"] if str(p["index"]) not in j["known"])
+    bar = Progress(len(plan.points), done=len(known), enabled=progress, label=spec.name)
+    records = dict(known)
+
+    def on_point(rec):
+        i = rec["index"]
+        if i in records:
+            return
+        records[i] = rec
+        if read_point(pdir, i, plan.study_hash) is None:
+            write_point(pdir, rec)
+        bar.update(1)
+
+    if workers is None:
+        workers = default_workers()
+    try:
+        if client is not None or scheduler:
+            from distributed import Client
+
+            executor = f"dask {scheduler or 'client'}"
+            if client is not None:
+                _run_dask(jobs, on_point, client)
+            else:
+                with Client(scheduler, timeout="30s") as c:
+                    _run_dask(jobs, on_point, c)
+        elif workers <= 1 or len(jobs) <= 1:
+            executor = "serial"
+            _run_serial(jobs, on_point)
+        else:
+            import logging
+
+            from distributed import Client, LocalCluster
+
+            n = min(workers, len(jobs))
+            executor = f"{n} local processes"
+            with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                              dashboard_address=None, memory_limit=0,
+                              silence_logs=logging.ERROR) as cluster, Client(cluster) as c:
+                _run_dask(jobs, on_point, c)
+    finally:
+        bar.close()
+    missing = [p.index for p in plan.points if p.index not in records]
+    if missing:  # pragma: no cover - every chunk returns all its points
+        raise RuntimeError(f"study incomplete: points {missing} missing")
+    df = study_table(plan, [records[p.index] for p in plan.points])
+    paths = write_outputs(spec, plan, df, out, formats=formats,
+                          info={"executor": executor, "computed": todo,
+                                "elapsed_s": time.perf_counter() - t0})
+    return StudyResult(plan=plan, table=df, out=out, paths=paths, executor=executor,
+                       computed=todo, elapsed_s=time.perf_counter() - t0)
+
+
+def write_outputs(spec, plan, df, out: Path, formats=("md", "pdf"), info=None) -> list[Path]:
+    import io
+
+    paths = [write_bytes_atomic(out / "study.csv", df.to_csv(index=False).encode())]
+    buf = io.BytesIO()
+    df.to_parquet(buf, index=False)
+    paths.append(write_bytes_atomic(out / "study.parquet", buf.getvalue()))
+    if formats:
+        from .report import write_study_report
+
+        paths += write_study_report(spec, plan, df, out, formats=formats, info=info or {})
+    return paths

@@ -1,0 +1,294 @@
+"""Trade studies: identical tables on every executor, resume, a killed worker, monotonicity,
+[study] validation."""
+import json
+import os
+import shutil
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from rcc_opt.cli import main
+from rcc_opt.spec import SpecError, load_spec, parse_spec
+from rcc_opt.study import plan_study
+from rcc_opt.study.run import read_point
+
+ROOT = Path(__file__).resolve().parents[1]
+
+BASE = """
+name = "study_test"
+[peg]
+diameter = "0.4989 in"
+[hole]
+diameter = "0.5002 in"
+chamfer_width = "2 mm"
+chamfer_angle = "45 deg"
+depth = "42 mm"
+[contact]
+friction = 0.1
+[errors]
+lateral = "1.0 mm"
+angular = "0.1 deg"
+[support]
+lateral_stiffness = "2 N/mm"
+angular_stiffness = {min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}
+compliance_center = {min = "0 mm", max = "100 mm"}
+[machine]
+max_insertion_force = "100 N"
+"""
+
+STUDY = """
+[study]
+mode = "sweep"
+chunk = 2
+[[study.sweep]]
+key = "errors.lateral"
+values = ["0.4 mm", "0.8 mm", "1.2 mm", "1.6 mm"]
+"""
+
+VOLATILE = ["solve_time_s"]  # the only column that depends on the run
+
+
+@pytest.fixture(scope="module")
+def spec_path(tmp_path_factory):
+    p = tmp_path_factory.mktemp("spec") / "study_test.toml"
+    p.write_text(BASE + STUDY)
+    return p
+
+
+@pytest.fixture(scope="module")
+def serial(spec_path, tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial")
+    assert main(["trade", str(spec_path), "--workers", "1", "--out", str(out), "--format", "md"]) == 0
+    return out, pd.read_parquet(out / "study.parquet")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None, memory_limit=0) as lc, Client(lc) as client:
+        yield lc, client
+
+
+def same(a: pd.DataFrame, b: pd.DataFrame):
+    pd.testing.assert_frame_equal(a.drop(columns=VOLATILE), b.drop(columns=VOLATILE),
+                                  check_exact=True)
+
+
+def test_plan_chunks_do_not_depend_on_workers(spec_path):
+    plan = plan_study(load_spec(spec_path))
+    assert [p.index for p in plan.points] == [0, 1, 2, 3]
+    assert plan.chunks == ((0, 1), (2, 3))
+
+
+def test_serial_table_and_files(serial):
+    out, df = serial
+    assert list(df["errors.lateral"]) == [0.4, 0.8, 1.2, 1.6]
+    for col in ["status", "Kx", "Ktheta", "Lg", "objective", "worst_eps0", "worst_theta0",
+                "worst_mu", "active", "iterations", "solve_time_s", "message"]:
+        assert col in df.columns
+    assert any(c.startswith("margin.") for c in df.columns)
+    assert (df["status"] == "optimal").all(), df["message"].tolist()
+    assert (df["Kx"] == 2.0).all()
+    csv = pd.read_csv(out / "study.csv")
+    assert len(csv) == 4 and list(csv.columns) == list(df.columns)
+    assert sorted(p.name for p in (out / "points").iterdir()) == [f"000{i}.json" for i in range(4)]
+    assert (out / "report.md").exists() and (out / "fig_sweep_0.png").exists()
+
+
+def test_lateral_sweep_is_monotone(serial):
+    obj = serial[1]["objective"].to_numpy()
+    for a, b in zip(obj[:-1], obj[1:]):
+        assert b >= a * (1 - 1e-3), obj
+
+
+def test_processes_give_the_same_table(spec_path, serial, tmp_path):
+    assert main(["trade", str(spec_path), "--workers", "2", "--out", str(tmp_path), "--format",
+                 "none"]) == 0
+    same(pd.read_parquet(tmp_path / "study.parquet"), serial[1])
+
+
+def test_scheduler_gives_the_same_table(spec_path, serial, cluster, tmp_path):
+    lc, _ = cluster
+    assert main(["trade", str(spec_path), "--scheduler", lc.scheduler_address, "--out",
+                 str(tmp_path), "--format", "none"]) == 0
+    same(pd.read_parquet(tmp_path / "study.parquet"), serial[1])
+
+
+def test_resume_recomputes_only_missing_points(spec_path, serial, tmp_path):
+    out = tmp_path / "run"
+    shutil.copytree(serial[0], out)
+    kept = json.loads((out / "points" / "0002.json").read_text())
+    (out / "points" / "0001.json").unlink()  # warm-started from point 0 in its chunk
+    (out / "points" / "0003.json").unlink()
+    from rcc_opt.study import run_study
+
+    res = run_study(spec_path, out, workers=1, resume=True, formats=())
+    assert res.computed == 2
+    same(res.table, serial[1])
+    df = pd.read_parquet(out / "study.parquet")
+    assert df.loc[2, "solve_time_s"] == kept["solve_time_s"]  # not recomputed
+    assert df.loc[0, "solve_time_s"] == serial[1].loc[0, "solve_time_s"]
+
+
+def test_resume_of_another_study_is_refused(spec_path, serial, tmp_path, capsys):
+    out = tmp_path / "run"
+    shutil.copytree(serial[0], out)
+    other = tmp_path / "other.toml"
+    other.write_text(BASE + STUDY.replace('"1.6 mm"', '"1.7 mm"'))
+    assert main(["trade", str(other), "--resume", "--out", str(out), "--format", "none",
+                 "--workers", "1"]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert len(list((out / "points").glob("*.json"))) == 4  # untouched
+
+
+def test_killed_worker_loses_no_point(spec_path, serial, tmp_path):
+    from distributed import Client, LocalCluster
+
+    from rcc_opt.study import run_study
+
+    plan = plan_study(load_spec(spec_path))
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None, memory_limit=0) as lc, Client(lc) as client:
+        box = {}
+
+        def run():
+            try:
+                box["res"] = run_study(spec_path, tmp_path, scheduler=lc.scheduler_address,
+                                       formats=())
+            except BaseException as exc:  # noqa: BLE001
+                box["exc"] = exc
+
+        th = threading.Thread(target=run)
+        th.start()
+        pdir = tmp_path / "points"
+        deadline = time.time() + 600
+        first = None
+        while time.time() < deadline and th.is_alive():
+            done = sorted(pdir.glob("*.json")) if pdir.is_dir() else []
+            if done:
+                first = done[0]
+                break
+            time.sleep(0.05)
+        assert first is not None, box
+        before = {p.name: p.read_text() for p in pdir.glob("*.json")}
+        idx = int(first.stem)
+        chunk = next(k for k, c in enumerate(plan.chunks) if idx in c)
+        processing = client.processing()
+        victim = next((w for w, keys in processing.items()
+                       if any(f"chunk{chunk:04d}" in str(k) for k in keys)), None)
+        if victim is None:  # that chunk already finished: kill the busy one
+            victim = next((w for w, keys in processing.items() if keys), None)
+        killed = False
+        if victim is not None:
+            pid = client.run(os.getpid, workers=[victim])[victim]
+            os.kill(pid, signal.SIGKILL)
+            killed = True
+        th.join(900)
+        assert not th.is_alive()
+        assert "exc" not in box, box.get("exc")
+        assert killed
+    res = box["res"]
+    same(res.table, serial[1])
+    for name, text in before.items():  # the finished points were kept, not recomputed
+        assert (pdir / name).read_text() == text
+
+
+BAD = [
+    ({"foo": 1, "sweep": [{"key": "errors.lateral", "values": ["1 mm"]}]}, "study.foo"),
+    ({"mode": "grid", "sweep": [{"key": "errors.lateral", "values": ["1 mm"]}]}, "study.mode"),
+    ({"mode": "sweep"}, "study.sweep"),
+    ({"sweep": [{"values": ["1 mm"]}]}, "study.sweep[0].key"),
+    ({"sweep": [{"key": "errors.bogus", "values": ["1 mm"]}]}, "study.sweep[0].key"),
+    ({"sweep": [{"key": "errors.lateral", "values": ["1 mm"], "range": {}}]}, "study.sweep[0]"),
+    ({"sweep": [{"key": "errors.lateral", "values": ["1 mm", "-1 mm"]}]}, "study.sweep[0].values[1]"),
+    ({"sweep": [{"key": "contact.friction", "values": ["1 mm"]}]}, "study.sweep[0].values[0]"),
+    ({"sweep": [{"key": "errors.lateral", "values": []}]}, "study.sweep[0].values"),
+    ({"sweep": [{"key": "errors.lateral", "range": {"start": "0 mm", "stop": "1 mm", "count": 0}}]},
+     "study.sweep[0].range.count"),
+    ({"sweep": [{"key": "errors.lateral", "range": {"start": "0 mm", "stop": "1 mm", "count": 3,
+                                                     "scale": "log"}}]}, "study.sweep[0].range"),
+    ({"sweep": [{"key": "errors.lateral", "range": {"start": "0.1 mm", "stop": "1 mm", "count": 3,
+                                                     "step": 1}}]}, "study.sweep[0].range.step"),
+    ({"sweep": [{"key": "errors.lateral", "values": ["1 mm"]}], "combine": "all"}, "study.combine"),
+    ({"sweep": [{"key": "errors.lateral", "values": ["1 mm"]},
+                {"key": "contact.friction", "values": [0.1]}, {"key": "errors.lateral", "values": ["2 mm"]}]},
+     "study.sweep[2].key"),
+    ({"mode": "pareto"}, "study.pareto"),
+    ({"mode": "pareto", "pareto": {"key": "support.lateral_stiffness.min", "values": ["1 N/mm"],
+                                   "sense": "up"}}, "study.pareto.sense"),
+    ({"sweep": [{"key": "hole.depth.max", "values": ["1 mm"]}]}, "study.sweep[0].key"),
+    ({"chunk": 0, "sweep": [{"key": "errors.lateral", "values": ["1 mm"]}]}, "study.chunk"),
+]
+
+
+@pytest.mark.parametrize("study,key", BAD, ids=[k for _, k in BAD])
+def test_bad_study_tables_name_the_key(study, key):
+    import tomllib
+
+    raw = tomllib.loads(BASE)
+    raw["study"] = study
+    with pytest.raises(SpecError) as e:
+        plan_study(parse_spec(raw))
+    assert e.value.key == key, str(e.value)
+    assert "fix:" in str(e.value)
+
+
+def test_cli_bad_study_exits_2(tmp_path, capsys):
+    p = tmp_path / "bad.toml"
+    p.write_text(BASE + '[study]\nmode = "sweep"\n[[study.sweep]]\nkey = "errors.lateral"\n'
+                        'values = ["1 kg"]\n')
+    assert main(["trade", str(p), "--out", str(tmp_path / "o"), "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "study.sweep[0].values[0]" in err and "Traceback" not in err
+
+
+def test_cli_no_study_exits_2(tmp_path, capsys):
+    p = tmp_path / "nostudy.toml"
+    p.write_text(BASE)
+    assert main(["trade", str(p), "--out", str(tmp_path / "o")]) == 2
+    assert "study" in capsys.readouterr().err
+
+
+def test_factorial_and_pareto_plans():
+    import tomllib
+
+    raw = tomllib.loads(BASE)
+    raw["study"] = {"combine": "factorial", "chunk": 2, "sweep": [
+        {"key": "errors.lateral", "values": ["0.5 mm", "1 mm"]},
+        {"key": "contact.friction", "range": {"start": 0.05, "stop": 0.2, "count": 3}}]}
+    plan = plan_study(parse_spec(raw))
+    assert len(plan.points) == 6
+    assert [p.inputs["contact.friction"] for p in plan.points[:3]] == pytest.approx([0.05, 0.125, 0.2])
+    assert plan.chunks == ((0, 1), (2,), (3, 4), (5,))
+    raw["study"] = {"mode": "pareto", "pareto": {"key": "support.angular_stiffness.max",
+                                                 "range": {"start": "1e4 N*mm/rad",
+                                                           "stop": "1e6 N*mm/rad", "count": 3,
+                                                           "scale": "log"}}}
+    plan = plan_study(parse_spec(raw))
+    assert plan.sense == "minimize"
+    assert [p.inputs["support.angular_stiffness.max"] for p in plan.points] == pytest.approx([1e4, 1e5, 1e6])
+
+
+def test_pareto_mask():
+    import numpy as np
+
+    from rcc_opt.study.run import pareto_mask
+
+    q = np.array([1.0, 2.0, 3.0, 4.0])
+    obj = np.array([1.0, 0.9, 2.0, 1.5])
+    ok = np.array([True, True, True, True])
+    assert pareto_mask(q, obj, ok, "maximize").tolist() == [False, True, False, True]
+    assert pareto_mask(q, obj, ok, "minimize").tolist() == [True, True, False, False]
+
+
+def test_problem_study_specs_plan():
+    specs = sorted((ROOT / "problems").glob("study_*.toml"))
+    assert len(specs) >= 2
+    modes = {plan_study(load_spec(p)).mode for p in specs}
+    assert modes == {"sweep", "pareto"}
