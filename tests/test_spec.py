@@ -28,21 +28,12 @@ from rcc_opt.spec import (
     with_value,
 )
 from rcc_opt.units import registry, to_base
+from specs import WHITNEY_PARTS
 
 DEG = math.pi / 180.0
 IN = 25.4
 
-WHITNEY_TOML = """\
-name = "Whitney 1982 experiment"
-[peg]
-diameter = "0.4989 in"
-[hole]
-diameter = "0.5002 in"
-chamfer_width = "2 mm"
-chamfer_angle = "45 deg"
-depth = "42 mm"
-[contact]
-friction = 0.1
+WHITNEY_TOML = 'name = "Whitney 1982 experiment"\n' + WHITNEY_PARTS + """\
 [errors]
 lateral = "1.35 mm"
 angular = "0 deg"

@@ -15,30 +15,12 @@ from rcc_opt.cli import main
 from rcc_opt.spec import SpecError, load_spec, parse_spec
 from rcc_opt.study import plan_study
 from rcc_opt.study.run import read_point
+from specs import FREE_SUPPORT, WHITNEY_PARTS, errors
 
 ROOT = Path(__file__).resolve().parents[1]
 
-BASE = """
-name = "study_test"
-[peg]
-diameter = "0.4989 in"
-[hole]
-diameter = "0.5002 in"
-chamfer_width = "2 mm"
-chamfer_angle = "45 deg"
-depth = "42 mm"
-[contact]
-friction = 0.1
-[errors]
-lateral = "1.0 mm"
-angular = "0.1 deg"
-[support]
-lateral_stiffness = "2 N/mm"
-angular_stiffness = {min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}
-compliance_center = {min = "0 mm", max = "100 mm"}
-[machine]
-max_insertion_force = "100 N"
-"""
+BASE = ('name = "study_test"\n' + WHITNEY_PARTS + errors("1.0 mm", "0.1 deg")
+        + FREE_SUPPORT)
 
 STUDY = """
 [study]
@@ -71,7 +53,7 @@ def cluster():
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, memory_limit=0) as lc, Client(lc) as client:
+                      dashboard_address=":0", memory_limit=0) as lc, Client(lc) as client:
         yield lc, client
 
 
@@ -154,7 +136,7 @@ def test_killed_worker_loses_no_point(spec_path, serial, tmp_path):
 
     plan = plan_study(load_spec(spec_path))
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, memory_limit=0) as lc, Client(lc) as client:
+                      dashboard_address=":0", memory_limit=0) as lc, Client(lc) as client:
         box = {}
 
         def run():

@@ -237,18 +237,28 @@ def _run_serial(jobs, on_point):
             on_point(rec)
 
 
-def _run_dask(jobs, on_point, client):
-    from distributed import as_completed
-
+def _run_dask(jobs, on_point, client, poll=None):
+    """Submit one task per chunk; hand each point to ``on_point`` as its chunk returns (and,
+    between returns, ``poll()`` picks up the point files the workers have written, so the
+    progress bar moves point by point on a shared folder)."""
     import uuid
 
+    from distributed import wait
+
     tag = uuid.uuid4().hex[:8]
-    futs = [client.submit(solve_chunk, job, key=f"rcc-study-{tag}-chunk{job['chunk']:04d}",
-                          pure=False, retries=2) for job in jobs]
-    for fut in as_completed(futs):
-        for rec in fut.result():
-            on_point(rec)
-        fut.release()
+    pending = {client.submit(solve_chunk, job, key=f"rcc-study-{tag}-chunk{job['chunk']:04d}",
+                             pure=False, retries=2) for job in jobs}
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
+        except TimeoutError:  # distributed.wait raises rather than returning an empty set
+            done = set()
+        for fut in done:
+            for rec in fut.result():
+                on_point(rec)
+            fut.release()
+        if poll is not None and pending:
+            poll()
 
 
 def default_workers() -> int:
@@ -331,6 +341,13 @@ def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
             write_point(pdir, rec)
         bar.update(1)
 
+    def poll():
+        for p in plan.points:
+            if p.index not in records:
+                rec = read_point(pdir, p.index, plan.study_hash)
+                if rec is not None:
+                    on_point(rec)
+
     if workers is None:
         workers = default_workers()
     try:
@@ -339,24 +356,28 @@ def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
 
             executor = f"dask {scheduler or 'client'}"
             if client is not None:
-                _run_dask(jobs, on_point, client)
+                _run_dask(jobs, on_point, client, poll)
             else:
                 with Client(scheduler, timeout="30s") as c:
-                    _run_dask(jobs, on_point, c)
+                    _run_dask(jobs, on_point, c, poll)
         elif workers <= 1 or len(jobs) <= 1:
             executor = "serial"
             _run_serial(jobs, on_point)
         else:
             import logging
 
+            import dask
             from distributed import Client, LocalCluster
 
             n = min(workers, len(jobs))
             executor = f"{n} local processes"
-            with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                              dashboard_address=None, memory_limit=0,
-                              silence_logs=logging.ERROR) as cluster, Client(cluster) as c:
-                _run_dask(jobs, on_point, c)
+            # the workers' statistical profiler samples every thread's stack each 10 ms, which
+            # slows the GIL-bound solves; the workers inherit this config
+            with dask.config.set({"distributed.worker.profile.enabled": False}), \
+                    LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                 host="127.0.0.1", dashboard_address=":0", memory_limit=0,
+                                 silence_logs=logging.ERROR) as cluster, Client(cluster) as c:
+                _run_dask(jobs, on_point, c, poll)
     finally:
         bar.close()
     missing = [p.index for p in plan.points if p.index not in records]

@@ -1,0 +1,26 @@
+"""Spec texts shared by the tests: Whitney's (1982, sec. 6) peg, hole and friction."""
+
+WHITNEY_PARTS = """\
+[peg]
+diameter = "0.4989 in"
+[hole]
+diameter = "0.5002 in"
+chamfer_width = "2 mm"
+chamfer_angle = "45 deg"
+depth = "42 mm"
+[contact]
+friction = 0.1
+"""
+
+FREE_SUPPORT = """\
+[support]
+lateral_stiffness = "2 N/mm"
+angular_stiffness = {min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}
+compliance_center = {min = "0 mm", max = "100 mm"}
+[machine]
+max_insertion_force = "100 N"
+"""
+
+
+def errors(lateral: str, angular: str) -> str:
+    return f'[errors]\nlateral = "{lateral}"\nangular = "{angular}"\n'

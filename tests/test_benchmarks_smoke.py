@@ -1,0 +1,61 @@
+"""Smoke test of the benchmark harness (benchmarks/run.py): one spec, --quick, tiny sizes.
+
+Speed is measured by the harness, never asserted here: only that every section produces its
+rows and that results.md is written with them.
+"""
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def bench():
+    pytest.importorskip("scipy")
+    spec = importlib.util.spec_from_file_location("rcc_benchmarks_run", ROOT / "benchmarks" / "run.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_quick_run_writes_rows_and_results(bench, tmp_path, monkeypatch):
+    # a study that is never started (the full harness runs it; here it would dominate the time)
+    monkeypatch.setattr(bench, "bench_study", lambda n_points, **kw: [
+        {"mode": "serial", "points": n_points, "wall_s": None, "points_per_s": None,
+         "status": "not run (smoke test)"}])
+    out = tmp_path / "results.md"
+    data = bench.run(quick=True, specs=["design_paper"], out=out,
+                     brute_kw={"n": 5, "keep": 1, "zooms": 1, "screen_grid": 5},
+                     slsqp_kw={"maxiter": 5}, model_kw={"n_cases": 20, "n_depths": 10,
+                                                         "n_casadi": 200},
+                     startup_design=False, profile=False, say=lambda *a: None)
+    methods = [r["method"] for r in data["design"]]
+    assert methods == ["rcc_opt", "rcc_opt, no seed", "brute force", "scipy SLSQP"]
+    assert all(r["spec"] == "design_paper" and r["median_s"] > 0 for r in data["design"])
+    assert data["design"][0]["objective_N"] > 0 and data["design"][0]["time_ratio"] == 1
+    paths = [r["path"] for r in data["model"]]
+    assert any(p.startswith("numeric") for p in paths) and any(p.startswith("CasADi") for p in paths)
+    assert all(r["points_per_s"] > 0 for r in data["model"])
+    assert data["startup"][0]["command"] == "python -m rcc_opt --help"
+    assert data["startup"][0]["exit"] == 0
+    assert {t["status"] for t in data["targets"]} <= {"met", "NOT met", "not measured"}
+    text = out.read_text()
+    for heading in ("## Machine and versions", "## Targets", "## 1. Design", "## 2. Model throughput",
+                    "## 3. Study throughput", "## 4. Start-up", "load average", "nproc"):
+        assert heading in text
+    assert "| design_paper | scipy SLSQP |" in text
+    assert "not run (smoke test)" in text
+
+
+def test_study_rows_without_study(bench, monkeypatch):
+    monkeypatch.setattr(bench, "study_available", lambda: (None, "rcc_opt.study is not importable"))
+    rows = bench.bench_study(n_points=3)
+    assert len(rows) == 3 and all("not available" in r["status"] for r in rows)
+    t = bench.targets([], rows, [])
+    assert t[0]["status"] == "not measured"

@@ -1,0 +1,91 @@
+"""Monte Carlo yield: 1 inside the certified box, falling with the spread; Wilson interval; CLI."""
+import json
+import tomllib
+
+import numpy as np
+import pytest
+
+from rcc_opt.cli import main
+from rcc_opt.design.solve import design
+from rcc_opt.spec import parse_spec
+from rcc_opt.study.mc import estimate_yield, wilson
+from specs import FREE_SUPPORT, WHITNEY_PARTS, errors
+
+BASE = ('name = "yield_test"\n' + WHITNEY_PARTS + errors("1.0 mm", "0.3 deg")
+        + FREE_SUPPORT)
+
+
+def spec_with(dist=None, **support):
+    raw = tomllib.loads(BASE)
+    if dist is not None:
+        raw["errors"]["distribution"] = dist
+    for k, v in support.items():
+        raw["support"][k] = v
+    return parse_spec(raw)
+
+
+@pytest.fixture(scope="module")
+def designed():
+    r = design(spec_with())
+    assert r.status == "optimal", r.message
+    return r.support
+
+
+def test_wilson():
+    lo, hi = wilson(50, 100)
+    assert lo == pytest.approx(0.4038, abs=1e-4) and hi == pytest.approx(0.5962, abs=1e-4)
+    lo, hi = wilson(100, 100)
+    assert hi == 1.0 and lo == pytest.approx(0.963, abs=1e-3)
+    assert wilson(0, 10)[0] == 0.0
+
+
+def test_yield_is_one_inside_the_certified_box(designed):
+    res = estimate_yield(spec_with({"kind": "uniform"}), samples=20000, seed=1, support=designed,
+                         figure=False)
+    y = res.doc["yield"]
+    assert y["fraction"] == 1.0 and y["successes"] == 20000
+    assert y["ci95"][1] == 1.0 and y["ci95"][0] > 0.999
+    pk = res.doc["peak_contact_force_N"]
+    assert pk["n"] == 20000 and pk["p50"] <= pk["p95"] <= pk["p99"] <= pk["max"]
+
+
+def test_yield_falls_as_sigma_grows(designed):
+    ys = []
+    for lat, ang in [("0.2 mm", "0.05 deg"), ("0.8 mm", "0.3 deg"), ("1.6 mm", "0.8 deg"),
+                     ("3 mm", "1.5 deg")]:
+        s = spec_with({"kind": "normal", "lateral_sigma": lat, "angular_sigma": ang})
+        ys.append(estimate_yield(s, samples=20000, seed=2, support=designed,
+                                 figure=False).doc["yield"]["fraction"])
+    assert ys[0] > 0.999
+    assert all(b <= a for a, b in zip(ys, ys[1:])), ys
+    assert ys[-1] < 0.9 * ys[0], ys
+
+
+def test_samples_are_reproducible(designed):
+    s = spec_with({"kind": "normal", "lateral_sigma": "1 mm", "angular_sigma": "0.5 deg",
+                   "friction_sigma": 0.03, "clearance_sigma": "5 um"})
+    a = estimate_yield(s, samples=5000, seed=3, support=designed, figure=False).doc
+    b = estimate_yield(s, samples=5000, seed=3, support=designed, figure=False).doc
+    c = estimate_yield(s, samples=5000, seed=4, support=designed, figure=False).doc
+    assert a == b and a["yield"] != c["yield"]
+
+
+def test_cli_yield_fixed_support(tmp_path, capsys):
+    p = tmp_path / "fixed.toml"
+    p.write_text(BASE.replace('{min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}', '"53000 N*mm/rad"')
+                 .replace('{min = "0 mm", max = "100 mm"}', '"45 mm"')
+                 + '[errors.distribution]\nkind = "normal"\nlateral_sigma = "0.5 mm"\n'
+                   'angular_sigma = "0.2 deg"\n')
+    out = tmp_path / "out"
+    assert main(["yield", str(p), "--samples", "2000", "--seed", "5", "--out", str(out),
+                 "--format", "md"]) == 0
+    doc = json.loads((out / "yield.json").read_text())
+    assert doc["samples"] == 2000 and doc["seed"] == 5 and doc["support_source"] == "the spec's"
+    assert 0 <= doc["yield"]["ci95"][0] <= doc["yield"]["fraction"] <= doc["yield"]["ci95"][1] <= 1
+    assert sum(doc["histogram"]["counts"]) == doc["peak_contact_force_N"]["n"]
+    assert (out / "report.md").exists() and (out / "fig_yield_histogram.png").exists()
+    assert "yield" in capsys.readouterr().out
+
+
+def test_cli_yield_bad_samples(tmp_path):
+    assert main(["yield", "--samples", "0", "--out", str(tmp_path)]) == 2
