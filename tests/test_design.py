@@ -162,3 +162,61 @@ def test_force_direction_error_limits_compliance_centre():
         "machine.force_direction_error", "7 deg")
     r3 = design(far)
     assert r3.status == "infeasible" and r3.constraints[0]["name"] == "force_direction"
+
+
+@pytest.mark.parametrize("name", ["design_uncertain", "design_loose_fit"])
+def test_working_set_solution_solves_the_full_nlp(name):
+    """DesignNLP.solve gives IPOPT only the rows near binding; its answer must be the answer
+    of the NLP with every row (same objective, every row feasible, zero multipliers off-set)."""
+    from rcc_opt.design.nlp import DesignNLP, identify_templates
+    from rcc_opt.design.solve import evaluate_worst, midpoint
+
+    pb = build_problem(load_spec(ROOT / "problems" / f"{name}.toml"))
+    sc = pb.corner_scenarios()
+    x = midpoint(pb)
+    tpl = identify_templates(pb, x, sc)
+    nlp = DesignNLP(pb, sc, tpl, scale=evaluate_worst(pb, x, sc).value)
+    sol = nlp.solve(x)
+    assert sol.success and sol.max_violation <= 1e-8
+    lbg, ubg = np.array(nlp.lbg), np.array(nlp.ubg)
+    everything = nlp._solver(np.ones(len(lbg), bool))
+    z0 = nlp.z_of(x, nlp.start_t(x) * 1.01 + 1e-6)
+    full = everything(x0=z0, p=nlp.p_all, lbx=nlp.lbx, ubx=nlp.ubx, lbg=lbg, ubg=ubg)
+    assert everything.stats()["success"]
+    assert sol.objective == pytest.approx(float(full["f"]) * nlp.scale, rel=1e-6)
+    z, lam = nlp._last
+    g = np.array(nlp.gfun(z, nlp.p_all)).ravel()
+    slack = np.minimum(g - lbg, ubg - g)
+    assert np.all(np.abs(lam[slack > 1e-4]) < 1e-6)  # inactive rows carry no multiplier
+    assert np.count_nonzero(lam) < len(lam) // 2  # exact zeros: rows left out of the set
+
+
+def test_line_search_only_accepts_feasible_improvements():
+    from rcc_opt.design.solve import _line_search, evaluate_worst, midpoint
+
+    pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
+    sc = pb.corner_scenarios()
+    x = midpoint(pb)
+    fx = evaluate_worst(pb, x, sc).value
+    for xn in ({"Kx": 1.0, "Kt": 5000.0, "Lg": 21.0}, {"Kx": 100.0, "Kt": 1e6, "Lg": 100.0}):
+        step = _line_search(pb, x, xn, fx, sc)
+        if step is not None:
+            s, f, a = step
+            w = evaluate_worst(pb, s, sc)
+            assert w.value == pytest.approx(f) and f < fx and not violated(w.margins)
+            assert 0 < a < 1
+    # a step toward a better region is taken in part; one toward a worse is refused
+    assert _line_search(pb, x, {"Kx": 1.0, "Kt": 5000.0, "Lg": 21.0}, fx, sc) is not None
+    assert _line_search(pb, x, {"Kx": 100.0, "Kt": 1e6, "Lg": 100.0}, fx, sc) is None
+
+
+def test_evaluation_memo_is_keyed_by_support_and_scenarios():
+    pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
+    sc = pb.corner_scenarios()
+    x = {"Kx": 2.0, "Kt": 2e4, "Lg": 30.0}
+    a = pb.evaluate(x, sc)
+    assert pb.evaluate(dict(x), sc) is a
+    b = pb.evaluate({**x, "Lg": 31.0}, sc)
+    assert b is not a and not np.allclose(a.peak_contact_force, b.peak_contact_force)
+    c = pb.evaluate(x, sc.take(np.arange(len(sc) - 1)))
+    assert c is not a and len(c.peak_contact_force) == len(sc) - 1

@@ -16,6 +16,7 @@ G_MM_S2 = 9806.65  # standard gravity, mm/s^2
 VARIABLES = ("Kx", "Kt", "Lg")
 SPEC_KEY = {"Kx": "lateral_stiffness", "Kt": "angular_stiffness", "Lg": "compliance_center"}
 UNITS = {"Kx": "N/mm", "Kt": "N mm/rad", "Lg": "mm"}
+MEMO_SIZE = 8
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,9 @@ class RobustProblem:
     payload_force: float = 0.0
     payload_arm: float = 0.0
     notes: tuple[str, ...] = field(default=())
+    # the last few evaluations of one support on a scenario set: the exchange loop asks for the
+    # worst value, the margins and the templates of the same point in turn
+    _memo: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
 
     @property
     def design_variables(self) -> tuple[str, ...]:
@@ -121,8 +125,26 @@ class RobustProblem:
 
     # -- numeric evaluation ------------------------------------------------------------------
     def evaluate(self, support: dict, sc: Scenarios) -> CaseResults:
-        """Closed-form results of every scenario for a support (sag included)."""
+        """Closed-form results of every scenario for a support (sag included).
+
+        Results of a scalar support are memoised (last MEMO_SIZE calls, keyed by the support's
+        values and the scenario arrays' bytes); callers treat CaseResults as read-only."""
         Kx, Kt, Lg = support["Kx"], support["Kt"], support["Lg"]
+        key = None
+        if all(np.ndim(v) == 0 for v in (Kx, Kt, Lg)):
+            key = (float(Kx), float(Kt), float(Lg),
+                   *(getattr(sc, f).tobytes() for f in ("eps0", "theta0", "mu", "r", "R")))
+            hit = self._memo.get(key)
+            if hit is not None:
+                return hit
+        res = self._evaluate(Kx, Kt, Lg, sc)
+        if key is not None:
+            self._memo[key] = res
+            if len(self._memo) > MEMO_SIZE:
+                self._memo.pop(next(iter(self._memo)))
+        return res
+
+    def _evaluate(self, Kx, Kt, Lg, sc: Scenarios) -> CaseResults:
         de, dt = self.sag(Kx, Kt, Lg)
         return evaluate_cases(r=sc.r, R=sc.R, chamfer_width=self.w, chamfer_angle=self.alpha,
                               depth=self.depth, mu=sc.mu, Kx=Kx, Kt=Kt, Lg=Lg, eps0=sc.eps0 + de,

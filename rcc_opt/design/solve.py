@@ -18,6 +18,7 @@ import numpy as np
 from .nlp import DesignNLP, identify_templates
 from .problem import SPEC_KEY, UNIT_OF, UNITS, VARIABLES, RobustProblem, Scenarios, build_problem
 
+SCREEN_GRID = 7  # per axis: the coarse support grid screened for starts
 REL_TOL = 1e-3  # exchange-loop tolerance on the worst case (relative)
 MARGIN_TOL = {"mm": 1e-6, "N": 1e-6, "rad": 1e-9, "-": 0.0}
 
@@ -158,7 +159,7 @@ def precheck(problem: RobustProblem) -> list[tuple[str, str]]:
     if t_max >= c_min / mu_hi:
         # [53] at eps0 = 0: the paper's simplified condition is independent of the support; in
         # the full model a very soft K_theta can escape, so confirm it over the support bounds.
-        sup = support_grid(problem, 9)
+        sup = support_grid(problem, SCREEN_GRID)
         r, R = min(problem.radii, key=lambda x: (x[1] - x[0]) / x[1])
         from ..model.cases import evaluate_cases
 
@@ -215,6 +216,33 @@ def midpoint(problem: RobustProblem) -> dict:
     return out
 
 
+LINE_STEPS = (0.5, 0.25, 0.125, 0.0625)
+
+
+def _line_search(problem, x: dict, xn: dict, fx: float, sc: Scenarios):
+    """Backtracking on the segment x -> xn (log K, linear L_g) with the numeric model.
+
+    The NLP step was computed with the configuration sequences of x; where a sequence changes
+    on the way the step may overshoot, but up to that change the fixed-template model is the
+    true model, so a fraction of the step improves the true scenario worst whenever the step
+    is a descent direction.  All fractions are evaluated in one vectorised call; the largest
+    that is feasible on the scenarios and improves the worst is returned as (support, worst,
+    fraction), else None (the caller then shrinks the trust region and re-solves).
+    """
+    a = np.array(LINE_STEPS)
+    cand = {}
+    for v in VARIABLES:
+        if v == "Lg" or x[v] <= 0 or xn[v] <= 0:
+            cand[v] = x[v] + a * (xn[v] - x[v])
+        else:
+            cand[v] = np.exp(np.log(x[v]) + a * (np.log(xn[v]) - np.log(x[v])))
+    worst, marg = robust_value(problem, cand, sc)
+    for k in range(len(a)):
+        if marg[k] >= 0 and worst[k] < fx * (1 - 1e-9):
+            return {v: float(cand[v][k]) for v in VARIABLES}, float(worst[k]), float(a[k])
+    return None
+
+
 def _exchange(problem, start, scenarios, log, n_grid, max_outer=15):
     """Exchange loop from one start; returns (support, nlp solution, scenarios, worst, info).
 
@@ -250,7 +278,12 @@ def _exchange(problem, start, scenarios, log, n_grid, max_outer=15):
             if ok_xn and fxn < fx * (1 - 1e-9):
                 x, fx = xn, fxn  # the true worst improved: accept the step
             else:
-                radius = 0.5 * min(radius, nlp.distance(x, xn))
+                step = _line_search(problem, x, xn, fx, sc)
+                if step is not None:  # part of the step improves the true worst: take it
+                    entry["line_search"] = step[2]
+                    x, fx = step[0], step[1]
+                else:
+                    radius = 0.5 * min(radius, nlp.distance(x, xn))
             log.append(entry)
             if radius < 1e-7:
                 break
@@ -309,7 +342,7 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
     corners = problem.corner_scenarios()
     # the robust objective is not convex in (K_x, K_theta, L_g): screen a coarse support grid
     # and start from the best points of distinct regions too (multi-start, best certified wins)
-    sup = support_grid(problem, 9)
+    sup = support_grid(problem, SCREEN_GRID)
     worst, marg = robust_value(problem, sup, corners)
     feas = marg >= 0
     order = np.argsort(np.where(feas, worst, np.inf)) if feas.any() else np.argsort(-marg)
@@ -455,7 +488,7 @@ def sensitivities(problem: RobustProblem, sol, sc: Scenarios) -> list:
 
 def _infeasible(problem, seed, log, elapsed, starts) -> DesignResult:
     """No start reached a feasible NLP point: report the constraint nearest to satisfiable."""
-    sup = support_grid(problem, 9)
+    sup = support_grid(problem, SCREEN_GRID)
     corners = problem.corner_scenarios()
     res_best = None
     worst, marg = robust_value(problem, sup, corners)
