@@ -213,6 +213,24 @@ def bench_design(spec_path, *, repeat: int = 3, brute_kw: dict | None = None,
         f"start {start_name}; {sres.nit} it, {sres.nfev} f-evals; {'ok' if sres.success else sres.message}"
         + ("" if ok else "; certification violated: " + ", ".join(violated(scert.margins))))
 
+    # SLSQP from every start rcc_opt's multi-start uses (seed, bound midpoint, screened grid
+    # points; the screening is timed, the seed's solve is not): the like-for-like comparison
+    from rcc_opt.design.solve import design_starts
+
+    def run_slsqp_multi():
+        best, nit = None, 0
+        for sname, x0 in design_starts(problem, seed.get("support_internal")):
+            x, res = slsqp_design(problem, x0, **skw)
+            nit += res.nit
+            c = certify(problem, x, n_cert)
+            if not violated(c.margins) and (best is None or c.value < best[1].value):
+                best = (sname, c)
+        return best, nit
+
+    med, times, (mbest, mnit) = _timed(run_slsqp_multi, repeat)
+    row("scipy SLSQP, multi-start", med, times, mbest[1].value if mbest else None,
+        mbest is not None, f"rcc_opt's starts; best from {mbest[0] if mbest else '-'}; {mnit} it in all")
+
     ref_t, ref_o = rows[0]["median_s"], rows[0]["objective_N"]
     for x in rows:
         x["time_ratio"] = x["median_s"] / ref_t if ref_t else None
@@ -513,11 +531,13 @@ def targets(design_rows, study_rows, startup_rows) -> list[dict]:
         ok, d = faster("brute force", T_BRUTE_X)
         add(f">= {T_BRUTE_X:g}x faster than brute force at equal or better certified objective", ok, d)
         ok, d = faster("scipy SLSQP", T_SLSQP_X)
-        add(f">= {T_SLSQP_X:g}x faster than SLSQP", ok, d)
+        add(f">= {T_SLSQP_X:g}x faster than SLSQP (one start: the GP seed)", ok, d)
+        ok, d = faster("scipy SLSQP, multi-start", T_SLSQP_X)
+        add(f">= {T_SLSQP_X:g}x faster than SLSQP from rcc_opt's starts", ok, d)
         worse = []
         for s, m in by.items():
             a = m["rcc_opt"]["objective_N"]
-            for meth in ("brute force", "scipy SLSQP"):
+            for meth in ("brute force", "scipy SLSQP", "scipy SLSQP, multi-start"):
                 b = m[meth]
                 if b["certified_feasible"] and b["objective_N"] is not None and (
                         a is None or a > b["objective_N"] * (1 + REL_TOL)):

@@ -310,6 +310,31 @@ def _exchange(problem, start, scenarios, log, n_grid, max_outer=15):
     return last
 
 
+def design_starts(problem: RobustProblem, seed_support: dict | None = None,
+                  warm_start: dict | None = None) -> list[tuple[str, dict]]:
+    """The multi-start list, in order: warm start, GP seed, bound midpoint, and the best points
+    of distinct L_g regions of a coarse support grid screened on the corner scenarios (the
+    robust objective is not convex in (K_x, K_theta, L_g); the best certified design wins)."""
+    starts = []
+    if warm_start is not None:
+        starts.append(("warm start", dict(warm_start)))
+    if seed_support:
+        starts.append(("seed", dict(seed_support)))
+    starts.append(("bound midpoint", midpoint(problem)))
+    sup = support_grid(problem, SCREEN_GRID)
+    worst, marg = robust_value(problem, sup, problem.corner_scenarios())
+    feas = marg >= 0
+    order = np.argsort(np.where(feas, worst, np.inf)) if feas.any() else np.argsort(-marg)
+    picked = []
+    for i in order:
+        x = {v: float(sup[v][i]) for v in VARIABLES}
+        if all(abs(x["Lg"] - y["Lg"]) > 0.2 * max(problem.bounds["Lg"][1], 1e-9) for y in picked):
+            picked.append(x)
+        if len(picked) == 2:
+            break
+    return starts + [(f"grid point {k + 1}", x) for k, x in enumerate(picked)]
+
+
 def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = None,
            use_seed: bool = True) -> DesignResult:
     """Choose K_x, K_theta, L_g for the spec's whole error box (see module docstring).
@@ -335,27 +360,8 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
     if use_seed:
         seed = run_seed(spec, problem)
         say(f"seed: {seed['status']} in {seed['time_s']:.3f} s")
-    starts = []
-    if seed.get("support_internal"):
-        starts.append(("seed", seed["support_internal"]))
-    starts.append(("bound midpoint", midpoint(problem)))
+    starts = design_starts(problem, seed.get("support_internal"), warm_start)
     corners = problem.corner_scenarios()
-    # the robust objective is not convex in (K_x, K_theta, L_g): screen a coarse support grid
-    # and start from the best points of distinct regions too (multi-start, best certified wins)
-    sup = support_grid(problem, SCREEN_GRID)
-    worst, marg = robust_value(problem, sup, corners)
-    feas = marg >= 0
-    order = np.argsort(np.where(feas, worst, np.inf)) if feas.any() else np.argsort(-marg)
-    picked = []
-    for i in order:
-        x = {v: float(sup[v][i]) for v in VARIABLES}
-        if all(abs(x["Lg"] - y["Lg"]) > 0.2 * max(problem.bounds["Lg"][1], 1e-9) for y in picked):
-            picked.append(x)
-        if len(picked) == 2:
-            break
-    starts += [(f"grid point {k + 1}", x) for k, x in enumerate(picked)]
-    if warm_start is not None:
-        starts.insert(0, ("warm start", dict(warm_start)))
     log: list = []
     # phase 1: every start on the corner scenarios only (cheap); phase 2: the full exchange
     # loop with the box search from the best phase-1 designs, until one certifies
