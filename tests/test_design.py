@@ -38,7 +38,7 @@ def test_design_is_certified_and_beats_brute_force(results, path):
     assert r.objective <= cert.value * 1.005, (r.support, x, r.objective, cert.value)
 
 
-@pytest.mark.parametrize("name", ["design_paper", "design_horizontal_payload"])
+@pytest.mark.parametrize("name", [p.stem for p in SPECS])
 def test_no_better_feasible_neighbour(results, name):
     """Perturb the optimum within its bounds: no feasible neighbour is better beyond tolerance."""
     r = results[name]
@@ -220,3 +220,19 @@ def test_evaluation_memo_is_keyed_by_support_and_scenarios():
     assert b is not a and not np.allclose(a.peak_contact_force, b.peak_contact_force)
     c = pb.evaluate(x, sc.take(np.arange(len(sc) - 1)))
     assert c is not a and len(c.peak_contact_force) == len(sc) - 1
+
+
+def test_joined_starts_give_the_same_design(monkeypatch, results):
+    """A start that reaches a point of an earlier start's path returns that path's result; with
+    joining disabled every start runs to the end, and the design is the same."""
+    import rcc_opt.design.solve as solve
+
+    r = results["design_uncertain"]
+    assert any(e.get("joined") for e in r.history)  # the shortcut is taken on this spec
+    monkeypatch.setattr(solve, "_same_support", lambda *a, **k: False)
+    r2 = design(load_spec(ROOT / "problems" / "design_uncertain.toml"))
+    assert not any(e.get("joined") for e in r2.history)
+    assert r2.status == r.status == "optimal"
+    assert r2.objective == pytest.approx(r.objective, rel=1e-6)
+    for v in ("Kx", "Kt", "Lg"):
+        assert r2.support[v] == pytest.approx(r.support[v], rel=1e-4, abs=1e-6)

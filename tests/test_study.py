@@ -274,3 +274,37 @@ def test_problem_study_specs_plan():
     assert len(specs) >= 2
     modes = {plan_study(load_spec(p)).mode for p in specs}
     assert modes == {"sweep", "pareto"}
+
+
+def test_report_command_runs_the_study_of_a_study_spec(spec_path, serial, tmp_path):
+    """`report` on a spec with [study] writes the study (not a design of its base spec)."""
+    assert main(["report", str(spec_path), "--out", str(tmp_path), "--format", "md"]) == 0
+    out = tmp_path / "study_test"
+    assert not (out / "design.json").exists()
+    df = pd.read_parquet(out / "study.parquet").drop(columns=VOLATILE)
+    pd.testing.assert_frame_equal(df, serial[1].drop(columns=VOLATILE))
+    assert "trade study" in (out / "report.md").read_text()
+
+
+def test_progress_bar_on_a_tty_only():
+    import io
+
+    from rcc_opt.study.progress import Progress, _dur
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    quiet = io.StringIO()
+    bar = Progress(4, stream=quiet, label="s")
+    bar.update(2)
+    bar.close()
+    assert quiet.getvalue() == ""  # not a terminal: silent
+    tty = Tty()
+    bar = Progress(4, done=1, stream=tty, label="s")
+    bar.update(1)
+    bar.close()
+    text = tty.getvalue()
+    assert "2/4 pt" in text and "pt/s" in text and "ETA" in text and text.endswith("\n")
+    assert _dur(59) == "59s" and _dur(61) == "1m01s" and _dur(3700) == "1h01m"
+    assert _dur(float("nan")) == "?"

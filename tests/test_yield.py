@@ -89,3 +89,21 @@ def test_cli_yield_fixed_support(tmp_path, capsys):
 
 def test_cli_yield_bad_samples(tmp_path):
     assert main(["yield", "--samples", "0", "--out", str(tmp_path)]) == 2
+
+
+def test_report_command_adds_the_yield_of_a_spec_with_a_distribution(tmp_path):
+    """`report` on a spec with [errors.distribution]: the evaluation or design report and, in
+    yield/, the same yield.json the yield command writes (default samples and seed)."""
+    p = tmp_path / "fixed_dist.toml"
+    p.write_text(BASE.replace('name = "yield_test"', 'name = "fixed_dist"')
+                 .replace('{min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}', '"53000 N*mm/rad"')
+                 .replace('{min = "0 mm", max = "100 mm"}', '"45 mm"')
+                 + '[errors.distribution]\nkind = "uniform"\n')
+    assert main(["report", str(p), "--out", str(tmp_path / "rep"), "--format", "md"]) == 0
+    rep = tmp_path / "rep" / "fixed_dist"
+    assert (rep / "evaluation.json").exists() and (rep / "report.md").exists()
+    doc = json.loads((rep / "yield" / "yield.json").read_text())
+    assert main(["yield", str(p), "--out", str(tmp_path / "y"), "--format", "none"]) == 0
+    again = json.loads((tmp_path / "y" / "yield.json").read_text())
+    assert doc["yield"] == again["yield"] and doc["samples"] == 100000
+    assert (rep / "yield" / "report.md").exists()

@@ -367,6 +367,10 @@ class DesignNLP:
             opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                     "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-6, "ipopt.max_iter": 300,
                     "ipopt.mu_strategy": "adaptive",
+                    # starts often sit on a bound (the GP seed, a grid corner, the last design);
+                    # IPOPT's default push of 1e-2 into the interior costs tens of iterations
+                    # to come back (60 -> 11 on design_uncertain's first solve)
+                    "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6,
                     # 3 variables: a quasi-Newton Hessian is cheap and avoids second
                     # derivatives through the whole scenario graph
                     "ipopt.hessian_approximation": "limited-memory"}

@@ -6,6 +6,12 @@ vectorised grid plus local polish), add the worst points, re-solve, until the wo
 exceeds the scenario worst by less than ``rel_tol``.  The configuration templates of the NLP are
 re-identified at every outer iteration.  The design is then certified on a dense grid; the
 reported worst case is that certified value, and any violated constraint fails the design.
+
+Multi-start (the robust objective is not convex in the support): the starts of
+:func:`design_starts` each run the loop on the corner scenarios only (phase 1); the best go on
+to the full loop with the box search (phase 2), until one certifies.  Inside the loop a step
+that changes a template is globalised by the true worst (accept / backtrack / shrink the trust
+region, :func:`_line_search`); phase-1 runs that meet an earlier run's path reuse its result.
 """
 from __future__ import annotations
 
@@ -243,13 +249,33 @@ def _line_search(problem, x: dict, xn: dict, fx: float, sc: Scenarios):
     return None
 
 
-def _exchange(problem, start, scenarios, log, n_grid, max_outer=15):
+def _same_support(problem, a: dict, b: dict, tol: float = 1e-7) -> bool:
+    """Equal in the NLP's scaling (log K, L_g / L_ref) to within tol."""
+    Lref = max(problem.bounds["Lg"][1], 1.0)
+    return (abs(a["Lg"] - b["Lg"]) <= tol * Lref
+            and all(abs(np.log(a[v]) - np.log(b[v])) <= tol for v in ("Kx", "Kt")))
+
+
+def _exchange(problem, start, scenarios, log, n_grid, max_outer=15, paths=None):
     """Exchange loop from one start; returns (support, nlp solution, scenarios, worst, info).
 
     A trust region guards the fixed templates: a step after which a scenario's configuration
     sequence differs is accepted only if the true (numeric) scenario worst improves; otherwise
     the region shrinks and the step is retried from the same point.
+
+    paths: a list shared by the runs of one design on the same scenario set.  The loop is
+    deterministic in (current support, trust radius), so a run that reaches a point another run
+    passed through with the same radius would retrace that run: it returns that run's result
+    (info "joined": the other run's start) instead of solving the same NLPs again.
     """
+    mine: list = []
+    out = _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, mine)
+    if paths is not None and out[0] is not None and not out[4].get("joined"):
+        paths.extend((x, r, out) for x, r in mine)
+    return out
+
+
+def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, mine):
     x = dict(start)
     sc = scenarios
     last = None
@@ -257,6 +283,12 @@ def _exchange(problem, start, scenarios, log, n_grid, max_outer=15):
     radius = np.inf
     fx = evaluate_worst(problem, x, sc).value
     for outer in range(1, max_outer + 1):
+        if paths is not None:
+            for xk, rk, res in paths:
+                if rk == radius and _same_support(problem, x, xk):
+                    log.append({"outer": outer, "joined": True, "support": dict(x)})
+                    return (*res[:4], dict(res[4], joined=True))
+            mine.append((dict(x), radius))
         tpl = identify_templates(problem, x, sc)
         nlp = DesignNLP(problem, sc, tpl, scale=fx if np.isfinite(fx) and fx > 0 else 1.0)
         sol = nlp.solve(x, radius)
@@ -366,9 +398,14 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
     # phase 1: every start on the corner scenarios only (cheap); phase 2: the full exchange
     # loop with the box search from the best phase-1 designs, until one certifies
     phase1 = []
+    paths: list = []
     for name, start in starts:
-        xn, sol, sc, w, info = _exchange(problem, start, corners, log, None, max_outer=8)
+        xn, sol, sc, w, info = _exchange(problem, start, corners, log, None, max_outer=8,
+                                         paths=paths)
         if xn is None:
+            continue
+        if info.get("joined"):  # retraced an earlier start's path: its result is in phase1
+            say(f"start {name}: joined an earlier start's path")
             continue
         ok = not violated(w.margins)
         phase1.append((not ok, w.value if np.isfinite(w.value) else np.inf, name, xn))

@@ -94,9 +94,12 @@ def spec_paths(paths) -> list[Path]:
 
 
 def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
-    """For each spec: design (if it has design variables) or evaluate, then write the report
-    and design.json / evaluation.json into ``out_root/<spec name>/``.  Returns every path
-    written.  The report is written before the JSON, so a failed report leaves neither."""
+    """For each spec: a trade study (specs with a [study] table: study.csv, study.parquet,
+    points/ and the study report), else design (if it has design variables) or evaluate, then
+    write the report and design.json / evaluation.json into ``out_root/<spec name>/``; a spec
+    with an [errors.distribution] also gets its Monte Carlo yield in ``<spec name>/yield/``.
+    Returns every path written.  The report is written before the JSON, so a failed report
+    leaves neither."""
     from ..design.record import design_record
     from ..design.solve import design
     from ..evaluate import evaluate_spec
@@ -107,6 +110,12 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
     for path in spec_paths(paths):
         spec = load_spec(path)
         out = Path(out_root) / spec.name
+        if spec.study is not None:
+            from ..study import run_study
+
+            say(f"{spec.name}: trade study")
+            written += run_study(spec, out, formats=formats, progress=False).paths
+            continue
         if spec.design_variables:
             say(f"{spec.name}: design")
             result = design(spec)
@@ -118,4 +127,19 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             ev = evaluate_spec(spec)
             written += write_evaluate_report(ev, out, formats)
             written.append(write_json_atomic(out / "evaluation.json", ev.record()))
+        if spec.distribution is not None:
+            from ..study.mc import estimate_yield
+            from ..study.report import write_yield_report
+
+            support = None
+            if spec.design_variables:
+                if result.status != "optimal":
+                    say(f"{spec.name}: no yield (the design is {result.status})")
+                    continue
+                support = result.support
+            say(f"{spec.name}: Monte Carlo yield")
+            y = estimate_yield(spec, support=support, figure=bool(formats))
+            if formats:
+                written += write_yield_report(spec, y.doc, y.figure, out / "yield", formats)
+            written.append(write_json_atomic(out / "yield" / "yield.json", y.doc))
     return written
