@@ -108,7 +108,7 @@ def _timed(fn, repeat: int):
     return statistics.median(times), times, out
 
 
-def slsqp_design(problem, start: dict, *, n_scen: int = 9, maxiter: int = 100, ftol: float = 1e-6,
+def slsqp_design(problem, start: dict, *, n_scen: int = 41, maxiter: int = 100, ftol: float = 1e-6,
                  eps: float = SLSQP_EPS):
     """scipy SLSQP (finite-difference gradients) on the robust objective over a scenario grid.
 
@@ -635,7 +635,8 @@ def write_results(path: Path, data: dict) -> None:
         "clearance extremes, plus local polish); 'feasible' is the certification's verdict. "
         "SLSQP starts from rcc_opt's GP seed when that is feasible, else from the bound midpoint "
         "(the note says which); the seed's own solve is not in SLSQP's time. SLSQP minimises the "
-        "worst objective over a 9 x 9 grid at the friction/clearance extremes with the worst "
+        "worst objective over the certification's 41 x 41 grid at the friction/clearance extremes "
+        "(the same robust objective, without the polish) with the worst "
         "normalised margin >= 0 as its constraint, in rcc_opt's scaling (log K, L_g / L_ref), "
         "finite-difference gradients. Ratios > 1 mean rcc_opt is faster / better.\n",
         md_table(data["design"], DESIGN_COLS),
