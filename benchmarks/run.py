@@ -397,11 +397,18 @@ def bench_study(*, n_points: int = 200, workers: int = 2, timeout: float = 3600)
                 try:
                     import logging
 
+                    import dask
                     from distributed import LocalCluster
 
-                    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                           host="127.0.0.1", dashboard_address=None,
-                                           memory_limit=0, silence_logs=logging.ERROR)
+                    from rcc_opt.study.run import WORKER_CONFIG
+
+                    # configured as rcc_opt configures its own local processes (a user's
+                    # cluster is theirs to configure; the README recommends the same)
+                    with dask.config.set(WORKER_CONFIG):
+                        cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                               processes=True, host="127.0.0.1",
+                                               dashboard_address=None, memory_limit=0,
+                                               silence_logs=logging.ERROR)
                     sched = cluster.scheduler_address
                 except Exception as exc:  # noqa: BLE001
                     rows.append({"mode": mode, "points": n_points, "wall_s": None,

@@ -308,3 +308,30 @@ def test_progress_bar_on_a_tty_only():
     assert "2/4 pt" in text and "pt/s" in text and "ETA" in text and text.endswith("\n")
     assert _dur(59) == "59s" and _dur(61) == "1m01s" and _dur(3700) == "1h01m"
     assert _dur(float("nan")) == "?"
+
+
+def test_infeasible_and_failed_points_are_recorded_and_the_study_goes_on(tmp_path, monkeypatch):
+    import rcc_opt.design.solve as solve
+
+    spec = tmp_path / "study_bad_points.toml"
+    spec.write_text(BASE.replace('name = "study_test"', 'name = "study_bad_points"') + """
+[study]
+mode = "sweep"
+[[study.sweep]]
+key = "hole.chamfer_width"
+values = ["0.8 mm", "2 mm", "3 mm"]
+""")
+    real = solve.design
+
+    def flaky(s, **kw):  # the 3 mm chamfer point: a solver crash, recorded as failed
+        if abs(s.chamfer_width - 3.0) < 1e-9:
+            raise RuntimeError("simulated solver crash")
+        return real(s, **kw)
+
+    monkeypatch.setattr(solve, "design", flaky)
+    assert main(["trade", str(spec), "--workers", "1", "--out", str(tmp_path / "o"),
+                 "--format", "none"]) == 0
+    df = pd.read_csv(tmp_path / "o" / "study.csv")
+    assert list(df["status"]) == ["infeasible", "optimal", "failed"]
+    assert "chamfer" in df["message"][0] and "simulated solver crash" in df["message"][2]
+    assert df["objective"].isna().tolist() == [True, False, True]

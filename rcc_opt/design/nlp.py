@@ -365,7 +365,11 @@ class DesignNLP:
         key = rows.tobytes()
         if key not in self._solvers:
             opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                    "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-6, "ipopt.max_iter": 300,
+                    "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-6,
+                    # these 3-variable NLPs converge in 5-40 iterations; one that runs on is
+                    # wandering where the fixed templates no longer hold (the outer loop
+                    # rejects such a step anyway), so stop it early
+                    "ipopt.max_iter": 100,
                     "ipopt.mu_strategy": "adaptive",
                     # starts often sit on a bound (the GP seed, a grid corner, the last design);
                     # IPOPT's default push of 1e-2 into the interior costs tens of iterations

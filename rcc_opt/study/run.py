@@ -41,6 +41,15 @@ from .progress import Progress
 
 POINT_DIR = "points"
 
+# Dask settings of the local-process executor, inherited by its workers.  The solves hold the
+# GIL; every periodic callback of a worker's event loop (the 10 ms statistical profiler, the
+# 20 ms tick monitor, the 0.5 s system monitor) must take it from the solving thread.
+# On the 200-point benchmark sweep with 2 workers these three settings cut the summed design
+# time from 44.4 s to 40.6 s (serial: 37.3 s).
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
+                 "distributed.admin.tick.interval": "1s",
+                 "distributed.admin.system-monitor.interval": "5s"}
+
 
 # ------------------------------------------------------------------------------ one point
 
@@ -371,9 +380,7 @@ def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
 
             n = min(workers, len(jobs))
             executor = f"{n} local processes"
-            # the workers' statistical profiler samples every thread's stack each 10 ms, which
-            # slows the GIL-bound solves; the workers inherit this config
-            with dask.config.set({"distributed.worker.profile.enabled": False}), \
+            with dask.config.set(WORKER_CONFIG), \
                     LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                  host="127.0.0.1", dashboard_address=":0", memory_limit=0,
                                  silence_logs=logging.ERROR) as cluster, Client(cluster) as c:
