@@ -222,17 +222,48 @@ def test_evaluation_memo_is_keyed_by_support_and_scenarios():
     assert c is not a and len(c.peak_contact_force) == len(sc) - 1
 
 
-def test_joined_starts_give_the_same_design(monkeypatch, results):
-    """A start that reaches a point of an earlier start's path returns that path's result; with
-    joining disabled every start runs to the end, and the design is the same."""
+@pytest.mark.parametrize("shortcut", ["join paths", "reuse NLP solutions"])
+def test_multistart_shortcuts_give_the_same_design(monkeypatch, results, shortcut):
+    """Two shortcuts of the multi-start: a start that reaches a point of an earlier start's path
+    returns that path's result, and an NLP already solved (same templates and scenarios, no
+    trust radius) starts from its solution.  Without either, the design is the same."""
+    import rcc_opt.design.nlp as nlp_mod
     import rcc_opt.design.solve as solve
 
     r = results["design_uncertain"]
-    assert any(e.get("joined") for e in r.history)  # the shortcut is taken on this spec
-    monkeypatch.setattr(solve, "_same_support", lambda *a, **k: False)
+    if shortcut == "join paths":
+        assert any(e.get("joined") for e in r.history)  # the shortcut is taken on this spec
+        monkeypatch.setattr(solve, "_same_support", lambda *a, **k: False)
+    else:
+        real = nlp_mod.DesignNLP.solve
+
+        def forgetful(self, start, radius=np.inf):
+            self._solved.clear()
+            return real(self, start, radius)
+
+        monkeypatch.setattr(nlp_mod.DesignNLP, "solve", forgetful)
     r2 = design(load_spec(ROOT / "problems" / "design_uncertain.toml"))
-    assert not any(e.get("joined") for e in r2.history)
+    if shortcut == "join paths":
+        assert not any(e.get("joined") for e in r2.history)
     assert r2.status == r.status == "optimal"
     assert r2.objective == pytest.approx(r.objective, rel=1e-6)
     for v in ("Kx", "Kt", "Lg"):
         assert r2.support[v] == pytest.approx(r.support[v], rel=1e-4, abs=1e-6)
+
+
+def test_never_optimal_when_ipopt_did_not_converge(monkeypatch):
+    """If no IPOPT solve converges, the design may be certified but is not called optimal."""
+    import dataclasses
+
+    import rcc_opt.design.nlp as nlp_mod
+
+    real = nlp_mod.DesignNLP.solve
+
+    def unconverged(self, start, radius=np.inf):
+        return dataclasses.replace(real(self, start, radius), success=False,
+                                   status="Maximum_Iterations_Exceeded")
+
+    monkeypatch.setattr(nlp_mod.DesignNLP, "solve", unconverged)
+    r = design(load_spec(ROOT / "problems" / "design_paper.toml"))
+    assert r.status != "optimal"
+    assert r.status == "failed" and "not converge" in r.message

@@ -311,6 +311,7 @@ class DesignNLP:
         self._G, self._zz, self._Pv = G, zz, Pv
         self._dLdp = None
         self._solvers = {}  # working set (row mask bytes) -> IPOPT solver on those rows
+        self._solved = {}  # scenario data bytes -> support of a converged solve without radius
         _NLP_CACHE[key] = {k: v for k, v in self.__dict__.items() if k not in ("pval", "scale")}
         if len(_NLP_CACHE) > 64:
             _NLP_CACHE.pop(next(iter(_NLP_CACHE)))
@@ -422,9 +423,18 @@ class DesignNLP:
         multipliers, so the point is a KKT point of the full NLP.  On the paper's uncertain
         spec (801 rows) the set holds about 70 rows and an IPOPT solve takes 28 ms instead of
         125 ms.
+
+        Re-solves: without a trust radius an NLP (same templates, same scenario data) that has
+        already converged from another start is started from that solution (it converges there
+        again in a few iterations instead of tens).  The NLP on fixed templates is smooth; the
+        multi-start's diversity comes from starts with different templates, and every start
+        still reports the templates and the true worst at its own point.
         """
         t0 = time.perf_counter()
         p = self.p_all
+        known = self._solved.get(self.pval.tobytes()) if not np.isfinite(radius) else None
+        if known is not None:
+            start = known
         z0 = self.z_of(start, self.start_t(start) * 1.01 + 1e-6)
         lbx, ubx = list(self.lbx), list(self.ubx)
         for k in range(len(self.names)):
@@ -453,6 +463,8 @@ class DesignNLP:
             iters += int(st["iter_count"])
             z = np.array(sol["x"]).ravel()
             gval = np.array(self.gfun(z, p)).ravel()
+        if not np.isfinite(radius) and st["success"]:
+            self._solved[self.pval.tobytes()] = self.support_of(z)
         lam_g = np.zeros(len(gval))  # rows outside the working set: inactive, zero multiplier
         lam_g[rows] = np.array(sol["lam_g"]).ravel()
         viol = float(np.max(np.concatenate([[0.0], lbg - gval, gval - ubg])))

@@ -329,7 +329,10 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
         log.append(entry)
         last = (xn, sol, sc, w, {"outer": outer, "iterations": total_iter})
         consistent = abs(sol.objective - fxn) <= REL_TOL * max(fxn, 1e-9)
-        if consistent and w.value <= fxn * (1 + REL_TOL) + 1e-9 and not violated(w.margins):
+        # only a converged IPOPT solve ends the loop (a design is never called optimal on a
+        # solve that stopped early); otherwise the next iteration solves again from xn
+        if (sol.success and consistent and w.value <= fxn * (1 + REL_TOL) + 1e-9
+                and not violated(w.margins)):
             return last
         sc = Scenarios.concat(sc, extra).unique()
         x = xn
