@@ -335,3 +335,26 @@ values = ["0.8 mm", "2 mm", "3 mm"]
     assert list(df["status"]) == ["infeasible", "optimal", "failed"]
     assert "chamfer" in df["message"][0] and "simulated solver crash" in df["message"][2]
     assert df["objective"].isna().tolist() == [True, False, True]
+
+
+def _worker_env():
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_")
+
+
+def test_local_workers_keep_glibc_malloc_thresholds():
+    """The local executor's Dask config removes the nanny's MALLOC_TRIM_THRESHOLD_ (it slows
+    every design by about 14 %), which the default config sets."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    from rcc_opt.study.run import WORKER_CONFIG
+
+    assert os.environ.get("MALLOC_TRIM_THRESHOLD_") is None
+    with dask.config.set(WORKER_CONFIG), \
+            LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                         dashboard_address=":0", memory_limit=0) as lc, Client(lc) as client:
+        assert list(client.run(_worker_env).values()) == [None]
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=":0", memory_limit=0) as lc, Client(lc) as client:
+        default = dask.config.get("distributed.nanny.pre-spawn-environ").get("MALLOC_TRIM_THRESHOLD_")
+        assert list(client.run(_worker_env).values()) == [None if default is None else str(default)]

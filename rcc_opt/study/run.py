@@ -41,14 +41,18 @@ from .progress import Progress
 
 POINT_DIR = "points"
 
-# Dask settings of the local-process executor, inherited by its workers.  The solves hold the
-# GIL; every periodic callback of a worker's event loop (the 10 ms statistical profiler, the
-# 20 ms tick monitor, the 0.5 s system monitor) must take it from the solving thread.
-# On the 200-point benchmark sweep with 2 workers these three settings cut the summed design
-# time from 44.4 s to 40.6 s (serial: 37.3 s).
+# Dask settings of the local-process executor, inherited by its workers.
+# * The solves hold the GIL; every periodic callback of a worker's event loop (the 10 ms
+#   statistical profiler, the 20 ms tick monitor, the 0.5 s system monitor) must take it from
+#   the solving thread.  On the 200-point benchmark sweep with 2 workers these three settings
+#   cut the summed design time from 44.4 s to 40.6 s (serial: 37.3 s).
+# * The nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which turns off glibc's dynamic
+#   malloc thresholds; the many small numpy and CasADi allocations of a design then run 14 %
+#   slower (design_paper: 0.200 s against 0.175 s per design in a plain process).  None unsets it.
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.tick.interval": "1s",
-                 "distributed.admin.system-monitor.interval": "5s"}
+                 "distributed.admin.system-monitor.interval": "5s",
+                 "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 
 # ------------------------------------------------------------------------------ one point
