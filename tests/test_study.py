@@ -341,7 +341,7 @@ def _worker_env():
     return os.environ.get("MALLOC_TRIM_THRESHOLD_")
 
 
-def test_local_workers_keep_glibc_malloc_thresholds():
+def test_local_workers_keep_glibc_malloc_thresholds(monkeypatch):
     """The local executor's Dask config removes the nanny's MALLOC_TRIM_THRESHOLD_ (it slows
     every design by about 14 %), which the default config sets."""
     import dask
@@ -349,7 +349,8 @@ def test_local_workers_keep_glibc_malloc_thresholds():
 
     from rcc_opt.study.run import WORKER_CONFIG
 
-    assert os.environ.get("MALLOC_TRIM_THRESHOLD_") is None
+    # a nanny also sets the variable in its own process: the clusters of earlier tests leaked it
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
     with dask.config.set(WORKER_CONFIG), \
             LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                          dashboard_address=":0", memory_limit=0) as lc, Client(lc) as client:

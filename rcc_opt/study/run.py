@@ -48,7 +48,9 @@ POINT_DIR = "points"
 #   cut the summed design time from 44.4 s to 40.6 s (serial: 37.3 s).
 # * The nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which turns off glibc's dynamic
 #   malloc thresholds; the many small numpy and CasADi allocations of a design then run 14 %
-#   slower (design_paper: 0.200 s against 0.175 s per design in a plain process).  None unsets it.
+#   slower (design_paper: 0.200 s against 0.175 s per design in a plain process).  None unsets it
+#   (a nanny also sets the variable in the process that runs it, so a default LocalCluster
+#   started earlier in the same process leaks it to later ones).
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.tick.interval": "1s",
                  "distributed.admin.system-monitor.interval": "5s",
