@@ -75,12 +75,13 @@ def _run_evaluate(args):
     ev = evaluate_spec(spec)
     doc = ev.record()
     out = Path(args.out) if args.out else Path("reports") / spec.name
+    from .io import write_json_atomic
+
     if args.format:
-        from .io import write_json_atomic
         from .report import write_evaluate_report
 
         write_evaluate_report(ev, out, formats=args.format)
-        write_json_atomic(out / "evaluation.json", doc)
+    write_json_atomic(out / "evaluation.json", doc)  # as design: the JSON even with --format none
     if args.history:
         out = Path(args.history)
         for i in range(len(ev.cases)):
@@ -107,8 +108,8 @@ def _run_evaluate(args):
                        ("ok", "ok"), ("configurations", "configurations")])
     if args.history:
         print(f"histories written to {args.history}/case_NN.csv")
-    if args.format:
-        print(f"wrote {out / 'evaluation.json'} and the report ({', '.join(args.format)}) in {out}")
+    print(f"wrote {out / 'evaluation.json'}"
+          + (f" and the report ({', '.join(args.format)}) in {out}" if args.format else ""))
     return EXIT_OK
 
 
@@ -174,7 +175,10 @@ def _run_design(args):
 
 
 def print_design_summary(doc: dict, spec) -> None:
-    print(f"{spec.name}: {doc['status']} - {doc['message']}")
+    msg = doc["message"]
+    if msg.startswith(doc["status"] + ":"):  # "optimal: certified ..." already names the status
+        msg = msg[len(doc["status"]) + 1:].strip()
+    print(f"{spec.name}: {doc['status']} - {msg}")
     s = doc["support"]
     if s:
         print(f"  support: K_x = {s['Kx_N_per_mm']:.4g} N/mm, K_theta = "
@@ -186,13 +190,17 @@ def print_design_summary(doc: dict, spec) -> None:
               f"deg, mu = {w['mu']:.3g}, c = {w['clearance_ratio']:.3g}: "
               f"{' > '.join(w['configurations'])}")
     for c in doc["constraints"]:
-        if c.get("active") or c.get("reason"):
-            extra = f" ({c['reason']})" if c.get("reason") else ""
-            print(f"  active: {c['name']}{extra}")
+        if c.get("reason"):  # infeasible: the constraint no support can meet
+            if c["reason"] != doc["message"]:
+                print(f"  cannot be met: {c['name']} ({c['reason']})")
+            else:
+                print(f"  cannot be met: {c['name']}")
+        elif c.get("active"):
+            print(f"  active: {c['name']}")
     for sens in doc.get("sensitivities", []):
         print(f"  sensitivity: {sens['text']}")
     sv = doc["solver"]
-    if sv.get("time_s") is not None:
+    if sv.get("time_s") is not None and sv.get("status") != "not run":
         print(f"  solver: {sv['status']}, {sv['iterations']} IPOPT iterations, "
               f"{sv['outer_iterations']} outer, {sv['scenarios']} scenarios, {sv['time_s']:.2f} s")
 
@@ -202,15 +210,16 @@ def print_design_summary(doc: dict, spec) -> None:
 def _setup_report(p):
     p.add_argument("paths", nargs="+", help="spec files or folders of *.toml specs")
     p.add_argument("--out", metavar="DIR", default="reports", help="output root (default reports/)")
-    p.add_argument("--format", type=_formats, default=("md", "pdf"), metavar="md|pdf|md,pdf",
-                   help="report files to write (default md,pdf)")
+    p.add_argument("--format", type=_formats, default=("md", "pdf"), metavar="md|pdf|md,pdf|none",
+                   help="report files to write (default md,pdf; 'none': the JSON and study "
+                        "tables only)")
 
 
 def _run_report(args):
     from .report import report_specs
 
     say = lambda m: print(m, file=sys.stderr)  # noqa: E731
-    written = report_specs(args.paths, Path(args.out), formats=args.format or ("md",), progress=say)
+    written = report_specs(args.paths, Path(args.out), formats=args.format, progress=say)
     print(f"wrote {len(written)} files under {args.out}")
     return EXIT_OK
 

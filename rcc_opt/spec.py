@@ -324,7 +324,7 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
     },
     "contact": {
         "friction": _Key("dimensionless", "0.1",
-                         "give the coefficient of friction as a plain number, e.g. 0.1",
+                         "give a coefficient of friction in [0, 2) as a plain number, e.g. 0.1",
                          _Range(0, False, 2, True), "yes"),
     },
     "errors": {
@@ -434,9 +434,10 @@ def _join(path: str, key: Any) -> str:
 
 def _suggest(key: Any, valid: tuple[str, ...] | list[str]) -> str:
     close = difflib.get_close_matches(str(key), list(valid), n=1, cutoff=0.6)
+    listing = "valid keys: " + ", ".join(f"'{v}'" for v in valid)
     if close:
-        return f"did you mean '{close[0]}'?"
-    return "valid keys: " + ", ".join(f"'{v}'" for v in valid)
+        return f"did you mean '{close[0]}'? ({listing})"
+    return listing
 
 
 def _home_table(key: str, here: str) -> str | None:
@@ -494,11 +495,21 @@ def _checked(value: Any, spec: _Key, path: str, rng: _Range) -> float:
     x = to_base(value, spec.kind, path)
     if not rng.ok(x):
         rule = rng.text()
-        if not isinstance(value, str) and rng.scale != 1.0:
+        if rng.scale != 1.0 and (not isinstance(value, str) or _unitless(value)):
             # a bare number is in base units: restate it in the rule's unit
-            rule += f" (got {x / rng.scale:.6g} {rng.unit})"
+            base = base_unit(spec.kind)
+            rule += (f" (got {x / rng.scale:.6g} {rng.unit}): a number without a unit is in "
+                     f"{base}; write the unit, e.g. {spec.example}")
         raise SpecError(path, value, rule, spec.fix, show_value=True)
     return x
+
+
+def _unitless(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _scalar(tbl: Mapping, key: str, tbl_path: str, spec: _Key) -> float | None:

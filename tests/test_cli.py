@@ -88,3 +88,33 @@ def test_verify_prints_differences(tmp_path):
     rows = json.loads(p.stdout)
     assert all(r["same_sequence"] for r in rows)
     assert all(r["peak_Fz_rel"] < 0.05 and r["peak_f_rel"] < 0.05 for r in rows)
+
+
+def test_format_none_writes_the_json_only(tmp_path):
+    """--format none: evaluate and report still write evaluation.json / design.json, no report."""
+    lg1 = str(ROOT / "problems" / "whitney1982_lg1.toml")
+    p = cli("evaluate", lg1, "--format", "none", "--out", str(tmp_path / "ev"), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert sorted(f.name for f in (tmp_path / "ev").iterdir()) == ["evaluation.json"]
+    p = cli("report", lg1, str(ROOT / "problems" / "design_infeasible.toml"), "--format", "none",
+            "--out", str(tmp_path / "rep"), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    files = sorted(str(f.relative_to(tmp_path / "rep")) for f in (tmp_path / "rep").rglob("*")
+                   if f.is_file())
+    assert files == ["design_infeasible/design.json", "whitney1982_lg1/evaluation.json"]
+
+
+def test_help_of_every_subcommand_and_version(tmp_path):
+    for c in ("design", "evaluate", "verify", "report", "trade", "yield"):
+        p = cli(c, "--help", cwd=tmp_path)
+        assert p.returncode == 0 and "usage:" in p.stdout, c
+    p = cli("--version", cwd=tmp_path)
+    assert p.returncode == 0 and p.stdout.startswith("rcc_opt ")
+
+
+def test_infeasible_summary_states_the_reason_once(tmp_path):
+    p = cli("design", str(ROOT / "problems" / "design_infeasible.toml"), "--format", "none",
+            "--out", str(tmp_path / "o"), cwd=tmp_path)
+    assert p.returncode == 3
+    assert p.stdout.count("chamfer width") == 1 and "cannot be met: chamfer_crossed" in p.stdout
+    assert "IPOPT" not in p.stdout  # no solver line when no solver ran

@@ -267,3 +267,12 @@ def test_never_optimal_when_ipopt_did_not_converge(monkeypatch):
     r = design(load_spec(ROOT / "problems" / "design_paper.toml"))
     assert r.status != "optimal"
     assert r.status == "failed" and "not converge" in r.message
+
+
+def test_sensitivity_words_follow_the_sign(results):
+    seen = set()
+    for r in results.values():
+        for s in r.sensitivities:
+            seen.add(s["value"] < 0)
+            assert ("saves" in s["text"]) == (s["value"] < 0) and str(abs(s["value"]))[:1] != "-"
+    assert seen == {True, False}  # both words occur on the problems/ specs

@@ -756,3 +756,16 @@ def test_random_values_at_required_keys(key, value):
         assert exc.key in str(exc)
         # the error is about this key (or the peg/hole cross-check)
         assert exc.key.startswith(key) or exc.key == "peg.diameter", str(exc)
+
+
+def test_unitless_angle_says_it_was_read_in_radians():
+    for v in ("45", 45):
+        with pytest.raises(SpecError) as ei:
+            parse_spec(edit(MINIMAL, "hole.chamfer_angle", v))
+        assert "a number without a unit is in rad" in ei.value.rule and '"45 deg"' in ei.value.rule
+
+
+def test_unknown_key_lists_the_valid_keys():
+    with pytest.raises(SpecError) as ei:
+        parse_spec(edit(MINIMAL, "hole.chamfer_lenght", "2 mm"))
+    assert "valid keys:" in ei.value.rule and "'chamfer_width'" in ei.value.rule

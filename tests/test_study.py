@@ -359,3 +359,16 @@ def test_local_workers_keep_glibc_malloc_thresholds(monkeypatch):
                       dashboard_address=":0", memory_limit=0) as lc, Client(lc) as client:
         default = dask.config.get("distributed.nanny.pre-spawn-environ").get("MALLOC_TRIM_THRESHOLD_")
         assert list(client.run(_worker_env).values()) == [None if default is None else str(default)]
+
+
+def test_bad_sweep_key_suggests_and_lists_the_keys():
+    raw = tomllib_loads(BASE + '[study]\n[[study.sweep]]\nkey = "errors.lateal"\nvalues = [1]\n')
+    with pytest.raises(SpecError) as ei:
+        plan_study(parse_spec(raw))
+    assert "did you mean 'errors.lateral'?" in ei.value.rule and "payload.mass" in ei.value.rule
+
+
+def tomllib_loads(text):
+    import tomllib
+
+    return tomllib.loads(text)

@@ -513,22 +513,26 @@ def sensitivities(problem: RobustProblem, sol, sc: Scenarios) -> list:
     Scenario eps0 values scale with the lateral half-width (symmetric box) and theta0 with the
     angular one, so dJ/dh = sum_j dL/deps0_j * eps0_j / h; friction: the scenarios at mu_max.
     """
+    def cost(change: str, dj: float) -> str:
+        verb = "costs" if dj >= 0 else "saves"
+        return f"{change} {verb} {abs(dj):.3g} N of the objective"
+
     out = []
     d = sol.d_scenarios
     (e0, e1), (t0, t1) = problem.lateral, problem.angular
     if e1 > 0:
         v = float(np.sum(d[0] * sc.eps0) / e1) if e0 == -e1 else float(np.sum(d[0] * (sc.eps0 == e1)))
         out.append({"parameter": "errors.lateral", "unit": "N per mm", "value": v,
-                    "text": f"allowing 0.1 mm more lateral error costs {0.1 * v:.3g} N of the objective"})
+                    "text": cost("allowing 0.1 mm more lateral error", 0.1 * v)})
     if t1 > 0:
         v = float(np.sum(d[1] * sc.theta0) / t1) if t0 == -t1 else float(np.sum(d[1] * (sc.theta0 == t1)))
         vd = v * np.pi / 180
         out.append({"parameter": "errors.angular", "unit": "N per deg", "value": vd,
-                    "text": f"allowing 0.1 deg more angular error costs {0.1 * vd:.3g} N of the objective"})
+                    "text": cost("allowing 0.1 deg more angular error", 0.1 * vd)})
     mu_hi = max(problem.mu)
     v = float(np.sum(d[2] * (sc.mu == mu_hi)))
     out.append({"parameter": "contact.friction.max", "unit": "N per unit friction", "value": v,
-                "text": f"0.01 more friction costs {0.01 * v:.3g} N of the objective"})
+                "text": cost("0.01 more friction", 0.01 * v)})
     return out
 
 

@@ -233,6 +233,9 @@ def design_document(result, doc: dict) -> list:
     status = doc["status"]
     b.append(Heading("Summary"))
     msg = doc["message"].rstrip()
+    if msg.startswith(status + ":"):  # "optimal: certified ..." already names the status
+        msg = msg[len(status) + 1:].strip()
+        msg = msg[:1].upper() + msg[1:]
     b.append(Para(f"Status: {status}. {msg}{'' if msg.endswith('.') else '.'}"))
     s, o = doc["support"], doc["objective"]
     if s is not None:

@@ -120,12 +120,14 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             say(f"{spec.name}: design")
             result = design(spec)
             doc = design_record(result)
-            written += write_design_report(result, doc, out, formats)
+            if formats:
+                written += write_design_report(result, doc, out, formats)
             written.append(write_json_atomic(out / "design.json", doc))
         else:
             say(f"{spec.name}: evaluate")
             ev = evaluate_spec(spec)
-            written += write_evaluate_report(ev, out, formats)
+            if formats:
+                written += write_evaluate_report(ev, out, formats)
             written.append(write_json_atomic(out / "evaluation.json", ev.record()))
         if spec.distribution is not None:
             from ..study.mc import estimate_yield

@@ -120,7 +120,7 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
             if r.status != "optimal" or r.support is None:
                 raise DesignUnavailable(r.status, r.message)
             support = r.support
-            source = "designed (robust design of the spec)"
+            source = "the robust design of the spec"
             design_info = {"status": r.status, "objective": r.objective, "message": r.message}
         else:
             support = {"Kx": spec.lateral_stiffness.lo, "Kt": spec.angular_stiffness.lo,

@@ -10,6 +10,18 @@ from ..report.figures import new_figure
 from ..report.fmt import fmt, num
 from ..report.write import write_blocks
 
+SHORT = {"support.lateral_stiffness": "K_x", "support.angular_stiffness": "K_theta",
+         "support.compliance_center": "L_g"}
+
+
+def _short(name: str) -> str:
+    """A constraint name for a narrow table cell: 'K_x min', 'chamfer crossed'."""
+    for k, v in SHORT.items():
+        if name.startswith(k + "."):
+            return f"{v} {name.rsplit('.', 1)[1]}"
+    return name.replace("_", " ")
+
+
 UNIT = {"length": "mm", "angle": "rad", "force": "N", "lateral_stiffness": "N/mm",
         "angular_stiffness": "N mm/rad", "mass": "kg", "acceleration": "mm/s^2",
         "dimensionless": ""}
@@ -111,7 +123,10 @@ def study_document(spec, plan, df, info: dict) -> list:
              a.path] for a in plan.axes]
     b.append(Table(["key", "unit", "values (base units)", "spec"], rows))
     b.append(Heading("Results"))
-    head = ["#", *plan.keys, "status", "K_x N/mm", "K_theta N mm/rad", "L_g mm", "objective N"]
+    # dotted keys break at their dots, with the unit below (no header runs into the next)
+    head = ["#", *[a.key.replace(".", ". ") + (f" ({UNIT[a.kind]})" if UNIT.get(a.kind) else "")
+                   for a in plan.axes], "status", "K_x N/mm", "K_theta N mm/rad", "L_g mm",
+            "objective N"]
     if plan.mode == "pareto":
         head.append("front")
     head.append("active constraints")
@@ -121,7 +136,7 @@ def study_document(spec, plan, df, info: dict) -> list:
                num(r["Ktheta"]), num(r["Lg"]), num(r["objective"])]
         if plan.mode == "pareto":
             row.append("yes" if r["pareto"] else "")
-        row.append(r["active"].replace(";", ", ") or "-")
+        row.append(", ".join(_short(c) for c in r["active"].split(";") if c) or "-")
         rows.append(row)
     b.append(Table(head, rows, "one row per point, in the order of study.csv"))
     bad = df[df["status"] != "optimal"]

@@ -376,7 +376,9 @@ def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
                 with Client(scheduler, timeout="30s") as c:
                     _run_dask(jobs, on_point, c, poll)
         elif workers <= 1 or len(jobs) <= 1:
-            executor = "serial"
+            executor = "serial" if workers <= 1 else (
+                f"serial: {len(jobs)} chunk{'' if len(jobs) == 1 else 's'} to solve, too few "
+                f"for {workers} processes")
             _run_serial(jobs, on_point)
         else:
             import logging
