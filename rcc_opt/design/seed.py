@@ -95,7 +95,7 @@ TIE_BREAK = 1e-3  #: weight of the sum of phase bounds added to the objective
 #: cvxpy statuses that count as a solution.
 _SOLVED = ("optimal", "optimal_inaccurate")
 
-BOUND_TEXT = ("an upper bound on the worst-case peak {what} of the closed-form model over the "
+BOUND_TEXT = ("upper bound on the worst-case peak {what} of the closed-form model over the "
               "error box, so it errs high (seed value / closed-form worst 1.00-1.31 at the "
               "tested seeds, up to 3.7 at random feasible designs, loosest where K_x L_g^2 >> "
               "K_theta); it bounds the small-angle closed forms, not the exact geometry")
