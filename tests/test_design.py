@@ -276,3 +276,21 @@ def test_sensitivity_words_follow_the_sign(results):
             seen.add(s["value"] < 0)
             assert ("saves" in s["text"]) == (s["value"] < 0) and str(abs(s["value"]))[:1] != "-"
     assert seen == {True, False}  # both words occur on the problems/ specs
+
+
+def test_reused_nlp_solution_never_replaces_a_better_start():
+    """An NLP on fixed templates can have two solutions (design_loose_fit's corner scenarios at
+    these templates do); a re-solve from the better one must not return the stored worse one."""
+    from rcc_opt.design.nlp import DesignNLP, identify_templates
+    from rcc_opt.design.solve import evaluate_worst
+
+    pb = build_problem(load_spec(ROOT / "problems" / "design_loose_fit.toml"))
+    sc = pb.corner_scenarios()
+    tpl = identify_templates(pb, {"Kx": 1.0, "Kt": 18803.015465431967, "Lg": 25.0}, sc)
+    nlp = DesignNLP(pb, sc, tpl, 1.0)
+    good = nlp.solve({"Kx": 1.0, "Kt": 5000.0, "Lg": 0.0}).support
+    nlp._solved.clear()
+    nlp.solve({"Kx": 3.1622776601683795, "Kt": 265914.7948472494, "Lg": 0.0})  # stored first
+    again = nlp.solve(good)
+    assert (evaluate_worst(pb, again.support, sc).value
+            <= evaluate_worst(pb, good, sc).value * (1 + 1e-9))

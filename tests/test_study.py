@@ -53,7 +53,7 @@ def cluster():
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=":0", memory_limit=0) as lc, Client(lc) as client:
+                      dashboard_address="127.0.0.1:0", memory_limit=0) as lc, Client(lc) as client:
         yield lc, client
 
 
@@ -136,7 +136,7 @@ def test_killed_worker_loses_no_point(spec_path, serial, tmp_path):
 
     plan = plan_study(load_spec(spec_path))
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=":0", memory_limit=0) as lc, Client(lc) as client:
+                      dashboard_address="127.0.0.1:0", memory_limit=0) as lc, Client(lc) as client:
         box = {}
 
         def run():
@@ -353,10 +353,10 @@ def test_local_workers_keep_glibc_malloc_thresholds(monkeypatch):
     monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
     with dask.config.set(WORKER_CONFIG), \
             LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                         dashboard_address=":0", memory_limit=0) as lc, Client(lc) as client:
+                         dashboard_address="127.0.0.1:0", memory_limit=0) as lc, Client(lc) as client:
         assert list(client.run(_worker_env).values()) == [None]
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=":0", memory_limit=0) as lc, Client(lc) as client:
+                      dashboard_address="127.0.0.1:0", memory_limit=0) as lc, Client(lc) as client:
         default = dask.config.get("distributed.nanny.pre-spawn-environ").get("MALLOC_TRIM_THRESHOLD_")
         assert list(client.run(_worker_env).values()) == [None if default is None else str(default)]
 

@@ -107,3 +107,16 @@ def test_report_command_adds_the_yield_of_a_spec_with_a_distribution(tmp_path):
     again = json.loads((tmp_path / "y" / "yield.json").read_text())
     assert doc["yield"] == again["yield"] and doc["samples"] == 100000
     assert (rep / "yield" / "report.md").exists()
+
+
+def test_report_yield_of_a_designed_spec_names_the_design(tmp_path):
+    p = tmp_path / "designed_dist.toml"
+    p.write_text(BASE.replace('name = "yield_test"', 'name = "designed_dist"')
+                 + '[errors.distribution]\nkind = "uniform"\n')
+    assert main(["report", str(p), "--out", str(tmp_path / "rep"), "--format", "none"]) == 0
+    rep = tmp_path / "rep" / "designed_dist"
+    design_doc = json.loads((rep / "design.json").read_text())
+    doc = json.loads((rep / "yield" / "yield.json").read_text())
+    assert doc["support_source"] == "the robust design of the spec"
+    assert doc["design"]["status"] == "optimal"
+    assert doc["support"] == design_doc["support"]

@@ -425,17 +425,22 @@ class DesignNLP:
         125 ms.
 
         Re-solves: without a trust radius an NLP (same templates, same scenario data) that has
-        already converged from another start is started from that solution (it converges there
-        again in a few iterations instead of tens).  The NLP on fixed templates is smooth; the
-        multi-start's diversity comes from starts with different templates, and every start
-        still reports the templates and the true worst at its own point.
+        already converged from another start is started from that solution when its objective
+        there is no higher than at the given start (it converges again in a few iterations
+        instead of tens).  The NLP on fixed templates is smooth but not always convex, so a
+        better given start is kept.
         """
         t0 = time.perf_counter()
         p = self.p_all
         known = self._solved.get(self.pval.tobytes()) if not np.isfinite(radius) else None
+        t_start = self.start_t(start)
         if known is not None:
-            start = known
-        z0 = self.z_of(start, self.start_t(start) * 1.01 + 1e-6)
+            # the NLP on fixed templates need not be convex: take the earlier solution only when
+            # it is no worse (in this NLP's objective) than the point we were asked to start from
+            t_known = self.start_t(known)
+            if t_known <= t_start * (1 + 1e-9):
+                start, t_start = known, t_known
+        z0 = self.z_of(start, t_start * 1.01 + 1e-6)
         lbx, ubx = list(self.lbx), list(self.ubx)
         for k in range(len(self.names)):
             lbx[k] = max(lbx[k], z0[k] - radius)

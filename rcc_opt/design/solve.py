@@ -178,9 +178,9 @@ def precheck(problem: RobustProblem) -> list[tuple[str, str]]:
         if wedged.all():
             out.append(("no_wedging",
                         f"angular error {np.degrees(t_max):.4g} deg alone is not below the wedging "
-                        f"angle c/mu = {np.degrees(c_min / mu_hi):.4g} deg ([50], [53] with eps0 = 0; "
-                        f"every support of a 9^3 grid over the bounds wedges); reduce the angular "
-                        f"error or increase the clearance"))
+                        f"angle c/mu = {np.degrees(c_min / mu_hi):.4g} deg ([50], [53] with "
+                        f"eps0 = 0; every support of a {SCREEN_GRID}^3 grid over the bounds "
+                        f"wedges); reduce the angular error or increase the clearance"))
     return out
 
 

@@ -133,14 +133,12 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             from ..study.mc import estimate_yield
             from ..study.report import write_yield_report
 
-            support = None
-            if spec.design_variables:
-                if result.status != "optimal":
-                    say(f"{spec.name}: no yield (the design is {result.status})")
-                    continue
-                support = result.support
+            if spec.design_variables and result.status != "optimal":
+                say(f"{spec.name}: no yield (the design is {result.status})")
+                continue
             say(f"{spec.name}: Monte Carlo yield")
-            y = estimate_yield(spec, support=support, figure=bool(formats))
+            y = estimate_yield(spec, figure=bool(formats),
+                               designed=result if spec.design_variables else None)
             if formats:
                 written += write_yield_report(spec, y.doc, y.figure, out / "yield", formats)
             written.append(write_json_atomic(out / "yield" / "yield.json", y.doc))

@@ -102,8 +102,11 @@ class YieldResult:
 
 
 def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict | None = None,
-                   n_grid: int = 41, figure: bool = True) -> YieldResult:
-    """The insertion yield of ``spec`` (see the module docstring); ``support`` overrides."""
+                   n_grid: int = 41, figure: bool = True, designed=None) -> YieldResult:
+    """The insertion yield of ``spec`` (see the module docstring); ``support`` overrides.
+
+    designed: a DesignResult of this spec already computed (``report`` passes its own), used
+    instead of designing again."""
     from ..design.problem import build_problem
 
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
@@ -116,7 +119,7 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
         if spec.design_variables:
             from ..design.solve import design
 
-            r = design(spec, n_grid=n_grid)
+            r = designed if designed is not None else design(spec, n_grid=n_grid)
             if r.status != "optimal" or r.support is None:
                 raise DesignUnavailable(r.status, r.message)
             support = r.support

@@ -390,7 +390,7 @@ def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
             executor = f"{n} local processes"
             with dask.config.set(WORKER_CONFIG), \
                     LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                 host="127.0.0.1", dashboard_address=":0", memory_limit=0,
+                                 host="127.0.0.1", dashboard_address="127.0.0.1:0", memory_limit=0,
                                  silence_logs=logging.ERROR) as cluster, Client(cluster) as c:
                 _run_dask(jobs, on_point, c, poll)
     finally:
