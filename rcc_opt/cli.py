@@ -175,10 +175,9 @@ def _run_design(args):
 
 
 def print_design_summary(doc: dict, spec) -> None:
-    msg = doc["message"]
-    if msg.startswith(doc["status"] + ":"):  # "optimal: certified ..." already names the status
-        msg = msg[len(doc["status"]) + 1:].strip()
-    print(f"{spec.name}: {doc['status']} - {msg}")
+    from .design.record import status_detail
+
+    print(f"{spec.name}: {doc['status']} - {status_detail(doc['status'], doc['message'])}")
     s = doc["support"]
     if s:
         print(f"  support: K_x = {s['Kx_N_per_mm']:.4g} N/mm, K_theta = "

@@ -292,6 +292,7 @@ class DesignNLP:
             add(Lg / Lmax + 0 * t, -ca.inf, 1.0, "force_direction")
         self.gname = gname
         self.gscen = np.array(gscen)
+        self.isobj = np.array(gname) == "objective"  # rows t - F / scale >= 0, the only ones with t
         zz = ca.vertcat(*[s for _, s in z], t)
         self.lbx, self.ubx = [], []
         for v, _ in z:
@@ -354,10 +355,15 @@ class DesignNLP:
                 out[v] = float(np.clip(x * self.Lref if v == "Lg" else np.exp(x), lo, hi))
         return out
 
-    def start_t(self, support: dict) -> float:
-        g = np.array(self.gfun(self.z_of(support, 0.0), self.p_all)).ravel()
-        obj = [-gi for gi, n in zip(g, self.gname) if n == "objective"]
-        return max(obj) if obj else 1.0
+    def g_at(self, support: dict) -> np.ndarray:
+        """Every row of g at ``support`` with the epigraph variable t = 0."""
+        return np.array(self.gfun(self.z_of(support, 0.0), self.p_all)).ravel()
+
+    def start_t(self, support: dict, g: np.ndarray | None = None) -> float:
+        """The NLP's objective at ``support`` (the least feasible t); g: :meth:`g_at` if known."""
+        if not self.isobj.any():
+            return 1.0
+        return self._t_needed(self.g_at(support) if g is None else g, 0.0)
 
     def _solver(self, rows: np.ndarray):
         """IPOPT on the rows ``rows`` of g (cached by the row set)."""
@@ -388,8 +394,7 @@ class DesignNLP:
 
     def _t_needed(self, g: np.ndarray, t: float) -> float:
         """The least epigraph variable that satisfies every objective row at values g."""
-        obj = np.asarray(self.gname) == "objective"
-        return float(np.max(t - g[obj])) if obj.any() else float(t)
+        return float(np.max(t - g[self.isobj])) if self.isobj.any() else float(t)
 
     def _near(self, g: np.ndarray, t: float) -> np.ndarray:
         """Rows that may bind near a point with values g and epigraph variable t: objective
@@ -397,7 +402,7 @@ class DesignNLP:
         normalised margin, and every row that is violated."""
         name = np.asarray(self.gname)
         lbg, ubg = np.asarray(self.lbg, float), np.asarray(self.ubg, float)
-        isobj = name == "objective"
+        isobj = self.isobj
         obj = t - g  # objective rows are t - F / scale >= 0
         keep = isobj & (obj >= (1 - WORKING_OBJ) * obj[isobj].max()) if isobj.any() else isobj
         if isobj.any():  # and the largest candidate of every scenario
@@ -433,22 +438,26 @@ class DesignNLP:
         t0 = time.perf_counter()
         p = self.p_all
         known = self._solved.get(self.pval.tobytes()) if not np.isfinite(radius) else None
-        t_start = self.start_t(start)
+        g0 = self.g_at(start)
+        t_start = self.start_t(start, g0)
         if known is not None:
             # the NLP on fixed templates need not be convex: take the earlier solution only when
             # it is no worse (in this NLP's objective) than the point we were asked to start from
-            t_known = self.start_t(known)
+            g_known = self.g_at(known)
+            t_known = self.start_t(known, g_known)
             if t_known <= t_start * (1 + 1e-9):
-                start, t_start = known, t_known
+                start, t_start, g0 = known, t_known, g_known
         z0 = self.z_of(start, t_start * 1.01 + 1e-6)
         lbx, ubx = list(self.lbx), list(self.ubx)
         for k in range(len(self.names)):
             lbx[k] = max(lbx[k], z0[k] - radius)
             ubx[k] = min(ubx[k], z0[k] + radius)
         lbg, ubg = np.array(self.lbg, float), np.array(self.ubg, float)
-        rows = self._near(np.array(self.gfun(z0, p)).ravel(), z0[-1])
+        rows = self._near(g0 + self.isobj * z0[-1], z0[-1])  # g at z0: t enters objective rows only
         iters, x0 = 0, z0
-        for _ in range(WORKING_ROUNDS):
+        for rnd in range(WORKING_ROUNDS + 1):
+            if rnd == WORKING_ROUNDS:
+                rows = np.ones_like(rows)  # still growing after WORKING_ROUNDS: take every row
             solver = self._solver(rows)
             sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg[rows], ubg=ubg[rows])
             st = solver.stats()
@@ -460,14 +469,6 @@ class DesignNLP:
                 break
             rows = rows | bad | self._near(gval, z[-1])
             x0 = list(z[:-1]) + [self._t_needed(gval, z[-1]) * 1.01 + 1e-9]  # warm, t feasible
-        else:
-            rows = np.ones_like(rows)  # still growing after WORKING_ROUNDS: take every row
-            solver = self._solver(rows)
-            sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            st = solver.stats()
-            iters += int(st["iter_count"])
-            z = np.array(sol["x"]).ravel()
-            gval = np.array(self.gfun(z, p)).ravel()
         if not np.isfinite(radius) and st["success"]:
             self._solved[self.pval.tobytes()] = self.support_of(z)
         lam_g = np.zeros(len(gval))  # rows outside the working set: inactive, zero multiplier

@@ -16,6 +16,14 @@ def _f(x):
     return x if math.isfinite(x) else None
 
 
+def status_detail(status: str, message: str) -> str:
+    """The message without its leading "<status>:" (e.g. "optimal: certified on the dense grid"
+    -> "certified on the dense grid"), for texts that print the status beside it."""
+    if message.startswith(status + ":"):
+        return message[len(status) + 1:].strip()
+    return message
+
+
 def support_record(s: dict | None) -> dict | None:
     return None if s is None else Support(s["Kx"], s["Kt"], s["Lg"]).record()
 

@@ -507,6 +507,11 @@ def constraint_records(problem, support, cert: Worst, sol, sc) -> list:
     return out
 
 
+def cost_verb(d_objective: float) -> str:
+    """How a change that moves the objective by ``d_objective`` reads: costs or saves."""
+    return "costs" if d_objective >= 0 else "saves"
+
+
 def sensitivities(problem: RobustProblem, sol, sc: Scenarios) -> list:
     """d(objective)/d(box size) from the Lagrangian gradient w.r.t. the scenario data.
 
@@ -514,8 +519,7 @@ def sensitivities(problem: RobustProblem, sol, sc: Scenarios) -> list:
     angular one, so dJ/dh = sum_j dL/deps0_j * eps0_j / h; friction: the scenarios at mu_max.
     """
     def cost(change: str, dj: float) -> str:
-        verb = "costs" if dj >= 0 else "saves"
-        return f"{change} {verb} {abs(dj):.3g} N of the objective"
+        return f"{change} {cost_verb(dj)} {abs(dj):.3g} N of the objective"
 
     out = []
     d = sol.d_scenarios

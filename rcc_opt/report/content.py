@@ -12,6 +12,8 @@ import math
 import numpy as np
 
 from .. import __version__
+from ..design.record import status_detail
+from ..design.solve import cost_verb
 from . import figures as F
 from . import physics as P
 from .doc import Bullets, Equation, Equations, Figure, Heading, Para, Table, Title
@@ -221,8 +223,8 @@ def _bound_text(c: dict) -> str:
         dv, verb = s * step, "raising the minimum"
     else:
         dv, verb = -s * step, "lowering the maximum"
-    cost = "costs" if dv >= 0 else "saves"
-    return f"{verb} {name} {sym} by {num(step)} {unit} {cost} {fmt(abs(dv), 'N')} of the objective"
+    return (f"{verb} {name} {sym} by {num(step)} {unit} {cost_verb(dv)} {fmt(abs(dv), 'N')} of "
+            f"the objective")
 
 
 def design_document(result, doc: dict) -> list:
@@ -233,8 +235,8 @@ def design_document(result, doc: dict) -> list:
     status = doc["status"]
     b.append(Heading("Summary"))
     msg = doc["message"].rstrip()
-    if msg.startswith(status + ":"):  # "optimal: certified ..." already names the status
-        msg = msg[len(status) + 1:].strip()
+    if status_detail(status, msg) != msg:  # the status is printed beside it: drop the repeat
+        msg = status_detail(status, msg)
         msg = msg[:1].upper() + msg[1:]
     b.append(Para(f"Status: {status}. {msg}{'' if msg.endswith('.') else '.'}"))
     s, o = doc["support"], doc["objective"]

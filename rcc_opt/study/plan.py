@@ -125,12 +125,8 @@ def key_kind(dotted: str, path: str) -> str:
     if tbl is None or key not in tbl:
         valid = sorted((f"errors.distribution.{k}" if t == "distribution" else f"{t}.{k}")
                        for t, keys in S._SCHEMA.items() for k in keys)
-        import difflib
-
-        close = difflib.get_close_matches(dotted, valid, n=1, cutoff=0.6)
-        hint = f"did you mean '{close[0]}'? " if close else ""
-        raise SpecError(path, dotted, f"not a numeric spec key; {hint}valid keys: "
-                        + ", ".join(valid) + " (ranges: add .min or .max)", fix, show_value=True)
+        raise SpecError(path, dotted, f"not a numeric spec key; {S._suggest(dotted, valid)}; "
+                        "a range's bound adds .min or .max", fix, show_value=True)
     spec_key = tbl[key]
     if bound is not None and spec_key.interval == "no":
         raise SpecError(path, dotted, f"{'.'.join(parts)} takes a single value, not a {{min, max}} "

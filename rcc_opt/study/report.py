@@ -7,19 +7,16 @@ import numpy as np
 from .. import __version__
 from ..report.doc import Bullets, Figure, Heading, Para, Table, Title
 from ..report.figures import new_figure
-from ..report.fmt import fmt, num
+from ..report.content import SPEC_VAR, VAR_TEXT
+from ..report.fmt import fmt, num, words
 from ..report.write import write_blocks
-
-SHORT = {"support.lateral_stiffness": "K_x", "support.angular_stiffness": "K_theta",
-         "support.compliance_center": "L_g"}
-
 
 def _short(name: str) -> str:
     """A constraint name for a narrow table cell: 'K_x min', 'chamfer crossed'."""
-    for k, v in SHORT.items():
-        if name.startswith(k + "."):
-            return f"{v} {name.rsplit('.', 1)[1]}"
-    return name.replace("_", " ")
+    parts = name.split(".")  # support.<key>.<min|max> for a support bound
+    if len(parts) == 3 and parts[0] == "support" and parts[1] in SPEC_VAR:
+        return f"{VAR_TEXT[SPEC_VAR[parts[1]]][1]} {parts[2]}"
+    return words(name)
 
 
 UNIT = {"length": "mm", "angle": "rad", "force": "N", "lateral_stiffness": "N/mm",
