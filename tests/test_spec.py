@@ -769,3 +769,11 @@ def test_unknown_key_lists_the_valid_keys():
     with pytest.raises(SpecError) as ei:
         parse_spec(edit(MINIMAL, "hole.chamfer_lenght", "2 mm"))
     assert "valid keys:" in ei.value.rule and "'chamfer_width'" in ei.value.rule
+
+
+def test_friction_out_of_range_names_key_value_range_and_fix():
+    with pytest.raises(SpecError) as ei:
+        parse_spec(edit(MINIMAL, "contact.friction", -0.1))
+    msg = str(ei.value)
+    assert msg.startswith("contact.friction = -0.1: must be in [0, 2)")
+    assert "fix: give a coefficient of friction in [0, 2)" in msg
