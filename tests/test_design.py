@@ -222,6 +222,21 @@ def test_evaluation_memo_is_keyed_by_support_and_scenarios():
     assert c is not a and len(c.peak_contact_force) == len(sc) - 1
 
 
+def test_built_nlps_die_with_their_problem():
+    """The NLP cache lives on the problem: a finished design leaves nothing behind (a study
+    of many designs in one worker must not accumulate old NLPs)."""
+    import gc
+    import weakref
+
+    spec = load_spec(ROOT / "problems" / "design_paper.toml")
+    r = design(spec)
+    assert r.problem._nlps, "the design built NLPs"
+    ref = weakref.ref(r.problem)
+    del r
+    gc.collect()
+    assert ref() is None
+
+
 @pytest.mark.parametrize("shortcut", ["join paths", "reuse NLP solutions"])
 def test_multistart_shortcuts_give_the_same_design(monkeypatch, results, shortcut):
     """Two shortcuts of the multi-start: a start that reaches a point of an earlier start's path

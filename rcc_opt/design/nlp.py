@@ -145,7 +145,7 @@ def scenario_terms(problem: RobustProblem, data, tpl: Template, Kx, Kt, Lg):
 
 
 _CACHE: dict = {}
-_NLP_CACHE: dict = {}
+NLP_CACHE_SIZE = 64  # built NLPs kept per problem (RobustProblem._nlps)
 
 # working set of DesignNLP.solve: objective candidates within this fraction of the largest, and
 # limits with less normalised margin than this, are given to IPOPT at first; a violated row
@@ -222,8 +222,8 @@ class DesignNLP:
         self.problem = problem
         self.scale = max(scale, 1e-9)
         self.pval = np.stack([getattr(scenarios, f) for f in SCENARIO_FIELDS]).ravel(order="F")
-        key = (id(problem), tuple(templates))
-        cached = _NLP_CACHE.get(key)
+        key = tuple(templates)
+        cached = problem._nlps.get(key)
         if cached is not None:
             self.__dict__.update(cached)
             self.scale = max(scale, 1e-9)
@@ -313,9 +313,11 @@ class DesignNLP:
         self._dLdp = None
         self._solvers = {}  # working set (row mask bytes) -> IPOPT solver on those rows
         self._solved = {}  # scenario data bytes -> support of a converged solve without radius
-        _NLP_CACHE[key] = {k: v for k, v in self.__dict__.items() if k not in ("pval", "scale")}
-        if len(_NLP_CACHE) > 64:
-            _NLP_CACHE.pop(next(iter(_NLP_CACHE)))
+        # not the problem itself: no reference cycle, the NLPs go when the problem does
+        problem._nlps[key] = {k: v for k, v in self.__dict__.items()
+                              if k not in ("pval", "scale", "problem")}
+        if len(problem._nlps) > NLP_CACHE_SIZE:
+            problem._nlps.pop(next(iter(problem._nlps)))
 
     @property
     def p_all(self):
