@@ -13,23 +13,45 @@ EXIT_OK, EXIT_ERROR, EXIT_SPEC, EXIT_INFEASIBLE, EXIT_FAILED = 0, 1, 2, 3, 4
 
 
 def _load(path, which):
+    """The spec of a command (its file, or the built-in problem); what parsing assumed (an
+    angle without a unit) is printed as a note on stderr."""
     from .spec import builtin_spec, load_spec
 
-    return builtin_spec(which) if path is None else load_spec(path)
+    spec = builtin_spec(which) if path is None else load_spec(path)
+    for n in spec.notes:
+        print(f"note: {n}", file=sys.stderr)
+    return spec
+
+
+def _out_dir(args, spec, *sub: str) -> Path:
+    """--out, or reports/<spec name>/<sub>; checked writable before any work is done."""
+    from .io import check_output_dir
+
+    return check_output_dir(Path(args.out) if args.out else Path("reports", spec.name, *sub))
 
 
 def _fmt(x, nd=4):
+    """A table cell: numbers as the reports print them (report.fmt.num), so that the console,
+    the markdown and the PDF show the same digits."""
+    from .report.fmt import num
+
     if x is None:
         return "-"
-    if isinstance(x, bool):
-        return "yes" if x else "no"
-    if isinstance(x, float):
-        return f"{x:.{nd}g}"
+    if isinstance(x, (bool, float)):
+        return num(x, nd)
     return str(x)
 
 
-def print_table(rows: list[dict], columns: list[tuple[str, str]], out=sys.stdout):
-    """Fixed-width table of ``rows``; ``columns`` are (key, heading) pairs."""
+def _support_text(s: dict) -> str:
+    """K_x, K_theta, L_g of a JSON support record, with units."""
+    return (f"K_x = {_fmt(s['Kx_N_per_mm'])} N/mm, K_theta = {_fmt(s['Ktheta_Nmm_per_rad'])} "
+            f"N mm/rad, L_g = {_fmt(s['Lg_mm'])} mm")
+
+
+def print_table(rows: list[dict], columns: list[tuple[str, str]], out=None):
+    """Fixed-width table of ``rows``; ``columns`` are (key, heading) pairs (to stdout unless
+    ``out``: looked up at call time, so that main's broken-pipe guard applies)."""
+    out = sys.stdout if out is None else out
     cells = [[_fmt(r.get(k)) for k, _ in columns] for r in rows]
     widths = [max(len(h), *(len(c[j]) for c in cells)) if cells else len(h)
               for j, (_, h) in enumerate(columns)]
@@ -55,7 +77,7 @@ def _formats(text: str):
 def _add_report_options(p, what):
     p.add_argument("--out", metavar="DIR", help=f"output folder (default reports/<spec name>/) for "
                                                 f"{what} and the report")
-    p.add_argument("--format", type=_formats, default=("md", "pdf"), metavar="md|pdf|md,pdf",
+    p.add_argument("--format", type=_formats, default=("md", "pdf"), metavar="md|pdf|md,pdf|none",
                    help="report files to write (default md,pdf; 'none' for no report)")
 
 
@@ -71,11 +93,14 @@ def _run_evaluate(args):
     from .io import write_text_atomic
     from .model.cases import history
 
+    from .io import check_output_dir, write_json_atomic
+
     spec = _load(args.spec, "evaluate")
+    out = _out_dir(args, spec)
+    if args.history:
+        check_output_dir(args.history, "--history")
     ev = evaluate_spec(spec)
     doc = ev.record()
-    out = Path(args.out) if args.out else Path("reports") / spec.name
-    from .io import write_json_atomic
 
     if args.format:
         from .report import write_evaluate_report
@@ -83,16 +108,15 @@ def _run_evaluate(args):
         write_evaluate_report(ev, out, formats=args.format)
     write_json_atomic(out / "evaluation.json", doc)  # as design: the JSON even with --format none
     if args.history:
-        out = Path(args.history)
+        hist = Path(args.history)
         for i in range(len(ev.cases)):
-            write_text_atomic(out / f"case_{i:02d}.csv", history(ev.cases, i).to_csv(index=False))
+            write_text_atomic(hist / f"case_{i:02d}.csv", history(ev.cases, i).to_csv(index=False))
     if args.json:
         json.dump(doc, sys.stdout, indent=2)
         print()
         return EXIT_OK
     s = doc["support"]
-    print(f"{spec.name}: K_x = {s['Kx_N_per_mm']:.4g} N/mm, K_theta = {s['Ktheta_Nmm_per_rad']:.4g} "
-          f"N mm/rad, L_g = {s['Lg_mm']:.4g} mm; machine force {spec.max_insertion_force:.4g} N")
+    print(f"{spec.name}: {_support_text(s)}; machine force {_fmt(spec.max_insertion_force)} N")
     for n in ev.notes:
         print("note:", n)
     rows = []
@@ -130,7 +154,8 @@ def _run_verify(args):
         print()
         return EXIT_OK
     print(f"{spec.name}: closed forms (Whitney 1982) against the exact-geometry solver")
-    print_table(rows, [("eps0_mm", "eps0 mm"), ("theta0_rad", "theta0 rad"), ("mu", "mu"),
+    rows = [{**r, "theta0_deg": r["theta0_rad"] * 57.29577951308232} for r in rows]
+    print_table(rows, [("eps0_mm", "eps0 mm"), ("theta0_deg", "theta0 deg"), ("mu", "mu"),
                        ("same_sequence", "same seq"), ("l2_rel", "l2 rel"), ("l2p_rel", "l2' rel"),
                        ("peak_Fz_closed_N", "Fz closed"), ("peak_Fz_exact_N", "Fz exact"),
                        ("peak_Fz_rel", "Fz rel"), ("peak_f_closed_N", "f closed"),
@@ -144,7 +169,7 @@ def _run_verify(args):
 def _setup_design(p):
     p.add_argument("spec", nargs="?", help="TOML spec (default: the built-in design problem)")
     _add_report_options(p, "design.json")
-    p.add_argument("--grid", type=int, default=41, help="certification grid per axis (default 41)")
+    p.add_argument("--grid", type=int, default=41, help="certification grid per axis (default and least 41)")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
 
 
@@ -158,11 +183,15 @@ def _run_design(args):
         print(f"error: --grid = {args.grid}: the certification grid must be at least 41 per axis; "
               f"fix: omit --grid or give 41 or more", file=sys.stderr)
         return EXIT_SPEC
+    out = _out_dir(args, spec)
+    if not spec.design_variables:
+        print("note: every support value (K_x, K_theta, L_g) is fixed in the spec: nothing to "
+              "choose, so this certifies the given support over the error box; `evaluate` "
+              "lists its cases", file=sys.stderr)
     say = (lambda m: None) if args.quiet or not sys.stderr.isatty() else (
         lambda m: print(f"  {m}", file=sys.stderr))
     result = design(spec, n_grid=args.grid, progress=say)
     doc = design_record(result)
-    out = Path(args.out) if args.out else Path("reports") / spec.name
     write_json_atomic(out / "design.json", doc)
     if args.format:
         from .report import write_design_report
@@ -180,12 +209,12 @@ def print_design_summary(doc: dict, spec) -> None:
     print(f"{spec.name}: {doc['status']} - {status_detail(doc['status'], doc['message'])}")
     s = doc["support"]
     if s:
-        print(f"  support: K_x = {s['Kx_N_per_mm']:.4g} N/mm, K_theta = "
-              f"{s['Ktheta_Nmm_per_rad']:.4g} N mm/rad, L_g = {s['Lg_mm']:.4g} mm")
+        print(f"  support: {_support_text(s)}")
         o = doc["objective"]
-        print(f"  certified worst-case {o['name'].replace('_', ' ')}: {o['value']:.4g} {o['unit']}")
+        print(f"  certified worst-case {o['name'].replace('_', ' ')}: {_fmt(o['value'])} {o['unit']}")
         w = doc["worst_case"]
-        print(f"  worst case: eps0 = {w['eps0_mm']:.4g} mm, theta0 = {w['theta0_rad'] * 57.29578:.4g} "
+        print(f"  worst case: eps0 = {_fmt(w['eps0_mm'])} mm, theta0 = "
+              f"{_fmt(w['theta0_rad'] * 57.29577951308232)} "
               f"deg, mu = {w['mu']:.3g}, c = {w['clearance_ratio']:.3g}: "
               f"{' > '.join(w['configurations'])}")
     for c in doc["constraints"]:
@@ -227,14 +256,14 @@ def _run_report(args):
 
 def _setup_trade(p):
     p.add_argument("spec", help="TOML spec with a [study] table")
-    _add_report_options(p, "study.csv, study.parquet, points/")
+    _add_report_options(p, "study.json, study.csv, study.parquet, points/")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="local worker processes (default: all cores; 1 = serial)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="run on an existing Dask cluster, e.g. tcp://host:8786")
     p.add_argument("--resume", action="store_true",
                    help="keep the finished points of an interrupted study in --out, solve the rest")
-    p.add_argument("--grid", type=int, default=41, help="certification grid per axis (default 41)")
+    p.add_argument("--grid", type=int, default=41, help="certification grid per axis (default and least 41)")
 
 
 def _run_trade(args):
@@ -249,7 +278,7 @@ def _run_trade(args):
               file=sys.stderr)
         return EXIT_SPEC
     spec = _load(args.spec, "design")
-    res = run_study(spec, args.out, workers=args.workers, scheduler=args.scheduler,
+    res = run_study(spec, _out_dir(args, spec), workers=args.workers, scheduler=args.scheduler,
                     resume=args.resume, n_grid=args.grid, formats=args.format)
     df = res.table
     counts = df["status"].value_counts().to_dict()
@@ -264,7 +293,7 @@ def _run_trade(args):
     rows = [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()}
             for r in df.to_dict("records")]
     print_table(rows, cols)
-    print(f"wrote {res.out / 'study.csv'}, study.parquet, points/"
+    print(f"wrote {res.out / 'study.json'}, study.csv, study.parquet, points/"
           + (f" and the report ({', '.join(args.format)})" if args.format else ""))
     return EXIT_OK
 
@@ -278,7 +307,7 @@ def _setup_yield(p):
     p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     p.add_argument("--out", metavar="DIR",
                    help="output folder (default reports/<spec name>/yield/) for yield.json and the report")
-    p.add_argument("--format", type=_formats, default=("md", "pdf"), metavar="md|pdf|md,pdf",
+    p.add_argument("--format", type=_formats, default=("md", "pdf"), metavar="md|pdf|md,pdf|none",
                    help="report files to write (default md,pdf; 'none' for no report)")
 
 
@@ -291,13 +320,13 @@ def _run_yield(args):
               file=sys.stderr)
         return EXIT_SPEC
     spec = _load(args.spec, "design")
+    out = _out_dir(args, spec, "yield")
     try:
         res = estimate_yield(spec, samples=args.samples, seed=args.seed, figure=bool(args.format))
     except DesignUnavailable as exc:
         print(f"{spec.name}: no support to sample: design {exc.status} - {exc.message}")
         return EXIT_INFEASIBLE if exc.status == "infeasible" else EXIT_FAILED
     doc = res.doc
-    out = Path(args.out) if args.out else Path("reports") / spec.name / "yield"
     if args.format:
         from .study.report import write_yield_report
 
@@ -306,13 +335,13 @@ def _run_yield(args):
     y, s, f = doc["yield"], doc["support"], doc["peak_contact_force_N"]
     print(f"{spec.name}: yield {y['fraction']:.6g} ({y['successes']} of {doc['samples']}), "
           f"95% Wilson interval [{y['ci95'][0]:.6g}, {y['ci95'][1]:.6g}]")
-    print(f"  support ({doc['support_source']}): K_x = {s['Kx_N_per_mm']:.4g} N/mm, K_theta = "
-          f"{s['Ktheta_Nmm_per_rad']:.4g} N mm/rad, L_g = {s['Lg_mm']:.4g} mm")
-    print(f"  distribution: {doc['distribution']['kind']}; failures: " + ", ".join(
-        f"{k.replace('_', ' ')} {v:.4g}" for k, v in doc["failures"].items()))
+    print(f"  support ({doc['support_source']}): {_support_text(s)}")
+    print(f"  distribution: {doc['distribution']['kind']}; failures (count, fraction): " + ", ".join(
+        f"{k.replace('_', ' ')} {round(v * doc['samples'])} ({_fmt(v)})"
+        for k, v in doc["failures"].items()))
     if f["n"]:
         print(f"  peak contact force (N), {f['n']} insertions crossing the chamfer: p50 "
-              f"{f['p50']:.4g}, p95 {f['p95']:.4g}, p99 {f['p99']:.4g}, max {f['max']:.4g}")
+              f"{_fmt(f['p50'])}, p95 {_fmt(f['p95'])}, p99 {_fmt(f['p99'])}, max {_fmt(f['max'])}")
     for n in doc["notes"]:
         print("note:", n)
     print(f"wrote {out / 'yield.json'}" + (f" and the report ({', '.join(args.format)})"
@@ -324,7 +353,7 @@ COMMANDS = {
     "design": ("choose K_x, K_theta, L_g for the whole error box (robust NLP)", _setup_design, _run_design),
     "evaluate": ("evaluate a given support over the spec's error box", _setup_evaluate, _run_evaluate),
     "verify": ("compare the closed forms with the exact-geometry solver", _setup_verify, _run_verify),
-    "report": ("design or evaluate every spec given and write its report", _setup_report, _run_report),
+    "report": ("run every spec given (design, evaluate, trade study, yield) and write its report", _setup_report, _run_report),
     "trade": ("parametric trade study: a robust design per point of the spec's [study]", _setup_trade, _run_trade),
     "yield": ("Monte Carlo insertion yield of a support under the spec's error distribution", _setup_yield, _run_yield),
 }
@@ -345,6 +374,43 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _QuietPipe:
+    """stdout that survives its reader going away (`... | head -1`): the rest of the output is
+    dropped, the job finishes (its files are written) and its own exit status stands."""
+
+    def __init__(self, stream):
+        self._stream = stream
+        self.broken = False
+
+    def _drop(self):
+        import os
+
+        self.broken = True
+        try:  # point fd 1 at devnull so that the interpreter's final flush does not raise
+            os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
+        except (OSError, ValueError):
+            pass
+
+    def write(self, text):
+        if self.broken:
+            return len(text)
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._drop()
+            return len(text)
+
+    def flush(self):
+        if not self.broken:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._drop()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -353,18 +419,21 @@ def main(argv=None) -> int:
         return EXIT_SPEC
     from .spec import SpecError
 
+    stdout, sys.stdout = sys.stdout, _QuietPipe(sys.stdout)
     try:
         return args.run(args)
     except SpecError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {exc.located()}", file=sys.stderr)
         return EXIT_SPEC
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_ERROR
-    except BrokenPipeError:
-        # the reader of our output went away (`... | head`): stop quietly, as Unix tools do;
-        # point stdout at devnull so the interpreter's final flush does not raise again
-        import os
-
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except BrokenPipeError:  # a pipe other than stdout (which _QuietPipe guards) went away
         return EXIT_ERROR
+    except OSError as exc:  # e.g. the disk filled up while writing: no traceback, exit 1
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        print(f"error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return EXIT_ERROR
+    finally:
+        sys.stdout.flush()
+        sys.stdout = stdout

@@ -31,3 +31,32 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
 
 def write_json_atomic(path: str | Path, obj) -> Path:
     return write_text_atomic(path, json.dumps(obj, indent=2, allow_nan=False) + "\n")
+
+
+def check_output_dir(path: str | Path, option: str = "--out") -> Path:
+    """Fail early, before any work, if ``path`` cannot become a folder we can write into.
+
+    Creates nothing: the nearest existing ancestor must be a folder in which a file can be
+    created (tried with a temporary file, removed at once).  Raises SpecError naming the
+    option, the path and a fix.
+    """
+    from .units import SpecError
+
+    p = Path(path)
+    fix = f"give a folder you can write to, e.g. {option} reports/mine"
+    probe = p
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        what = "is a file" if probe == p else f"lies under {probe}, which is a file"
+        raise SpecError(option, str(path), f"cannot be an output folder: it {what}", fix)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".rcc_opt_probe.", dir=probe)
+    except OSError as exc:
+        raise SpecError(option, str(path), f"cannot write into {probe} "
+                        f"({exc.strerror or type(exc).__name__})", fix) from None
+    os.close(fd)
+    os.unlink(tmp)
+    return p

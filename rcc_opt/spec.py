@@ -62,7 +62,9 @@ File format (see ``rcc_opt/data/whitney1982.toml``)::
 
 from __future__ import annotations
 
+import contextvars
 import copy
+import dataclasses
 import difflib
 import hashlib
 import json
@@ -74,6 +76,9 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from rcc_opt.units import SpecError, base_unit, format_value, to_base
+
+# notes collected while one spec is parsed (parse_spec sets a fresh list; per thread/task)
+_NOTES: contextvars.ContextVar = contextvars.ContextVar("rcc_opt_spec_notes", default=None)
 
 __all__ = [
     "SpecError",
@@ -207,6 +212,8 @@ class Spec:
     raw: dict = field(default_factory=dict, hash=False, repr=False)  #: the parsed TOML
     source: str | None = None  #: path of the file it was loaded from, or None
     sha256: str = ""  #: of the file bytes, or of a canonical JSON dump of ``raw``
+    #: what parsing assumed that the user may not have meant (an angle without a unit)
+    notes: tuple[str, ...] = field(default=(), compare=False)
 
     # -- derived ---------------------------------------------------------
     @property
@@ -493,6 +500,12 @@ def _missing(path: str, tbl_path: str, key: str, spec: _Key) -> SpecError:
 
 def _checked(value: Any, spec: _Key, path: str, rng: _Range) -> float:
     x = to_base(value, spec.kind, path)
+    notes = _NOTES.get()
+    if (notes is not None and spec.kind == "angle" and x != 0
+            and (not isinstance(value, str) or _unitless(value))):
+        notes.append(f"{path} = {format_value(value)} has no unit: read as {x:.6g} rad "
+                     f"({math.degrees(x):.6g} deg); write the unit, e.g. \"{value} deg\", "
+                     f"if degrees were meant")
     if not rng.ok(x):
         rule = rng.text()
         if rng.scale != 1.0 and (not isinstance(value, str) or _unitless(value)):
@@ -614,6 +627,19 @@ def parse_spec(raw: dict, *, name: str | None = None, source: str | None = None,
     defaults to the hash of a canonical JSON dump of ``raw``.  Raises
     :class:`SpecError` for every problem.
     """
+    token = _NOTES.set([])
+    try:
+        spec = _parse_spec(raw, name=name, source=source, sha256=sha256)
+        return dataclasses.replace(spec, notes=tuple(dict.fromkeys(_NOTES.get())))
+    except SpecError as exc:
+        if source is not None and exc.source is None:
+            exc.source = str(source)
+        raise
+    finally:
+        _NOTES.reset(token)
+
+
+def _parse_spec(raw: dict, *, name, source, sha256) -> Spec:
     if not isinstance(raw, dict):
         raise SpecError("spec", raw, f"must be a table of top-level keys, not {_type_word(raw)}",
                         "pass the dict returned by tomllib", show_value=True)

@@ -116,6 +116,7 @@ class SpecError(ValueError):
         self.rule = str(rule)
         self.fix = str(fix or "")
         self._show_value = (value is not None) if show_value is None else bool(show_value)
+        self.source: str | None = None  # the spec file, when the error is about one of its keys
         super().__init__(self._message())
 
     def _message(self) -> str:
@@ -130,12 +131,21 @@ class SpecError(ValueError):
     def __str__(self) -> str:  # keep str stable even if args are altered
         return self._message()
 
+    def located(self) -> str:
+        """The message with the spec file in front (``file: key = value: rule; fix: ...``)."""
+        if self.source and self.source != self.key:
+            return f"{self.source}: {self}"
+        return str(self)
+
     def __reduce__(self):  # picklable (e.g. across worker processes)
-        return (_rebuild_spec_error, (self.key, self.value, self.rule, self.fix, self._show_value))
+        return (_rebuild_spec_error, (self.key, self.value, self.rule, self.fix, self._show_value,
+                                      self.source))
 
 
-def _rebuild_spec_error(key, value, rule, fix, show_value):
-    return SpecError(key, value, rule, fix, show_value=show_value)
+def _rebuild_spec_error(key, value, rule, fix, show_value, source=None):
+    err = SpecError(key, value, rule, fix, show_value=show_value)
+    err.source = source
+    return err
 
 
 # ---------------------------------------------------------------------------
@@ -201,6 +211,7 @@ def registry():
 # Guard against pathological expressions ("9**9**9 mm") that pint would try
 # to evaluate with Python integers.
 _MAX_STRING = 200
+_DIGIT_COMMA = re.compile(r"\d\s*,\s*\d")
 _POWER = re.compile(r"\*\*|\^")
 _SMALL_EXPONENT = re.compile(r"\s*\(?\s*[+-]?\s*(\d+(?:\.\d*)?(?:[eE][+-]?\d+)?)\s*\)?\s*")
 
@@ -253,6 +264,11 @@ def to_base(value: Any, kind: str, key: str) -> float:
     if _too_complex(text):
         raise SpecError(key, value, "cannot parse quantity (expression too long or complex)", fix,
                         show_value=True)
+    if _DIGIT_COMMA.search(text):
+        # pint drops the comma: "1,4 mm" would read as 14 mm, "0,1 deg" as 0 deg
+        raise SpecError(key, value, "a comma between digits is neither a decimal point nor a "
+                        "thousands separator here", f'write "{text.replace(",", ".")}" for a '
+                        "decimal comma, or the number without separators", show_value=True)
     ureg = registry()
     try:
         q = ureg.Quantity(text)

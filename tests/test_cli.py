@@ -118,3 +118,78 @@ def test_infeasible_summary_states_the_reason_once(tmp_path):
     assert p.returncode == 3
     assert p.stdout.count("chamfer width") == 1 and "cannot be met: chamfer_crossed" in p.stdout
     assert "IPOPT" not in p.stdout  # no solver line when no solver ran
+
+
+@pytest.mark.parametrize("cmd, spec", [("design", "design_paper"), ("evaluate", "whitney1982_lg1"),
+                                       ("yield", "yield_paper"), ("trade", "study_pareto")])
+def test_unusable_out_is_refused_before_any_work(tmp_path, cmd, spec):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    for out in (afile, afile / "sub"):
+        p = cli(cmd, str(ROOT / "problems" / f"{spec}.toml"), "--out", str(out), cwd=tmp_path)
+        assert p.returncode == 2, (cmd, p.stdout, p.stderr)
+        assert p.stderr.startswith(f'error: --out = "{out}": cannot be an output folder')
+        assert "fix:" in p.stderr and "Traceback" not in p.stderr
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["afile"]
+
+
+def test_unusable_history_folder_writes_nothing(tmp_path):
+    (tmp_path / "afile").write_text("x")
+    p = cli("evaluate", str(ROOT / "problems" / "whitney1982_lg1.toml"), "--history",
+            str(tmp_path / "afile"), "--out", str(tmp_path / "o"), cwd=tmp_path)
+    assert p.returncode == 2 and "--history" in p.stderr and not (tmp_path / "o").exists()
+
+
+def test_report_checks_every_spec_first_and_names_the_bad_file(tmp_path):
+    folder = tmp_path / "specs"
+    folder.mkdir()
+    lg1 = (ROOT / "problems" / "whitney1982_lg1.toml").read_text()
+    (folder / "a_good.toml").write_text(lg1)
+    (folder / "zz_bad.toml").write_text(lg1.replace("chamfer_width", "chamfer_widht"))
+    p = cli("report", str(folder), "--out", str(tmp_path / "rep"), "--format", "none", cwd=tmp_path)
+    assert p.returncode == 2
+    assert f"{folder / 'zz_bad.toml'}: hole.chamfer_widht" in p.stderr
+    assert not (tmp_path / "rep").exists()  # the good spec was not run either
+
+
+def test_report_prints_each_status(tmp_path):
+    p = cli("report", str(ROOT / "problems" / "design_infeasible.toml"), "--out",
+            str(tmp_path / "rep"), "--format", "none", cwd=tmp_path)
+    assert p.returncode == 0 and "design_infeasible: infeasible - lateral error" in p.stderr
+
+
+def test_closed_stdout_keeps_the_exit_status_and_the_files(tmp_path):
+    """`design ... | head -1`: the reader goes away; the design still finishes, writes its JSON
+    and exits with its own status (0: optimal), without a traceback."""
+    proc = subprocess.Popen([sys.executable, "-m", "rcc_opt", "design", "--format", "none",
+                             "--out", str(tmp_path / "o")], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # before the design prints anything
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=600) == 0, err
+    assert "Traceback" not in err and (tmp_path / "o" / "design.json").is_file()
+    for args in (["verify", str(ROOT / "problems" / "whitney1982_lg1.toml")],  # a printed table
+                 ["evaluate", "--json", "--format", "none", "--out", str(tmp_path / "e")]):
+        proc = subprocess.Popen([sys.executable, "-m", "rcc_opt", *args], cwd=tmp_path,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        proc.stdout.close()
+        err = proc.stderr.read().decode()
+        assert proc.wait(timeout=600) == 0 and err == "", (args, err)
+
+
+def test_fixed_support_design_says_there_is_nothing_to_choose(tmp_path):
+    p = cli("design", str(ROOT / "problems" / "whitney1982_lg1.toml"), "--format", "none",
+            "--out", str(tmp_path / "o"), cwd=tmp_path)
+    assert p.returncode == 0 and "nothing to choose" in p.stderr and "`evaluate`" in p.stderr
+
+
+def test_unreachable_scheduler_is_a_clear_error_and_writes_nothing(tmp_path, monkeypatch):
+    from rcc_opt.spec import SpecError
+    from rcc_opt.study import run as study_run
+
+    monkeypatch.setattr(study_run, "CONNECT_TIMEOUT", "1s")
+    with pytest.raises(SpecError) as ei:
+        study_run.run_study(ROOT / "problems" / "study_pareto.toml", tmp_path / "o",
+                            scheduler="tcp://127.0.0.1:1")
+    assert ei.value.key == "--scheduler" and "no Dask scheduler answered" in ei.value.rule
+    assert not (tmp_path / "o").exists()

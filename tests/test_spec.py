@@ -777,3 +777,33 @@ def test_friction_out_of_range_names_key_value_range_and_fix():
     msg = str(ei.value)
     assert msg.startswith("contact.friction = -0.1: must be in [0, 2)")
     assert "fix: give a coefficient of friction in [0, 2)" in msg
+
+
+def test_an_accepted_angle_without_unit_is_noted_with_its_degrees():
+    spec = parse_spec(edit(MINIMAL, "errors.angular", "0.1"))
+    (note,) = [n for n in spec.notes if n.startswith("errors.angular")]
+    assert "read as 0.1 rad (5.72958 deg)" in note and '"0.1 deg"' in note
+    assert not parse_spec(edit(MINIMAL, "errors.angular", "0.1 deg")).notes
+
+
+@pytest.mark.parametrize("text, read_by_pint", [("1,4 mm", 14.0), ("0,1 deg", 0.0)])
+def test_a_decimal_comma_is_refused_not_misread(text, read_by_pint):
+    ureg = registry()
+    assert ureg.Quantity(text).magnitude == read_by_pint  # why: pint drops the comma
+    key = "errors.lateral" if "mm" in text else "errors.angular"
+    with pytest.raises(SpecError) as ei:
+        parse_spec(edit(MINIMAL, key, text))
+    assert ei.value.key == key and "comma" in ei.value.rule
+    assert f'"{text.replace(",", ".")}"' in ei.value.fix
+
+
+def test_spec_error_of_a_file_names_the_file(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text(open(builtin_spec("design").source).read().replace("chamfer_width", "chamfer_widht"))
+    with pytest.raises(SpecError) as ei:
+        load_spec(f)
+    assert ei.value.key == "hole.chamfer_widht"
+    assert ei.value.located().startswith(f"{f}: hole.chamfer_widht")
+    import pickle
+
+    assert pickle.loads(pickle.dumps(ei.value)).located() == ei.value.located()

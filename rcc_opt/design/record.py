@@ -50,8 +50,11 @@ def design_record(result: DesignResult) -> dict:
     obj_unit = "N"
     cert = None
     if result.worst is not None and result.support is not None:
-        cert = {"grid": f"{result.worst.grid} (eps0, theta0) x friction {sorted(set(pb.mu))} x "
-                        f"{len(set(pb.radii))} clearance extremes, + local polish",
+        mus, nc = sorted(set(pb.mu)), len(set(pb.radii))
+        cert = {"grid": f"{result.worst.grid} (eps0, theta0) x friction "
+                        + (f"{mus[0]:g} (fixed)" if len(mus) == 1 else " and ".join(f"{m:g}" for m in mus))
+                        + (" x the fixed clearance" if nc == 1 else f" x {nc} clearance extremes")
+                        + ", + local polish",
                 "points": result.worst.n,
                 "worst_peak_contact_force_N": None, "worst_value": _f(result.worst.value),
                 "violations": [{"name": k, "margin": m} for k, (m, _) in violated(result.worst.margins).items()],

@@ -491,7 +491,10 @@ def constraint_records(problem, support, cert: Worst, sol, sc) -> list:
             sens = -lam.get(name, 0.0) * sol.scale / problem.max_insertion_force
         if name == "contact_force_limit" and problem.max_contact_force:
             sens = -lam.get(name, 0.0) * sol.scale / problem.max_contact_force
-        out.append({"name": name, "margin": m, "unit": unit, "active": bool(abs(m) <= tol),
+        active = bool(abs(m) <= tol)
+        if sens is not None and not active:
+            sens = 0.0  # complementarity: an inactive limit's multiplier is zero (not IPOPT's -0.0)
+        out.append({"name": name, "margin": m, "unit": unit, "active": active,
                     "sensitivity": sens})
     for v in VARIABLES:
         lo, hi = problem.bounds[v]

@@ -49,8 +49,8 @@ def title_block(kind: str, spec) -> Title:
     return Title(f"RCC {kind} report: {spec.name}", lines)
 
 
-def spec_table(spec) -> Table:
-    """The spec restated with units."""
+def spec_table(spec, objective: bool = True) -> Table:
+    """The spec restated with units (``objective``: with the design objective's row)."""
     rows = [
         ["peg diameter", "d = 2r", ivl(spec.peg_diameter, "mm", 6), "peg.diameter"],
         ["hole diameter", "D = 2R", ivl(spec.hole_diameter, "mm", 6), "hole.diameter"],
@@ -81,8 +81,9 @@ def spec_table(spec) -> Table:
     if spec.force_direction_error is not None:
         rows.append(["force direction error", "phi", angle(spec.force_direction_error),
                      "machine.force_direction_error"])
-    rows.append(["objective (minimise the worst case of)", "-", words(spec.objective),
-                 "objective.minimize"])
+    if objective:
+        rows.append(["objective (minimise the worst case of)", "-", words(spec.objective),
+                     "objective.minimize"])
     if spec.max_contact_force is not None:
         rows.append(["contact force limit", "-", fmt(spec.max_contact_force, "N"),
                      "limits.max_contact_force"])
@@ -234,10 +235,8 @@ def design_document(result, doc: dict) -> list:
     b: list = [title_block("design", spec)]
     status = doc["status"]
     b.append(Heading("Summary"))
-    msg = doc["message"].rstrip()
-    if status_detail(status, msg) != msg:  # the status is printed beside it: drop the repeat
-        msg = status_detail(status, msg)
-        msg = msg[:1].upper() + msg[1:]
+    msg = status_detail(status, doc["message"].rstrip())  # without a repeat of the status
+    msg = msg[:1].upper() + msg[1:]
     b.append(Para(f"Status: {status}. {msg}{'' if msg.endswith('.') else '.'}"))
     s, o = doc["support"], doc["objective"]
     if s is not None:
@@ -261,7 +260,8 @@ def design_document(result, doc: dict) -> list:
                     + ([c.get("reason", "")] if reasons else []))
     b.append(Table(["constraint", "margin (>= 0 holds)", "active", "d objective / d limit (N per unit)"]
                    + (["reason"] if reasons else []), rows, "Every constraint at the chosen support (smallest margin over "
-                                     "the certification grid)"))
+                                     "the certification grid)" if s is not None else
+                   "The constraints no support can meet, with the reason (no support was chosen)"))
     b.append(Heading("Active constraints and sensitivities"))
     items = []
     for c in doc["constraints"]:
@@ -308,11 +308,13 @@ def design_document(result, doc: dict) -> list:
     gres = pb.evaluate(x, grid)
     wc = doc["worst_case"]
     b.append(Heading("Certified worst case"))
-    where = [f"eps0 = {fmt(wc['eps0_mm'], 'mm')} ({P.box_position(wc['eps0_mm'], *pb.lateral)} "
-             f"of the lateral box)",
-             f"theta0 = {angle(wc['theta0_rad'])} ({P.box_position(wc['theta0_rad'], *pb.angular)} "
-             f"of the angular box)",
-             f"mu = {num(wc['mu'])} ({P.box_position(wc['mu'], *pb.mu)} of the friction range)"]
+    def within(v, lo, hi, what):
+        return "fixed" if lo == hi else f"{P.box_position(v, lo, hi)} of the {what}"
+
+    where = [f"eps0 = {fmt(wc['eps0_mm'], 'mm')} ({within(wc['eps0_mm'], *pb.lateral, 'lateral box')})",
+             f"theta0 = {angle(wc['theta0_rad'])} "
+             f"({within(wc['theta0_rad'], *pb.angular, 'angular box')})",
+             f"mu = {num(wc['mu'])} ({within(wc['mu'], *pb.mu, 'friction range')})"]
     cs = sorted((R - r) / R for r, R in set(pb.radii))
     where.append(f"c = {num(wc['clearance_ratio'])} ("
                  + ("fixed" if len(cs) == 1 else ("smallest" if math.isclose(
@@ -323,7 +325,7 @@ def design_document(result, doc: dict) -> list:
         f"{fmt(wc['peak_insertion_force_N'], 'N')}"]))
     box = P.box_map(pb, x, gres, N_GRID, result.worst)
     b.append(Figure("fig_error_box",
-                    f"The error box (white) in the (eps0, theta0) plane over the peak contact force "
+                    f"The error box (black outline) in the (eps0, theta0) plane over the peak contact force "
                     f"({N_GRID} x {N_GRID} grid, worst of the friction and clearance extremes), the "
                     f"wedging limit |theta0 + s eps0| = c/mu [53], [54] (s = {fmt(box['s'], '1/mm')}, "
                     f"c = {num(box['c'])}, mu = {num(box['mu'])}), the chamfer limits "
@@ -402,7 +404,7 @@ def evaluate_document(evaluation) -> list:
         b.append(Heading("Notes"))
         b.append(Bullets(list(evaluation.notes)))
     b.append(Heading("Specification"))
-    b.append(spec_table(spec))
+    b.append(spec_table(spec, objective=False))
     s = rec["support"]
     b.append(Heading("Support"))
     b.append(Table(["quantity", "value"], [

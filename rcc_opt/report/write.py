@@ -105,21 +105,44 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
     from ..evaluate import evaluate_spec
     from ..spec import load_spec
 
+    from ..io import check_output_dir
+    from ..spec import SpecError
+
     say = progress or (lambda msg: None)
     written: list[Path] = []
-    for path in spec_paths(paths):
-        spec = load_spec(path)
+    files = spec_paths(paths)
+    if not files:
+        raise SpecError("paths", " ".join(map(str, paths)), "no *.toml spec found",
+                        "give spec files or folders that contain *.toml specs")
+    specs = [load_spec(p) for p in files]  # every spec valid before any is run or written
+    names: dict = {}
+    for f, sp in zip(files, specs):
+        if sp.name in names:
+            raise SpecError("name", sp.name, f"{names[sp.name]} and {f} have the same name, so "
+                            "their reports would overwrite each other",
+                            "give one of them another `name` or file name")
+        names[sp.name] = f
+    check_output_dir(out_root)
+    for spec in specs:
+        for n in spec.notes:
+            say(f"{spec.name}: note: {n}")
         out = Path(out_root) / spec.name
         if spec.study is not None:
             from ..study import run_study
 
             say(f"{spec.name}: trade study")
-            written += run_study(spec, out, formats=formats, progress=False).paths
+            res = run_study(spec, out, formats=formats, progress=False)
+            written += res.paths
+            counts = res.table["status"].value_counts().to_dict()
+            say(f"{spec.name}: {len(res.table)} points: "
+                + ", ".join(f"{v} {k}" for k, v in counts.items()))
             continue
         if spec.design_variables:
             say(f"{spec.name}: design")
             result = design(spec)
             doc = design_record(result)
+            say(f"{spec.name}: {result.status}"
+                + ("" if result.status == "optimal" else f" - {result.message}"))
             if formats:
                 written += write_design_report(result, doc, out, formats)
             written.append(write_json_atomic(out / "design.json", doc))

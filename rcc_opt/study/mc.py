@@ -58,12 +58,13 @@ def sample(spec, n: int, seed: int = 0):
         eps0 = rng.normal(le.mid, d["lateral_sigma"], n)
         theta0 = rng.normal(ae.mid, d["angular_sigma"], n)
         desc["eps0"] = f"normal, mean {le.mid:.6g} mm, sigma {d['lateral_sigma']:.6g} mm"
-        desc["theta0"] = f"normal, mean {ae.mid:.6g} rad, sigma {d['angular_sigma']:.6g} rad"
+        desc["theta0"] = (f"normal, mean {math.degrees(ae.mid):.6g} deg, sigma "
+                          f"{math.degrees(d['angular_sigma']):.6g} deg")
     else:
         eps0 = rng.uniform(le.lo, le.hi, n)
         theta0 = rng.uniform(ae.lo, ae.hi, n)
         desc["eps0"] = f"uniform on [{le.lo:.6g}, {le.hi:.6g}] mm"
-        desc["theta0"] = f"uniform on [{ae.lo:.6g}, {ae.hi:.6g}] rad"
+        desc["theta0"] = f"uniform on [{math.degrees(ae.lo):.6g}, {math.degrees(ae.hi):.6g}] deg"
     fr = spec.friction
     fs = d.get("friction_sigma")
     if fs is not None:
@@ -84,8 +85,10 @@ def sample(spec, n: int, seed: int = 0):
     else:
         peg = rng.uniform(pd_.lo, pd_.hi, n)
         hole = rng.uniform(hd.lo, hd.hi, n)
-        desc["clearance"] = (f"peg diameter uniform on [{pd_.lo:.6g}, {pd_.hi:.6g}] mm, hole on "
-                             f"[{hd.lo:.6g}, {hd.hi:.6g}] mm")
+        def band(iv):
+            return f"{iv.lo:.6g} mm (fixed)" if iv.fixed else f"uniform on [{iv.lo:.6g}, {iv.hi:.6g}] mm"
+
+        desc["clearance"] = f"peg diameter {band(pd_)}, hole diameter {band(hd)}"
         bad = hole <= peg
         if bad.any():
             notes.append(f"{int(bad.sum())} samples had no clearance (hole <= peg) and count as "

@@ -27,6 +27,7 @@ Point file (``points/NNNN.json``)::
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -40,6 +41,7 @@ from .plan import Plan, Point, plan_study, point_spec
 from .progress import Progress
 
 POINT_DIR = "points"
+CONNECT_TIMEOUT = "30s"  # to an existing Dask scheduler (--scheduler)
 
 # Dask settings of the local-process executor, inherited by its workers.
 # * The solves hold the GIL; every periodic callback of a worker's event loop (the 10 ms
@@ -315,6 +317,28 @@ def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
         spec = load_spec(spec)
     plan = plan_study(spec, n_grid)
     out = Path(out) if out is not None else Path("reports") / spec.name
+    with contextlib.ExitStack() as stack:
+        if client is None and scheduler:  # connect first: an unreachable cluster writes nothing
+            client = stack.enter_context(_connect(scheduler))
+        return _run_study(spec, plan, out, t0, workers=workers, scheduler=scheduler,
+                          resume=resume, n_grid=n_grid, progress=progress, formats=formats,
+                          client=client)
+
+
+def _connect(address: str):
+    from distributed import Client
+
+    try:
+        return Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError) as exc:
+        raise SpecError("--scheduler", address, f"no Dask scheduler answered within "
+                        f"{CONNECT_TIMEOUT} ({type(exc).__name__})",
+                        "check the address and that `dask scheduler` runs there, or omit "
+                        "--scheduler to use local worker processes") from None
+
+
+def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progress, formats,
+               client) -> StudyResult:
     pdir = out / POINT_DIR
     manifest = out / "study.json"
     if resume:
@@ -366,15 +390,9 @@ def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
     if workers is None:
         workers = default_workers()
     try:
-        if client is not None or scheduler:
-            from distributed import Client
-
+        if client is not None:
             executor = f"dask {scheduler or 'client'}"
-            if client is not None:
-                _run_dask(jobs, on_point, client, poll)
-            else:
-                with Client(scheduler, timeout="30s") as c:
-                    _run_dask(jobs, on_point, c, poll)
+            _run_dask(jobs, on_point, client, poll)
         elif workers <= 1 or len(jobs) <= 1:
             executor = "serial" if workers <= 1 else (
                 f"serial: {len(jobs)} chunk{'' if len(jobs) == 1 else 's'} to solve, too few "
@@ -398,12 +416,12 @@ def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
     missing = [p.index for p in plan.points if p.index not in records]
     if missing:  # pragma: no cover - every chunk returns all its points
         raise RuntimeError(f"study incomplete: points {missing} missing")
+    elapsed = time.perf_counter() - t0  # until every point is solved: the report and CLI's time
     df = study_table(plan, [records[p.index] for p in plan.points])
     paths = write_outputs(spec, plan, df, out, formats=formats,
-                          info={"executor": executor, "computed": todo,
-                                "elapsed_s": time.perf_counter() - t0})
+                          info={"executor": executor, "computed": todo, "elapsed_s": elapsed})
     return StudyResult(plan=plan, table=df, out=out, paths=paths, executor=executor,
-                       computed=todo, elapsed_s=time.perf_counter() - t0)
+                       computed=todo, elapsed_s=elapsed)
 
 
 def write_outputs(spec, plan, df, out: Path, formats=("md", "pdf"), info=None) -> list[Path]:
