@@ -74,7 +74,7 @@ def history_figure(histories, labels):
     :func:`rcc_opt.model.cases.history`."""
     n = len(histories)
     W = 3.3 * n + 0.9
-    fig = new_figure((W, 7.8), left=0.85 / W, right=1 - 0.15 / W, top=0.93, bottom=0.15,
+    fig = new_figure((W, 7.8), left=0.85 / W, right=1 - 0.4 / W, top=0.93, bottom=0.15,
                      hspace=0.12, wspace=0.45)
     axes = fig.subplots(4, n, sharex="col", squeeze=False)
     rows = (("F_z", "insertion force F_z (N)"), ("F_x", "lateral force F_x (N)"),
@@ -90,16 +90,19 @@ def history_figure(histories, labels):
                 seen.setdefault(name, p)
             ax.plot(h["depth"], h[key], color="k", lw=1.2)
             if key == "F_z":
-                ax.plot(h["depth"], h["contact_force"], color="#d62728", lw=1.0, ls="--",
-                        label="largest normal force (N)")
+                normal, = ax.plot(h["depth"], h["contact_force"], color="#d62728", lw=1.0,
+                                  ls="--")
             ax.axhline(0, color="0.5", lw=0.5)
             ax.set_ylabel(ylabel)
             ax.grid(alpha=0.3, lw=0.5)
         axes[0, j].set_title(lab, fontsize=8)
         axes[-1, j].set_xlabel("depth l (mm)")
-    axes[0, 0].legend(loc="upper right", fontsize=7)
-    fig.legend([seen[k] for k in seen], [k.replace("_", " ") for k in seen], loc="lower center",
-               ncol=min(len(seen), 5), fontsize=8, title="configuration", title_fontsize=8)
+    # one legend below the panels (none over the curves): the configurations, then the dashed
+    # largest normal force of the top row
+    fig.legend([seen[k] for k in seen] + [normal],
+               [k.replace("_", " ") for k in seen] + ["largest normal force (N), top row"],
+               loc="lower center", ncol=min(len(seen) + 1, 3), fontsize=8,
+               title="configuration (shading)", title_fontsize=8)
     return fig
 
 
