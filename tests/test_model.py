@@ -65,15 +65,66 @@ def test_smaller_error_lg45():
     assert res.peak_contact_force[0] < case().peak_contact_force[0]
 
 
-def test_lstar_eq82_is_the_two_point_maximum():
-    for th0 in (0.0, 0.004, -0.002):
-        res = case(theta0=th0, eps0=1.0)
-        if np.isnan(res.l2[0]):
-            continue
-        p = frame(theta0=th0, eps0=1.0)
-        ls = np.linspace(res.l2[0], res.l2p[0], 200001)
-        Fz = cf.two_point(ls, p)["Fz"] if res.theta2[0] > 0 else cf.mirrored(cf.two_point)(ls, p)["Fz"]
-        assert ls[np.argmax(Fz)] == pytest.approx(res.lstar[0], abs=2e-3)
+@pytest.mark.parametrize("eps0, th0, Lg, sense", [
+    (1.0, 0.0, 45.0, "two_point"), (1.0, 0.004, 45.0, "two_point"),
+    (0.5, -0.01, 45.0, "two_point_reverse"), (0.8, -0.004, 5.0, "two_point_reverse")])
+def test_lstar_eq82_is_the_two_point_maximum(eps0, th0, Lg, sense):
+    """[82] for both senses of two-point contact: l* is the argmax of F_z over [l2, l2']."""
+    res = case(theta0=th0, eps0=eps0, Lg=Lg)
+    assert sense in res.configurations(0) and not np.isnan(res.l2[0])
+    p = frame(theta0=th0, eps0=eps0, Lg=Lg)
+    ls = np.linspace(res.l2[0], min(res.l2p[0], 42.0), 200001)
+    two = cf.two_point if sense == "two_point" else cf.mirrored(cf.two_point)
+    Fz = two(ls, p)["Fz"]
+    assert 0 < np.argmax(Fz) < len(ls) - 1  # an interior maximum, not a clamped end
+    assert ls[np.argmax(Fz)] == pytest.approx(res.lstar[0], abs=2e-3)
+
+
+def test_wobble_wedging_angle_and_slope_values():
+    """[15], [50], [54] for the 4B case (c = 0.033/12.705), numbers worked by hand."""
+    p = frame()
+    assert p.c[0] == pytest.approx(0.0025974, rel=1e-4)
+    assert ins.wobble_limit(p.c)[0] == pytest.approx(0.072076, rel=1e-4)  # sqrt(2c)
+    assert ins.wedging_angle(p.c, p.mu)[0] == pytest.approx(0.025974, rel=1e-4)  # c/mu
+    assert ins.wedge_slope(p)[0] == pytest.approx(45 / (45**2 + 53000 / 7), rel=1e-12)
+    assert ins.wedge_slope(p)[0] == pytest.approx(4.6893e-3, rel=1e-4)
+
+
+def test_wobble_flag_follows_the_wobble_limit():
+    """wobble_ok <=> |theta2| < sqrt(2c) [15]: random cases on both sides of 0.0721 rad."""
+    rng = np.random.default_rng(0)
+    N = 4000
+    res = case(Lg=rng.uniform(0, 60, N), eps0=rng.uniform(0, 1.5, N), theta0=rng.uniform(-0.1, 0.1, N))
+    th = np.abs(res.theta2)
+    two = ~np.isnan(th)
+    assert (th[two] > 0.0730).sum() > 100 and (th[two] < 0.0710).sum() > 100
+    assert res.wobble_ok[two & (th > 0.0730)].sum() == 0
+    assert res.wobble_ok[two & (th < 0.0710)].all() and res.wobble_ok[~two].all()
+
+
+def test_frictionless_limit():
+    """mu -> 0: no friction, no wedging; one- and two-point F_z vanish, the chamfer [74] F_z is
+    K_x K_theta cos(a) eps0' / (D_d sin(a) - K_x L_g r cos(a)) (B = sin a, A = cos a at mu = 0),
+    and the jamming angle tends to atan(r / L_g) [69]."""
+    res = case(mu=1e-12, depth=40.0)
+    p = res.frame
+    assert res.configurations(0)[:2] == ["chamfer", "one_point_lip"] and not res.wedging[0]
+    a, r, Lg, Kx, Kt = np.radians(45), 12.672 / 2, 45.0, 7.0, 53000.0
+    eps0p = 1.35 - (12.705 - 12.672) / 2  # [5]: eps0' = eps0 - cR
+    Dd = Kt + Kx * Lg**2  # [7]
+    Fz_chamfer = Kx * Kt * np.cos(a) * eps0p / (Dd * np.sin(a) - Kx * Lg * r * np.cos(a))
+    assert res.peak_insertion_force[0] == pytest.approx(Fz_chamfer, rel=1e-6)
+    h = history(res, 0, np.array([1.0, 10.0, 30.0]))
+    assert np.allclose(h["F_z"], 0.0, atol=1e-9)
+    assert float(ins.jamming_angle(Lg, r, 1e-12)) == pytest.approx(np.arctan(r / Lg), rel=1e-9)
+
+
+def test_peak_force_grows_as_the_clearance_closes():
+    """Clearance -> 0 with the lateral error inside the chamfer: two-point contact comes
+    earlier (l2 ~ cD, [14]) and the peak contact force grows without bound."""
+    peaks = [case(R=12.672 / 2 + d, eps0=1.0, theta0=0.002).peak_contact_force[0]
+             for d in (1e-3, 1e-4, 1e-5)]
+    assert peaks[0] < peaks[1] < peaks[2] and peaks[2] > 50 * peaks[0]
 
 
 def test_eq83_and_approximations_limits():
@@ -171,6 +222,10 @@ def test_chamfer_bottom_jump_is_the_documented_one():
 # ---------------------------------------------------------------- symmetry, sign families
 
 def test_mirror_symmetry():
+    """(eps0, theta0) and (-eps0, -theta0) share one mirror-normalised frame (make_frame), so
+    this checks the sign flips of the outputs (theta2, history); whether the mirrored physics
+    is right is checked against the exact solver, which models both walls
+    (test_exact_vs_closed.py::test_mirrored_errors_against_the_exact_solver)."""
     rng = np.random.default_rng(3)
     N = 400
     e, t = rng.uniform(-1.5, 1.5, N), rng.uniform(-0.01, 0.01, N)
@@ -290,3 +345,72 @@ def test_casadi_backend_agrees_with_numpy():
         out = [float(v) for v in f(ls, 7.0, 53000.0, 45.0)]
         n = cf.evaluate(code, ls, pn)
         assert out == pytest.approx([float(n["Fz"]), float(n["theta"]), float(n["f_near_lip"])], rel=1e-12)
+
+
+def test_tilt_exactly_zero_at_the_chamfer_bottom_is_continuous():
+    """theta1 [12] = 0 exactly (theta0 chosen so): the peak forces equal those of theta1 = +-1e-9
+    (before, the line state at l = 0 divided its lip force by zero: 1.4e286 N)."""
+    from rcc_opt.model.configurations import tip_tilt
+
+    g = float(tip_tilt(frame(theta0=0.0))[0])  # theta1 = theta0 + g
+    res = [case(theta0=-g + d) for d in (-1e-9, 0.0, 1e-9)]
+    assert float(tip_tilt(frame(theta0=-g))[0]) == 0.0
+    for f in ("peak_contact_force", "peak_insertion_force"):
+        v = [getattr(r, f)[0] for r in res]
+        assert v[1] == pytest.approx(v[0], rel=1e-6) and v[1] == pytest.approx(v[2], rel=1e-6)
+
+
+@pytest.mark.parametrize("theta0", [0.003, -0.003])
+def test_lateral_error_equal_to_the_radial_clearance_is_continuous(theta0):
+    """|eps0| = cR exactly (and within 1e-11 mm of it): the near tip grazes its wall from the
+    start, so the first contact (the near lip at l = 0, or two-point where the far lip is
+    reached) begins at the entry depth itself.  Before, that root was skipped: 'free' and 0 N
+    (theta0 > 0), or a far-lip contact with the tip inside the wall (theta0 < 0)."""
+    r, R = 6.336, 6.3525
+    kw = dict(r=r, R=R, chamfer_width=2.0, chamfer_angle=np.radians(45), mu=0.1, Kx=7.0,
+              Kt=53000.0, Lg=45.0, depth=42.0, theta0=theta0)
+    ref = [evaluate_cases(**kw, eps0=(R - r) + d) for d in (-1e-9, 1e-9)]
+    for d in (-1e-11, 0.0):
+        res = evaluate_cases(**kw, eps0=(R - r) + d)
+        assert res.configurations(0)[-1] == ref[0].configurations(0)[-1]
+        for f in ("peak_contact_force", "peak_insertion_force"):
+            for rr in ref:
+                assert getattr(res, f)[0] == pytest.approx(getattr(rr, f)[0], rel=1e-6), (d, f)
+
+
+MIRRORED_TRANSITION_CASES = [
+    # (parameters beyond R4B, transitions that must occur): the far-side (mirrored) boundaries
+    (dict(eps0=-0.01, theta0=0.003, Lg=0.5),
+     {("free", "one_point_lip_far"), ("one_point_lip_far", "two_point_reverse")}),
+    (dict(r=6.336, R=6.4279, chamfer_angle=0.7184, mu=0.1079, Kx=64.2, Kt=345.8, Lg=60.44,
+          eps0=0.4508, theta0=-0.0454),
+     {("one_point_tip", "two_point_reverse"), ("two_point_reverse", "one_point_lip_far"),
+      ("one_point_lip_far", "line_far")}),
+    (dict(r=6.336, R=6.339531351, chamfer_angle=0.9763033, mu=0.4806642, Kx=98.49008,
+          Kt=141.41008, Lg=11.0595178, eps0=-0.3982201, theta0=0.0437624),
+     {("one_point_lip_far", "free")}),  # a lip release, on the far side
+]
+
+
+@pytest.mark.parametrize("kw, must", MIRRORED_TRANSITION_CASES)
+def test_continuity_at_mirrored_phase_boundaries(kw, must):
+    """The far-side transitions, lip release included: theta, F_z, F_x and M are continuous,
+    measured against the case's own scale (peak force, largest |M|, largest |theta|) since
+    several of them start from zero (a contact that begins carries no force)."""
+    res = case(depth=80.0, **kw)
+    names = res.configurations(0)
+    assert must <= set(zip(names, names[1:])), names
+    h = history(res, 0)
+    scale = {"Fz": np.abs(h["F_z"]).max(), "Fx": np.abs(h["F_x"]).max(),
+             "M": np.abs(h["M"]).max(), "theta": np.abs(h["theta"]).max()}
+    seg = res.segments
+    for k in range(1, ins.MAX_SEGMENTS):
+        c0, c1 = seg.code[0, k - 1], seg.code[0, k]
+        if c1 < 0:
+            break
+        if c0 == cf.CHAMFER:
+            continue  # the documented jump at the chamfer bottom
+        l = seg.start[0, k]
+        st = ins.evaluate_codes(np.array([c0, c1]), np.array([l, l]), res.frame, np.array([0, 0]))
+        for key, sc in scale.items():
+            assert abs(st[key][0] - st[key][1]) <= 1e-9 * sc, (cf.NAMES[c0], cf.NAMES[c1], key)

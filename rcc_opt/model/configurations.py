@@ -456,7 +456,8 @@ def stationary_depths(code: int, p: Frame) -> list:
         A2, B2, C2 = -q.th0 * q.Kx, 2 * q.Kx * P, q.th0 * q.Kt - q.Kx * q.mu * q.r * P
         sq = _sqrt_clipped(X, B2 * B2 - 4 * A2 * C2, B2 * B2)
         # y = (-B2 -+ sq) / (2 A2), written without dividing by A2 (theta0 may be 0):
-        # y1 = 2 C2 / (-B2 + sq) is the root that stays finite as A2 -> 0.
+        # y1 = 2 C2 / (-B2 - sq) is the root that stays finite as A2 -> 0 (at theta0 = 0 it
+        # gives y = mu r / 2)
         y1 = 2 * C2 / (-B2 - sq)
         return [q.Lg - y1]
     if base == TWO:

@@ -103,12 +103,17 @@ def _exit_candidates(base: int, q: Frame):
     return []
 
 
-def _exit(base: int, q: Frame, a):
-    """First exit beyond the entry depth a: (depth, next code); (inf, base) if none."""
+def _exit(base: int, q: Frame, a, at=None, prev=None):
+    """First exit beyond the entry depth a: (depth, next code); (inf, base) if none.
+
+    at (bool per case): a root at the entry depth itself counts, except that of ``prev`` (the
+    configuration just left, in this frame), whose boundary is always a root at the entry."""
     l_exit = np.full(np.shape(a), np.inf)
     nxt = np.full(np.shape(a), base)
+    a_at = a - 2 * _REL * np.maximum(np.abs(a), 1.0)  # _first_after(a_at, x) accepts x = a
     for n, x in _exit_candidates(base, q):
-        x = _first_after(a, x)
+        x = (_first_after(a, x) if at is None else
+             np.where(at & (prev != n), _first_after(a_at, x), _first_after(a, x)))
         better = x < l_exit
         l_exit, nxt = np.where(better, x, l_exit), np.where(better, n, nxt)
     return l_exit, nxt
@@ -148,6 +153,7 @@ def sequence(p: Frame, depth) -> Segments:
     cur = np.where(touches, np.where(crossable, CHAMFER, BLOCKED), FREE)
     a = np.where(touches, -p.eps0p * p.tana, 0.0)  # first chamfer contact at z = 0 [2]
     active = np.ones(N, bool)
+    prev = np.full(N, -1)  # configuration each case left at its current entry (-1: none)
     for k in range(MAX_SEGMENTS):
         idx = np.flatnonzero(active)
         if idx.size == 0:
@@ -167,10 +173,23 @@ def sequence(p: Frame, depth) -> Segments:
             if c == CHAMFER:
                 th1 = cf.tip_tilt(q)  # [12]: which contact takes over at the chamfer bottom
                 l_exit[sel] = 0.0
-                nxt[sel] = np.where(th1 > 0, LIP, np.where(th1 < 0, TIP, LINE))
+                # theta1 = 0 exactly goes to the lip: the lip state at theta = 0 is the limit of
+                # both sides (the line state at l = 0 would divide its lip force by l = 0)
+                nxt[sel] = np.where(th1 >= 0, LIP, TIP)
                 continue
             base, far = (c - 10, True) if c >= 10 else (c, False)
-            le, nx = _exit(base, q.mirrored() if far else q, a[sub])
+            a_in = a[sub]
+            # a root at the entry depth itself counts at the hole top (free, k = 0) and on the
+            # first contact after free flight: |eps0| = cR (to ~1e-11 mm) puts the near tip on
+            # its wall, so the near lip touches at l = 0 (theta0 > 0), or two-point contact
+            # begins where the far lip is reached (theta0 < 0).  Elsewhere an exit must lie
+            # strictly beyond the entry (the boundary just crossed is a root there)
+            at = (c == FREE and k == 0) | (prev[sub] == FREE)
+            pv = prev[sub]
+            if far:  # cf.mirror_code, vectorised (none, free, chamfer, blocked map to themselves)
+                fixed = (pv < 0) | np.isin(pv, (FREE, CHAMFER, BLOCKED))
+                pv = np.where(fixed, pv, np.where(pv >= 10, pv - 10, pv + 10))
+            le, nx = _exit(base, q.mirrored() if far else q, a_in, at, pv)
             if far:
                 nx = np.vectorize(cf.mirror_code)(nx)
             l_exit[sel], nxt[sel] = le, nx
@@ -179,6 +198,7 @@ def sequence(p: Frame, depth) -> Segments:
         ext[idx, k] = l_exit
         still = idx[~finished]
         a[still] = l_exit[~finished]
+        prev[still] = cur[still]
         cur[still] = nxt[~finished]
         active[:] = False
         active[still] = True
