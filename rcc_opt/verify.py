@@ -8,8 +8,14 @@ from .spec import Spec
 
 
 def _rel(a, b):
-    if a is None or b is None or not np.isfinite(a) or not np.isfinite(b):
-        return None if (a is None) != (b is None) or a is None else float(abs(a - b))
+    """|a - b| / |b|; None when neither side has the value, 1.0 (a 100 % difference) when only
+    one side has it (e.g. two-point contact found by one solver only)."""
+    ha = a is not None and bool(np.isfinite(a))
+    hb = b is not None and bool(np.isfinite(b))
+    if not (ha or hb):
+        return None
+    if ha != hb:
+        return 1.0
     return float(abs(a - b) / max(abs(b), 1e-12))
 
 
@@ -53,3 +59,29 @@ def verify_spec(spec: Spec) -> list[dict]:
                             eps0=float(res.eps0[i]), theta0=float(res.theta0[i]))
         rows.append(compare_case(res, i, ex))
     return rows
+
+
+def exact_check(problem, support: dict, scenario: dict) -> dict:
+    """One scenario of a design (the certified worst case) with the closed forms and with the
+    exact-geometry solver: peak forces of both and their relative differences (the closed
+    forms are small-angle; the difference is of order theta/mu, README "Model").  The payload
+    sag shifts the rest pose of both, as in RobustProblem.evaluate."""
+    from .design.problem import Scenarios
+    from .exact import simulate_exact
+
+    w = scenario
+    sc = Scenarios(*(np.array([w[k]], float) for k in ("eps0", "theta0", "mu", "r", "R")))
+    res = problem.evaluate(support, sc)
+    de, dt = problem.sag(support["Kx"], support["Kt"], support["Lg"])
+    ex = simulate_exact(r=w["r"], R=w["R"], chamfer_width=problem.w, chamfer_angle=problem.alpha,
+                        depth=problem.depth, mu=w["mu"], Kx=support["Kx"], Kt=support["Kt"],
+                        Lg=support["Lg"], eps0=w["eps0"] + de, theta0=w["theta0"] + dt)
+    row = compare_case(res, 0, ex)
+    return {"same_sequence": row["same_sequence"], "sequence": row["sequence"],
+            "stop_reason": ex.stop_reason,
+            "peak_contact_force_closed_N": row["peak_f_closed_N"],
+            "peak_contact_force_exact_N": row["peak_f_exact_N"],
+            "peak_contact_force_rel": row["peak_f_rel"],
+            "peak_insertion_force_closed_N": row["peak_Fz_closed_N"],
+            "peak_insertion_force_exact_N": row["peak_Fz_exact_N"],
+            "peak_insertion_force_rel": row["peak_Fz_rel"]}

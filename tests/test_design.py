@@ -44,6 +44,7 @@ def test_no_better_feasible_neighbour(results, name):
     r = results[name]
     pb = r.problem
     rng = np.random.default_rng(7)
+    feasible = 0
     for _ in range(12):
         x = {}
         for v, val in r.support.items():
@@ -56,19 +57,24 @@ def test_no_better_feasible_neighbour(results, name):
                 x[v] = float(np.clip(val * np.exp(rng.normal(0, 0.05)), lo, hi))
         c = certify(pb, x)
         if not violated(c.margins):
+            feasible += 1
             assert c.value >= r.objective * (1 - 1e-3), (x, c.value, r.objective)
+    assert feasible >= 2, f"only {feasible} of 12 neighbours feasible: the test checked too little"
 
 
 def test_seed_bounds_the_nlp_from_above(results):
     """The GP seed's objective is an upper bound on the closed-form worst case at the seed
     support (documented in seed.py), and the NLP improves on the seed support."""
+    seeded = 0
     for name, r in results.items():
         s = r.seed
         if s.get("support_internal") is None:
             continue
+        seeded += 1
         exact_at_seed = certify(r.problem, s["support_internal"]).value
         assert s["objective"] >= exact_at_seed * (1 - 1e-6), name
         assert r.objective <= exact_at_seed * (1 + 1e-6), name
+    assert seeded == len(results)  # every design spec here has a feasible GP seed
 
 
 def test_payload_optimum_is_interior(results):
@@ -282,6 +288,34 @@ def test_never_optimal_when_ipopt_did_not_converge(monkeypatch):
     r = design(load_spec(ROOT / "problems" / "design_paper.toml"))
     assert r.status != "optimal"
     assert r.status == "failed" and "not converge" in r.message
+
+
+@pytest.mark.parametrize("first_failure", [2, 3, 6])
+def test_optimal_only_on_a_converged_final_solve(monkeypatch, first_failure):
+    """Solves converge until the k-th, then none does (IPOPT stopping early mid-design): the
+    design is "optimal" only if the solve that ended its exchange loop converged."""
+    import dataclasses
+
+    import rcc_opt.design.nlp as nlp_mod
+
+    real = nlp_mod.DesignNLP.solve
+    calls = []
+
+    def flaky(self, start, radius=np.inf):
+        sol = real(self, start, radius)
+        calls.append(sol)
+        if len(calls) >= first_failure:
+            sol = dataclasses.replace(sol, success=False, status="Maximum_Iterations_Exceeded")
+        return sol
+
+    monkeypatch.setattr(nlp_mod.DesignNLP, "solve", flaky)
+    r = design(load_spec(ROOT / "problems" / "design_uncertain.toml"))
+    assert len(calls) >= first_failure  # the failure did happen
+    assert r.status in ("optimal", "failed")
+    if r.status == "optimal":
+        assert r.solver["status"] != "Maximum_Iterations_Exceeded"
+    else:
+        assert "not converge" in r.message or "violations" in r.message
 
 
 def test_sensitivity_words_follow_the_sign(results):

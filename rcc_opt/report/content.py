@@ -323,6 +323,21 @@ def design_document(result, doc: dict) -> list:
         f"configurations: {' > '.join(words(c) for c in wc['configurations'])}",
         f"peak contact force {fmt(wc['peak_contact_force_N'], 'N')}, peak insertion force "
         f"{fmt(wc['peak_insertion_force_N'], 'N')}"]))
+    from ..verify import exact_check
+
+    xc = exact_check(pb, x, result.worst.scenario)
+    lower = xc["peak_contact_force_exact_N"] > xc["peak_contact_force_closed_N"]
+    b.append(Para(
+        f"Exact-geometry check of this case (rcc_opt/exact.py, no small-angle approximation): "
+        f"peak contact force {fmt(xc['peak_contact_force_exact_N'], 'N')} against "
+        f"{fmt(xc['peak_contact_force_closed_N'], 'N')} from the closed forms "
+        f"({num(100 * xc['peak_contact_force_rel'], 2)} %, the closed form "
+        f"{'lower' if lower else 'higher'}), peak insertion force "
+        f"{fmt(xc['peak_insertion_force_exact_N'], 'N')} against "
+        f"{fmt(xc['peak_insertion_force_closed_N'], 'N')}; configuration sequences "
+        f"{'agree' if xc['same_sequence'] else 'differ: ' + xc['sequence']}. The certification "
+        f"uses the closed forms (Whitney's small-angle model), whose error is of order "
+        f"theta/mu."))
     box = P.box_map(pb, x, gres, N_GRID, result.worst)
     b.append(Figure("fig_error_box",
                     f"The error box (black outline) in the (eps0, theta0) plane over the peak contact force "
