@@ -61,6 +61,12 @@ def verify_spec(spec: Spec) -> list[dict]:
     return rows
 
 
+# support-travel step of the report's exact check (mm): the peaks are refined between steps,
+# so 0.2 mm gives the peaks of the default 0.05 mm to 1e-14 on the designs in problems/, in
+# half the time
+EXACT_CHECK_STEP = 0.2
+
+
 def exact_check(problem, support: dict, scenario: dict) -> dict:
     """One scenario of a design (the certified worst case) with the closed forms and with the
     exact-geometry solver: peak forces of both and their relative differences (the closed
@@ -75,7 +81,8 @@ def exact_check(problem, support: dict, scenario: dict) -> dict:
     de, dt = problem.sag(support["Kx"], support["Kt"], support["Lg"])
     ex = simulate_exact(r=w["r"], R=w["R"], chamfer_width=problem.w, chamfer_angle=problem.alpha,
                         depth=problem.depth, mu=w["mu"], Kx=support["Kx"], Kt=support["Kt"],
-                        Lg=support["Lg"], eps0=w["eps0"] + de, theta0=w["theta0"] + dt)
+                        Lg=support["Lg"], eps0=w["eps0"] + de, theta0=w["theta0"] + dt,
+                        max_step=EXACT_CHECK_STEP)
     row = compare_case(res, 0, ex)
     return {"same_sequence": row["same_sequence"], "sequence": row["sequence"],
             "stop_reason": ex.stop_reason,
