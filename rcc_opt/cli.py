@@ -376,11 +376,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 class _QuietPipe:
     """stdout that survives its reader going away (`... | head -1`): the rest of the output is
-    dropped, the job finishes (its files are written) and its own exit status stands."""
+    dropped, the job finishes (its files are written) and its own exit status stands.  A closed
+    stdout (``>&-``: sys.stdout is None) drops everything from the start."""
 
     def __init__(self, stream):
         self._stream = stream
-        self.broken = False
+        self.broken = stream is None
 
     def _drop(self):
         import os
@@ -407,7 +408,12 @@ class _QuietPipe:
             except BrokenPipeError:
                 self._drop()
 
+    def isatty(self):
+        return not self.broken and self._stream.isatty()
+
     def __getattr__(self, name):
+        if self._stream is None:
+            raise AttributeError(name)
         return getattr(self._stream, name)
 
 

@@ -46,6 +46,9 @@ def check_output_dir(path: str | Path, option: str = "--out") -> Path:
     fix = f"give a folder you can write to, e.g. {option} reports/mine"
     probe = p
     while not probe.exists():
+        if os.path.lexists(probe):  # a symbolic link to nowhere: cannot become a folder
+            raise SpecError(option, str(path), f"cannot be an output folder: {probe} is a "
+                            f"dangling symbolic link", fix)
         if probe.parent == probe:
             break
         probe = probe.parent

@@ -193,3 +193,52 @@ def test_unreachable_scheduler_is_a_clear_error_and_writes_nothing(tmp_path, mon
                             scheduler="tcp://127.0.0.1:1")
     assert ei.value.key == "--scheduler" and "no Dask scheduler answered" in ei.value.rule
     assert not (tmp_path / "o").exists()
+
+
+def test_closed_stdout_file_descriptor(tmp_path):
+    """`... >&-` (no stdout at all): the job runs, writes its files and exits 0."""
+    p = subprocess.run(["bash", "-c", f'"{sys.executable}" -m rcc_opt evaluate --format none '
+                        f'--out "{tmp_path / "o"}" >&-'], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=600)
+    assert p.returncode == 0 and "Traceback" not in p.stderr, p.stderr
+    assert (tmp_path / "o" / "evaluation.json").is_file()
+
+
+def test_malformed_scheduler_address_is_a_clear_error(tmp_path):
+    from rcc_opt.spec import SpecError
+    from rcc_opt.study.run import run_study
+
+    with pytest.raises(SpecError) as ei:
+        run_study(ROOT / "problems" / "study_pareto.toml", tmp_path / "o", scheduler="nonsense")
+    assert ei.value.key == "--scheduler" and not (tmp_path / "o").exists()
+
+
+def test_report_runs_a_spec_given_twice_once(tmp_path):
+    lg1 = str(ROOT / "problems" / "whitney1982_lg1.toml")
+    p = cli("report", lg1, lg1, "--format", "none", "--out", str(tmp_path / "rep"), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert p.stderr.count("whitney1982_lg1: evaluate") == 1
+
+
+def test_dangling_symlink_is_not_an_output_folder(tmp_path):
+    from rcc_opt.io import check_output_dir
+    from rcc_opt.spec import SpecError
+
+    link = tmp_path / "link"
+    link.symlink_to(tmp_path / "nowhere" / "d")
+    for p in (link, link / "sub"):
+        with pytest.raises(SpecError) as ei:
+            check_output_dir(p)
+        assert "dangling symbolic link" in ei.value.rule
+
+
+def test_invalid_study_value_names_the_spec_file(tmp_path):
+    text = (ROOT / "problems" / "study_sweep.toml").read_text()
+    bad = tmp_path / "bad_sweep.toml"
+    import re
+
+    bad.write_text(re.sub(r'key = "contact.friction"\s*\nvalues = \[[^\]]*\]',
+                          'key = "contact.friction"\nvalues = [0.05, 3.0]', text))
+    assert bad.read_text() != text
+    p = cli("trade", str(bad), "--format", "none", "--out", str(tmp_path / "o"), cwd=tmp_path)
+    assert p.returncode == 2 and p.stderr.startswith(f"error: {bad}: "), p.stderr

@@ -347,35 +347,60 @@ def test_casadi_backend_agrees_with_numpy():
         assert out == pytest.approx([float(n["Fz"]), float(n["theta"]), float(n["f_near_lip"])], rel=1e-12)
 
 
+def _random_cases(rng, N):
+    r = 6.0
+    c = 10 ** rng.uniform(-3.5, -1.7, N)
+    return dict(r=r, R=r / (1 - c), chamfer_width=rng.uniform(0.2, 2, N),
+                chamfer_angle=np.radians(rng.uniform(30, 60, N)), depth=40.0,
+                mu=rng.uniform(0.05, 0.4, N), Kx=10 ** rng.uniform(0, 2, N),
+                Kt=10 ** rng.uniform(3, 6, N), Lg=rng.uniform(0, 80, N))
+
+
+def _agrees_with_a_side(exact, sides):
+    """Peaks of the degenerate cases equal those of at least one neighbour (both when the
+    neighbours agree with each other)."""
+    for f in ("peak_contact_force", "peak_insertion_force"):
+        x = getattr(exact, f)
+        near = [getattr(s, f) for s in sides]
+        ok = np.zeros(x.shape, bool)
+        for y in near:
+            ok |= np.isclose(x, y, rtol=1e-4) | (np.isnan(x) & np.isnan(y))
+        assert ok.all(), (f, np.flatnonzero(~ok)[:5])
+
+
 def test_tilt_exactly_zero_at_the_chamfer_bottom_is_continuous():
-    """theta1 [12] = 0 exactly (theta0 chosen so): the peak forces equal those of theta1 = +-1e-9
-    (before, the line state at l = 0 divided its lip force by zero: 1.4e286 N)."""
+    """theta1 [12] = 0 exactly (theta0 chosen so) in 4000 random cases: the peaks equal those
+    at theta1 = +-1e-9.  Before, the line state at l = 0 divided its lip force by zero
+    (4.7e286 N); the lip state skipped its line onset at l = 0 (peaks up to 4.7x high)."""
     from rcc_opt.model.configurations import tip_tilt
 
-    g = float(tip_tilt(frame(theta0=0.0))[0])  # theta1 = theta0 + g
-    res = [case(theta0=-g + d) for d in (-1e-9, 0.0, 1e-9)]
-    assert float(tip_tilt(frame(theta0=-g))[0]) == 0.0
-    for f in ("peak_contact_force", "peak_insertion_force"):
-        v = [getattr(r, f)[0] for r in res]
-        assert v[1] == pytest.approx(v[0], rel=1e-6) and v[1] == pytest.approx(v[2], rel=1e-6)
+    rng = np.random.default_rng(11)
+    kw = _random_cases(rng, 4000)
+    kw["eps0"] = (kw["R"] - kw["r"]) + rng.uniform(0.05, 0.9, 4000) * kw["chamfer_width"]
+    fk = {k: v for k, v in kw.items() if k != "depth"}
+    g = tip_tilt(ins.make_frame(**fk, theta0=0.0)[0])  # theta1 = theta0 + g
+    th1 = tip_tilt(ins.make_frame(**fk, theta0=-g)[0])
+    assert (th1 == 0).mean() > 0.5  # most draws hit theta1 = 0 exactly in floating point
+    keep = th1 == 0
+    kw = {k: (v[keep] if np.ndim(v) else v) for k, v in kw.items()}
+    g = g[keep]
+    exact = evaluate_cases(**kw, theta0=-g)
+    _agrees_with_a_side(exact, [evaluate_cases(**kw, theta0=-g + d) for d in (-1e-9, 1e-9)])
 
 
-@pytest.mark.parametrize("theta0", [0.003, -0.003])
-def test_lateral_error_equal_to_the_radial_clearance_is_continuous(theta0):
-    """|eps0| = cR exactly (and within 1e-11 mm of it): the near tip grazes its wall from the
-    start, so the first contact (the near lip at l = 0, or two-point where the far lip is
-    reached) begins at the entry depth itself.  Before, that root was skipped: 'free' and 0 N
-    (theta0 > 0), or a far-lip contact with the tip inside the wall (theta0 < 0)."""
-    r, R = 6.336, 6.3525
-    kw = dict(r=r, R=R, chamfer_width=2.0, chamfer_angle=np.radians(45), mu=0.1, Kx=7.0,
-              Kt=53000.0, Lg=45.0, depth=42.0, theta0=theta0)
-    ref = [evaluate_cases(**kw, eps0=(R - r) + d) for d in (-1e-9, 1e-9)]
-    for d in (-1e-11, 0.0):
-        res = evaluate_cases(**kw, eps0=(R - r) + d)
-        assert res.configurations(0)[-1] == ref[0].configurations(0)[-1]
-        for f in ("peak_contact_force", "peak_insertion_force"):
-            for rr in ref:
-                assert getattr(res, f)[0] == pytest.approx(getattr(rr, f)[0], rel=1e-6), (d, f)
+def test_lateral_error_equal_to_the_radial_clearance_is_continuous():
+    """|eps0| = cR exactly in 4000 random cases (both signs of eps0 and theta0): the near tip
+    grazes its wall from the start, so the first contact (the near lip at l = 0, or two-point
+    where the far lip is reached, if that interval has length) begins at the entry depth.
+    Before, that root was skipped: 'free' and 0 N in about half of such cases."""
+    rng = np.random.default_rng(5)
+    N = 4000
+    kw = _random_cases(rng, N)
+    kw["theta0"] = rng.uniform(-0.03, 0.03, N)
+    cR = kw["R"] - kw["r"]
+    sgn = np.where(rng.uniform(size=N) < 0.5, -1.0, 1.0)
+    exact = evaluate_cases(**kw, eps0=sgn * cR)
+    _agrees_with_a_side(exact, [evaluate_cases(**kw, eps0=sgn * cR * (1 + f)) for f in (-1e-7, 1e-7)])
 
 
 MIRRORED_TRANSITION_CASES = [

@@ -111,9 +111,19 @@ def _exit(base: int, q: Frame, a, at=None, prev=None):
     l_exit = np.full(np.shape(a), np.inf)
     nxt = np.full(np.shape(a), base)
     a_at = a - 2 * _REL * np.maximum(np.abs(a), 1.0)  # _first_after(a_at, x) accepts x = a
-    for n, x in _exit_candidates(base, q):
-        x = (_first_after(a, x) if at is None else
-             np.where(at & (prev != n), _first_after(a_at, x), _first_after(a, x)))
+    cands = _exit_candidates(base, q)
+    lim = a + _REL * np.maximum(np.abs(a), 1.0)
+    with np.errstate(invalid="ignore"):
+        # two-point contact may begin at the entry only if it lasts: its other root (l2') lies
+        # beyond the entry (a double root l2 = l2' is a touch, not a contact interval)
+        two = [x for n, x in cands if n == TWO]
+        two_lasts = np.fmax.reduce(two) > lim if two else np.ones(np.shape(a), bool)
+    for n, x in cands:
+        if at is None:
+            x = _first_after(a, x)
+        else:
+            relax = at & (prev != n) & (two_lasts if n == TWO else True)
+            x = np.where(relax, _first_after(a_at, x), _first_after(a, x))
         better = x < l_exit
         l_exit, nxt = np.where(better, x, l_exit), np.where(better, n, nxt)
     return l_exit, nxt
@@ -173,9 +183,10 @@ def sequence(p: Frame, depth) -> Segments:
             if c == CHAMFER:
                 th1 = cf.tip_tilt(q)  # [12]: which contact takes over at the chamfer bottom
                 l_exit[sel] = 0.0
-                # theta1 = 0 exactly goes to the lip: the lip state at theta = 0 is the limit of
-                # both sides (the line state at l = 0 would divide its lip force by l = 0)
-                nxt[sel] = np.where(th1 >= 0, LIP, TIP)
+                # theta1 = 0 exactly goes to the tip state, the limit of both sides (the line
+                # state at l = 0 would divide its lip force by l = 0; the lip state would skip
+                # its line-onset root at l = 0, the boundary just crossed)
+                nxt[sel] = np.where(th1 > 0, LIP, TIP)
                 continue
             base, far = (c - 10, True) if c >= 10 else (c, False)
             a_in = a[sub]

@@ -87,9 +87,13 @@ def write_evaluate_report(evaluation, out_dir, formats=FORMATS) -> list[Path]:
 
 def spec_paths(paths) -> list[Path]:
     """TOML files of ``paths`` (a folder stands for its ``*.toml``, sorted)."""
-    out = []
+    out, seen = [], set()
     for p in map(Path, paths):
-        out.extend(sorted(p.glob("*.toml")) if p.is_dir() else [p])
+        for f in (sorted(p.glob("*.toml")) if p.is_dir() else [p]):
+            key = f.resolve()
+            if key not in seen:  # a file given twice (or inside a folder also given) runs once
+                seen.add(key)
+                out.append(f)
     return out
 
 

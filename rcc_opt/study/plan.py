@@ -366,6 +366,8 @@ def point_spec(base: Spec, point: Point | tuple, axes=None) -> Spec:
                 j = a.raw.index(raw)
                 where = (f"{a.path}.range (point {j}: {raw:.6g})" if a.from_range
                          else f"{a.path}.values[{j}]")
-            raise SpecError(where, raw, f"gives an invalid spec at {exc.key}: {exc.rule}", exc.fix,
-                            show_value=True) from None
+            err = SpecError(where, raw, f"gives an invalid spec at {exc.key}: {exc.rule}", exc.fix,
+                            show_value=True)
+            err.source = exc.source or base.source  # the study's spec file
+            raise err from None
     return s

@@ -330,7 +330,7 @@ def _connect(address: str):
 
     try:
         return Client(address, timeout=CONNECT_TIMEOUT)
-    except (OSError, TimeoutError) as exc:
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:  # unreachable or malformed
         raise SpecError("--scheduler", address, f"no Dask scheduler answered within "
                         f"{CONNECT_TIMEOUT} ({type(exc).__name__})",
                         "check the address and that `dask scheduler` runs there, or omit "
