@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 
 from .model.cases import CaseResults, case_record, evaluate_cases
@@ -75,6 +77,15 @@ def evaluate_spec(spec: Spec, support: Support | None = None) -> Evaluation:
     mus = sorted({spec.friction.lo, spec.friction.hi})
     eps0 = np.repeat(cases[:, 0], len(mus))
     theta0 = np.repeat(cases[:, 1], len(mus))
+    if spec.payload is not None:
+        # the payload's static sag shifts the rest pose, as in design (RobustProblem.sag)
+        from .design.seed import payload_sag
+
+        de, dt = payload_sag(spec, support.Kx, support.Kt, support.Lg)
+        eps0, theta0 = eps0 + de, theta0 + dt
+        notes = [*notes, f"payload sag included: the rest pose moves by {de:.4g} mm and "
+                         f"{math.degrees(dt):.4g} deg, so each case's eps0 and theta0 below are "
+                         f"the spec's error plus the sag"]
     mu = np.tile(mus, len(cases))
     res = evaluate_cases(r=spec.r_nominal, R=spec.R_nominal, chamfer_width=spec.chamfer_width,
                          chamfer_angle=spec.chamfer_angle, depth=spec.depth, mu=mu, Kx=support.Kx,

@@ -5,6 +5,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
+
 import pytest
 
 from rcc_opt import __version__
@@ -12,6 +14,8 @@ from rcc_opt.report import design_document, evaluate_document, fmt, write_design
 from rcc_opt.report import write as report_write
 from rcc_opt.report.doc import Figure, math_to_text, render_markdown, render_typst, Para, Table
 from rcc_opt.report.fmt import num, typst_text
+
+ROOT = Path(__file__).resolve().parents[1]
 
 UNIT = re.compile(r"\((N|mm|rad|deg|N mm|-|1/mm)\)$")
 DESIGN_SECTIONS = ["Summary", "Specification", "Constraints and margins",
@@ -227,3 +231,61 @@ def test_report_specs_evaluates_a_fixed_spec(tmp_path):
 def test_markdown_render_is_plain_text_safe():
     md = render_markdown([Table(["a|b"], [["x_y*z"]])])
     assert "a\\|b" in md and "x\\_y\\*z" in md
+
+
+def _fixed_payload_spec(tmp_path, Lg="0 mm", payload=True):
+    text = (ROOT / "problems" / "whitney1982_lg45.toml").read_text()
+    import re
+
+    text = re.sub(r'compliance_center = "[^"]*"', f'compliance_center = "{Lg}"', text)
+    if payload:
+        text += '\n[payload]\nmass = "1.2 kg"\ncom_distance = "60 mm"\norientation = "30 deg"\n'
+    f = tmp_path / ("payload.toml" if payload else "plain.toml")
+    f.write_text(text)
+    return f
+
+
+def test_compliance_centre_at_the_tip_reports(tmp_path):
+    """L_g = 0 is allowed: eq. [82] is written without its 1/L_g, so the reports do not divide
+    by zero (they did: ZeroDivisionError in lstar_eq82)."""
+    from rcc_opt.evaluate import evaluate_spec
+    from rcc_opt.report import write_evaluate_report
+    from rcc_opt.spec import load_spec
+
+    ev = evaluate_spec(load_spec(_fixed_payload_spec(tmp_path, payload=False)))
+    assert ev.support.Lg == 0.0
+    paths = write_evaluate_report(ev, tmp_path / "out", formats=("md",))
+    assert any(p.name == "report.md" for p in paths)
+
+
+def test_evaluate_includes_the_payload_sag(tmp_path):
+    """evaluate applies the payload's sag to the rest pose as design does, and says so."""
+    from rcc_opt.design.seed import payload_sag
+    from rcc_opt.evaluate import evaluate_spec
+    from rcc_opt.spec import load_spec
+
+    plain = evaluate_spec(load_spec(_fixed_payload_spec(tmp_path, "20 mm", payload=False)))
+    spec = load_spec(_fixed_payload_spec(tmp_path, "20 mm"))
+    loaded = evaluate_spec(spec)
+    de, dt = payload_sag(spec, loaded.support.Kx, loaded.support.Kt, loaded.support.Lg)
+    assert de != 0 and dt != 0
+    assert np.allclose(loaded.cases.eps0, plain.cases.eps0 + de)
+    assert np.allclose(loaded.cases.theta0, plain.cases.theta0 + dt)
+    assert any("payload sag included" in n for n in loaded.notes)
+    assert not np.allclose(loaded.cases.peak_contact_force, plain.cases.peak_contact_force)
+
+
+def test_written_files_get_the_usual_mode(tmp_path):
+    """Atomic writes go through mkstemp (mode 0600); the file ends with open()'s mode, 0644
+    under the usual umask 022."""
+    import os
+
+    from rcc_opt.io import write_text_atomic
+
+    mask = os.umask(0)
+    os.umask(mask)
+    p = write_text_atomic(tmp_path / "a.txt", "x")
+    with open(tmp_path / "b.txt", "w") as f:
+        f.write("x")
+    assert os.stat(p).st_mode & 0o777 == os.stat(tmp_path / "b.txt").st_mode & 0o777
+    assert os.stat(p).st_mode & 0o777 == 0o666 & ~mask

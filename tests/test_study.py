@@ -372,3 +372,22 @@ def tomllib_loads(text):
     import tomllib
 
     return tomllib.loads(text)
+
+
+def test_range_point_out_of_bounds_reads_in_the_users_terms(tmp_path):
+    """A range point outside a key's bounds: the message gives the point in rad and deg, names
+    the spec file, and does not claim the value was written without a unit."""
+    from rcc_opt.spec import SpecError, load_spec
+    from rcc_opt.study.plan import plan_study
+
+    text = (Path(__file__).resolve().parents[1] / "problems" / "study_sweep.toml").read_text()
+    text = text.replace('key = "hole.chamfer_width"\nvalues = ["0.8 mm", "1.2 mm", "2 mm", "3 mm"]',
+                        'key = "hole.chamfer_angle"\nrange = {start = "20 deg", stop = "95 deg", count = 3}')
+    assert "95 deg" in text
+    f = tmp_path / "angle_sweep.toml"
+    f.write_text(text)
+    with pytest.raises(SpecError) as ei:
+        plan_study(load_spec(f))
+    msg = ei.value.located()
+    assert msg.startswith(f"{f}: study.sweep[2].range (point 2: 1.65806 rad = 95 deg)")
+    assert "without a unit" not in msg and "must be strictly between 0 and 90 deg" in msg

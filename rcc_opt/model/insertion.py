@@ -292,7 +292,9 @@ def lstar_eq82(p: Frame):
     (EQUATIONS.md re-derivation), with D = K_x L_g^2 + K_theta, E = K_x L_g eps0'', F = -K_x L_g."""
     D, E, F = p.Dd, p.Kx * p.Lg * p.eps0pp, -p.Kx * p.Lg
     num = (4 * D + 2 * p.mu * p.d * F) * p.cD
-    den = 2 * D * p.th0 + E * (2 - p.mu * p.d / p.Lg) + F * (p.th0 * p.mu * p.d - p.cD)
+    # E (2 - mu d / L_g) of [82] written as 2 E - K_x eps0'' mu d: the same, and defined at
+    # L_g = 0 (compliance centre at the tip), an allowed design value
+    den = 2 * D * p.th0 + 2 * E - p.Kx * p.eps0pp * p.mu * p.d + F * (p.th0 * p.mu * p.d - p.cD)
     return num / den
 
 

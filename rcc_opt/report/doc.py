@@ -171,10 +171,9 @@ def render_typst(blocks: list, figure_ext: str = "svg") -> str:
                 out.append(f"{typst_text(e.source)}:")
                 out.append(f"$ {_num_math(e.math)} $")
         elif isinstance(b, Figure):
-            # placement auto: a figure floats to the top or bottom of a page, so the text after
-            # it fills the page instead of leaving the rest of it blank
+            # no floating placement: a floating figure leaves its heading behind, alone
             out.append(f"#figure(image({typst_string(b.stem + '.' + figure_ext)}, width: {b.width}),\n"
-                       f"  placement: auto, caption: [{typst_text(b.caption)}])")
+                       f"  caption: [{typst_text(b.caption)}])")
         else:  # pragma: no cover
             raise TypeError(f"unknown block {b!r}")
         out.append("")

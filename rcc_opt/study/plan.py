@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..spec import SpecError, Spec, with_value
-from ..units import to_base
+from ..units import base_unit, to_base
 
 MODES = ("sweep", "pareto")
 COMBINES = ("one_at_a_time", "factorial")
@@ -266,7 +266,17 @@ def study_hash(spec: Spec, n_grid: int, points=()) -> str:
 
 
 def plan_study(spec: Spec, n_grid: int = 41) -> Plan:
-    """Validate ``spec.study`` and list the points, chains and chunks (see module docstring)."""
+    """Validate ``spec.study`` and list the points, chains and chunks (see module docstring).
+    A SpecError names the spec file (``source``)."""
+    try:
+        return _plan_study(spec, n_grid)
+    except SpecError as exc:
+        if exc.source is None:
+            exc.source = spec.source
+        raise
+
+
+def _plan_study(spec: Spec, n_grid: int) -> Plan:
     st = spec.study
     if st is None:
         raise SpecError("study", None, "missing [study] table (the trade command needs one)",
@@ -357,17 +367,26 @@ def point_spec(base: Spec, point: Point | tuple, axes=None) -> Spec:
     assign = point.assign if isinstance(point, Point) else point
     s = base
     for key, raw in assign:
+        a = None if axes is None else next(a for a in axes if a.key == key)
+        value = raw
+        if a is not None and a.from_range and a.kind != "dimensionless":
+            # a range point is a number in base units: say so, so that the spec's checks do
+            # not take it for a number the user wrote without a unit
+            value = f"{raw!r} {base_unit(a.kind)}"
         try:
-            s = with_value(s, key, raw)
+            s = with_value(s, key, value)
         except SpecError as exc:
-            where = key
-            if axes is not None:
-                a = next(a for a in axes if a.key == key)
+            where, show = key, True
+            if a is not None:
                 j = a.raw.index(raw)
-                where = (f"{a.path}.range (point {j}: {raw:.6g})" if a.from_range
-                         else f"{a.path}.values[{j}]")
+                if a.from_range:
+                    shown = (f"{raw:.6g} rad = {math.degrees(raw):.6g} deg" if a.kind == "angle"
+                             else f"{raw:.6g} {base_unit(a.kind)}")
+                    where, show = f"{a.path}.range (point {j}: {shown})", False
+                else:
+                    where = f"{a.path}.values[{j}]"
             err = SpecError(where, raw, f"gives an invalid spec at {exc.key}: {exc.rule}", exc.fix,
-                            show_value=True)
+                            show_value=show)
             err.source = exc.source or base.source  # the study's spec file
             raise err from None
     return s
