@@ -289,3 +289,25 @@ def test_written_files_get_the_usual_mode(tmp_path):
         f.write("x")
     assert os.stat(p).st_mode & 0o777 == os.stat(tmp_path / "b.txt").st_mode & 0o777
     assert os.stat(p).st_mode & 0o777 == 0o666 & ~mask
+
+
+def test_exact_check_paragraph_and_its_warning(designed, monkeypatch):
+    """The worst case re-run with exact geometry is reported; where the exact solver disagrees
+    (here made to stop on the chamfer) the report says the closed forms are out of range."""
+    import rcc_opt.verify as verify
+    from rcc_opt.report.doc import Para
+
+    result, doc = designed
+
+    def text():
+        return " ".join(b.text for b in design_document(result, doc) if isinstance(b, Para))
+
+    assert "Exact-geometry check of this case" in text() and "Warning" not in text()
+    real = verify.exact_check
+
+    def blocked(*a, **k):
+        return {**real(*a, **k), "stop_reason": "blocked", "same_sequence": False,
+                "sequence": "chamfer > one_point_lip | chamfer > blocked"}
+
+    monkeypatch.setattr(verify, "exact_check", blocked)
+    assert "Warning: here the exact geometry disagrees (it stops: blocked)" in text()

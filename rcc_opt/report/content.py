@@ -337,7 +337,11 @@ def design_document(result, doc: dict) -> list:
         f"{fmt(xc['peak_insertion_force_closed_N'], 'N')}; configuration sequences "
         f"{'agree' if xc['same_sequence'] else 'differ: ' + xc['sequence']}. The certification "
         f"uses the closed forms (Whitney's small-angle model), whose error is of order "
-        f"theta/mu."))
+        f"theta/mu."
+        + ("" if xc["stop_reason"] == "depth" and xc["same_sequence"] else
+           f" Warning: here the exact geometry disagrees (it stops: {xc['stop_reason']}), so the "
+           f"closed forms are outside their small-angle range at this case; treat the certified "
+           f"value with care and check the support with `verify`.")))
     box = P.box_map(pb, x, gres, N_GRID, result.worst)
     b.append(Figure("fig_error_box",
                     f"The error box (black outline) in the (eps0, theta0) plane over the peak contact force "
