@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -90,10 +91,8 @@ def _setup_evaluate(p):
 
 def _run_evaluate(args):
     from .evaluate import evaluate_spec
-    from .io import write_text_atomic
+    from .io import check_output_dir, write_json_atomic, write_text_atomic
     from .model.cases import history
-
-    from .io import check_output_dir, write_json_atomic
 
     spec = _load(args.spec, "evaluate")
     out = _out_dir(args, spec)
@@ -121,7 +120,7 @@ def _run_evaluate(args):
         print("note:", n)
     rows = []
     for c in doc["cases"]:
-        rows.append({**c, "theta0_deg": None if c["theta0_rad"] is None else c["theta0_rad"] * 57.29577951308232,
+        rows.append({**c, "theta0_deg": None if c["theta0_rad"] is None else math.degrees(c["theta0_rad"]),
                      "configurations": " > ".join(c["configurations"]),
                      "ok": c["chamfer_crossed"] and not c["wedging"] and not c["jamming"]})
     print_table(rows, [("eps0_mm", "eps0 mm"), ("theta0_deg", "theta0 deg"), ("mu", "mu"),
@@ -154,7 +153,7 @@ def _run_verify(args):
         print()
         return EXIT_OK
     print(f"{spec.name}: closed forms (Whitney 1982) against the exact-geometry solver")
-    rows = [{**r, "theta0_deg": r["theta0_rad"] * 57.29577951308232} for r in rows]
+    rows = [{**r, "theta0_deg": math.degrees(r["theta0_rad"])} for r in rows]
     print_table(rows, [("eps0_mm", "eps0 mm"), ("theta0_deg", "theta0 deg"), ("mu", "mu"),
                        ("same_sequence", "same seq"), ("l2_rel", "l2 rel"), ("l2p_rel", "l2' rel"),
                        ("peak_Fz_closed_N", "Fz closed"), ("peak_Fz_exact_N", "Fz exact"),
@@ -214,7 +213,7 @@ def print_design_summary(doc: dict, spec) -> None:
         print(f"  certified worst-case {o['name'].replace('_', ' ')}: {_fmt(o['value'])} {o['unit']}")
         w = doc["worst_case"]
         print(f"  worst case: eps0 = {_fmt(w['eps0_mm'])} mm, theta0 = "
-              f"{_fmt(w['theta0_rad'] * 57.29577951308232)} "
+              f"{_fmt(math.degrees(w['theta0_rad']))} "
               f"deg, mu = {w['mu']:.3g}, c = {w['clearance_ratio']:.3g}: "
               f"{' > '.join(w['configurations'])}")
     for c in doc["constraints"]:
@@ -281,8 +280,7 @@ def _run_trade(args):
     res = run_study(spec, _out_dir(args, spec), workers=args.workers, scheduler=args.scheduler,
                     resume=args.resume, n_grid=args.grid, formats=args.format)
     df = res.table
-    counts = df["status"].value_counts().to_dict()
-    print(f"{spec.name}: {len(df)} points ({', '.join(f'{v} {k}' for k, v in counts.items())}); "
+    print(f"{spec.name}: {len(df)} points ({res.status_counts}); "
           f"{res.computed} solved in {res.elapsed_s:.1f} s ({res.executor})")
     cols = [("point", "#"), *[(k, k) for k in res.plan.keys], ("status", "status"),
             ("Kx", "Kx N/mm"), ("Ktheta", "Ktheta Nmm/rad"), ("Lg", "Lg mm"),

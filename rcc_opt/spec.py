@@ -500,15 +500,15 @@ def _missing(path: str, tbl_path: str, key: str, spec: _Key) -> SpecError:
 
 def _checked(value: Any, spec: _Key, path: str, rng: _Range) -> float:
     x = to_base(value, spec.kind, path)
+    bare = not isinstance(value, str) or _unitless(value)  # read in the base unit
     notes = _NOTES.get()
-    if (notes is not None and spec.kind == "angle" and x != 0
-            and (not isinstance(value, str) or _unitless(value))):
+    if notes is not None and spec.kind == "angle" and x != 0 and bare:
         notes.append(f"{path} = {format_value(value)} has no unit: read as {x:.6g} rad "
                      f"({math.degrees(x):.6g} deg); write the unit, e.g. \"{value} deg\", "
                      f"if degrees were meant")
     if not rng.ok(x):
         rule = rng.text()
-        if rng.scale != 1.0 and (not isinstance(value, str) or _unitless(value)):
+        if rng.scale != 1.0 and bare:
             # a bare number is in base units: restate it in the rule's unit
             base = base_unit(spec.kind)
             rule += (f" (got {x / rng.scale:.6g} {rng.unit}): a number without a unit is in "

@@ -76,8 +76,7 @@ def exact_check(problem, support: dict, scenario: dict) -> dict:
     from .exact import simulate_exact
 
     w = scenario
-    sc = Scenarios(*(np.array([w[k]], float) for k in ("eps0", "theta0", "mu", "r", "R")))
-    res = problem.evaluate(support, sc)
+    res = problem.evaluate(support, Scenarios.single(w))
     de, dt = problem.sag(support["Kx"], support["Kt"], support["Lg"])
     ex = simulate_exact(r=w["r"], R=w["R"], chamfer_width=problem.w, chamfer_angle=problem.alpha,
                         depth=problem.depth, mu=w["mu"], Kx=support["Kx"], Kt=support["Kt"],

@@ -33,6 +33,11 @@ class Scenarios:
         return self.eps0.shape[0]
 
     @staticmethod
+    def single(rec: dict) -> "Scenarios":
+        """One scenario from its record {eps0, theta0, mu, r, R} (design/solve.py's Worst)."""
+        return Scenarios(*(np.array([rec[k]], float) for k in ("eps0", "theta0", "mu", "r", "R")))
+
+    @staticmethod
     def concat(*items: "Scenarios") -> "Scenarios":
         return Scenarios(*(np.concatenate([getattr(s, k) for s in items])
                            for k in ("eps0", "theta0", "mu", "r", "R")))

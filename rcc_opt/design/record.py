@@ -33,11 +33,7 @@ def worst_case_record(result: DesignResult) -> dict | None:
     if result.support is None or result.worst is None:
         return None
     w = result.worst.scenario
-    sc = Scenarios(*([w[k]] for k in ("eps0", "theta0", "mu", "r", "R")))
-    import numpy as np
-
-    sc = Scenarios(*(np.asarray(a, float) for a in (sc.eps0, sc.theta0, sc.mu, sc.r, sc.R)))
-    res = result.problem.evaluate(result.support, sc)
+    res = result.problem.evaluate(result.support, Scenarios.single(w))
     return {"eps0_mm": w["eps0"], "theta0_rad": w["theta0"], "mu": w["mu"],
             "clearance_ratio": (w["R"] - w["r"]) / w["R"],
             "peak_contact_force_N": _f(res.peak_contact_force[0]),

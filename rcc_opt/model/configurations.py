@@ -334,6 +334,15 @@ def mirror_code(code: int) -> int:
     return code - 10 if code >= 10 else code + 10
 
 
+def mirror_codes(codes):
+    """:func:`mirror_code` of an int array; negative entries (no configuration) stay."""
+    import numpy as np  # numeric path only (this module's formulas also take CasADi symbols)
+
+    codes = np.asarray(codes)
+    same = (codes < 0) | np.isin(codes, (FREE, CHAMFER, BLOCKED))
+    return np.where(same, codes, np.where(codes >= 10, codes - 10, codes + 10))
+
+
 def evaluate(code: int, l, p: Frame):
     """State of configuration ``code`` at depth ``l`` (numpy or CasADi)."""
     return FUNCTIONS[code](l, p)

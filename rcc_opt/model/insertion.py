@@ -57,10 +57,15 @@ def quadratic_roots(a, b, c):
     return x1, x2
 
 
+def _entry_tol(a):
+    """How far (mm) beyond the entry depth a a root must lie to count as an exit."""
+    return _REL * np.maximum(np.abs(a), 1.0)
+
+
 def _first_after(a, *roots):
     """Smallest root strictly beyond a (inf if none)."""
     best = np.full(np.shape(a), np.inf)
-    lim = a + _REL * np.maximum(np.abs(a), 1.0)
+    lim = a + _entry_tol(a)
     for x in roots:
         ok = np.isfinite(x) & (x > lim)
         best = np.where(ok & (x < best), x, best)
@@ -103,27 +108,23 @@ def _exit_candidates(base: int, q: Frame):
     return []
 
 
-def _exit(base: int, q: Frame, a, at=None, prev=None):
+def _exit(base: int, q: Frame, a, at, prev):
     """First exit beyond the entry depth a: (depth, next code); (inf, base) if none.
 
     at (bool per case): a root at the entry depth itself counts, except that of ``prev`` (the
     configuration just left, in this frame), whose boundary is always a root at the entry."""
     l_exit = np.full(np.shape(a), np.inf)
     nxt = np.full(np.shape(a), base)
-    a_at = a - 2 * _REL * np.maximum(np.abs(a), 1.0)  # _first_after(a_at, x) accepts x = a
+    a_at = a - 2 * _entry_tol(a)  # _first_after(a_at, x) accepts x = a
     cands = _exit_candidates(base, q)
-    lim = a + _REL * np.maximum(np.abs(a), 1.0)
     with np.errstate(invalid="ignore"):
         # two-point contact may begin at the entry only if it lasts: its other root (l2') lies
         # beyond the entry (a double root l2 = l2' is a touch, not a contact interval)
         two = [x for n, x in cands if n == TWO]
-        two_lasts = np.fmax.reduce(two) > lim if two else np.ones(np.shape(a), bool)
+        two_lasts = np.fmax.reduce(two) > a + _entry_tol(a) if two else True
     for n, x in cands:
-        if at is None:
-            x = _first_after(a, x)
-        else:
-            relax = at & (prev != n) & (two_lasts if n == TWO else True)
-            x = np.where(relax, _first_after(a_at, x), _first_after(a, x))
+        relax = at & (prev != n) & (two_lasts if n == TWO else True)
+        x = np.where(relax, _first_after(a_at, x), _first_after(a, x))
         better = x < l_exit
         l_exit, nxt = np.where(better, x, l_exit), np.where(better, n, nxt)
     return l_exit, nxt
@@ -189,20 +190,16 @@ def sequence(p: Frame, depth) -> Segments:
                 nxt[sel] = np.where(th1 > 0, LIP, TIP)
                 continue
             base, far = (c - 10, True) if c >= 10 else (c, False)
-            a_in = a[sub]
             # a root at the entry depth itself counts at the hole top (free, k = 0) and on the
             # first contact after free flight: |eps0| = cR (to ~1e-11 mm) puts the near tip on
             # its wall, so the near lip touches at l = 0 (theta0 > 0), or two-point contact
             # begins where the far lip is reached (theta0 < 0).  Elsewhere an exit must lie
             # strictly beyond the entry (the boundary just crossed is a root there)
             at = (c == FREE and k == 0) | (prev[sub] == FREE)
-            pv = prev[sub]
-            if far:  # cf.mirror_code, vectorised (none, free, chamfer, blocked map to themselves)
-                fixed = (pv < 0) | np.isin(pv, (FREE, CHAMFER, BLOCKED))
-                pv = np.where(fixed, pv, np.where(pv >= 10, pv - 10, pv + 10))
-            le, nx = _exit(base, q.mirrored() if far else q, a_in, at, pv)
+            pv = cf.mirror_codes(prev[sub]) if far else prev[sub]
+            le, nx = _exit(base, q.mirrored() if far else q, a[sub], at, pv)
             if far:
-                nx = np.vectorize(cf.mirror_code)(nx)
+                nx = cf.mirror_codes(nx)
             l_exit[sel], nxt[sel] = le, nx
         finished = (l_exit >= depth[idx]) | (cur[idx] == BLOCKED)
         end[idx, k] = np.where(cur[idx] == BLOCKED, a[idx], np.minimum(l_exit, depth[idx]))

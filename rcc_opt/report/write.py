@@ -109,10 +109,8 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
     from ..design.record import design_record
     from ..design.solve import design
     from ..evaluate import evaluate_spec
-    from ..spec import load_spec
-
     from ..io import check_output_dir
-    from ..spec import SpecError
+    from ..spec import SpecError, load_spec
 
     say = progress or (lambda msg: None)
     written: list[Path] = []
@@ -139,9 +137,7 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             say(f"{spec.name}: trade study")
             res = run_study(spec, out, formats=formats, progress=False)
             written += res.paths
-            counts = res.table["status"].value_counts().to_dict()
-            say(f"{spec.name}: {len(res.table)} points: "
-                + ", ".join(f"{v} {k}" for k, v in counts.items()))
+            say(f"{spec.name}: {len(res.table)} points: {res.status_counts}")
             continue
         if spec.design_variables:
             say(f"{spec.name}: design")

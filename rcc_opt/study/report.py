@@ -11,6 +11,7 @@ from ..report.content import SPEC_VAR, VAR_TEXT
 from ..report.fmt import fmt, num, words
 from ..report.write import write_blocks
 
+
 def _short(name: str) -> str:
     """A constraint name for a narrow table cell: 'K_x min', 'chamfer crossed'."""
     parts = name.split(".")  # support.<key>.<min|max> for a support bound

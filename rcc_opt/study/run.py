@@ -295,6 +295,12 @@ class StudyResult:
     computed: int  # points solved in this run
     elapsed_s: float
 
+    @property
+    def status_counts(self) -> str:
+        """How many points ended in each status: '11 optimal, 1 infeasible'."""
+        counts = self.table["status"].value_counts().to_dict()
+        return ", ".join(f"{v} {k}" for k, v in counts.items())
+
 
 def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
               scheduler: str | None = None, resume: bool = False, n_grid: int = 41,
