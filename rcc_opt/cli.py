@@ -279,10 +279,13 @@ def _run_trade(args):
     spec = _load(args.spec, "design")
     res = run_study(spec, _out_dir(args, spec), workers=args.workers, scheduler=args.scheduler,
                     resume=args.resume, n_grid=args.grid, formats=args.format)
-    df = res.table
+    df = res.table.copy()  # the console shows swept angles in deg; the table keeps rad
     print(f"{spec.name}: {len(df)} points ({res.status_counts}); "
           f"{res.computed} solved in {res.elapsed_s:.1f} s ({res.executor})")
-    cols = [("point", "#"), *[(k, k) for k in res.plan.keys], ("status", "status"),
+    for a in res.plan.axes:  # swept keys as the report shows them (angles in deg)
+        df[a.key] = df[a.key] * a.shown[1]
+    cols = [("point", "#"), *[(a.key, f"{a.key} {a.shown[0]}".rstrip()) for a in res.plan.axes],
+            ("status", "status"),
             ("Kx", "Kx N/mm"), ("Ktheta", "Ktheta Nmm/rad"), ("Lg", "Lg mm"),
             ("objective", "objective N")]
     if "pareto" in df:

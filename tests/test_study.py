@@ -391,3 +391,43 @@ def test_range_point_out_of_bounds_reads_in_the_users_terms(tmp_path):
     msg = ei.value.located()
     assert msg.startswith(f"{f}: study.sweep[2].range (point 2: 1.65806 rad = 95 deg)")
     assert "without a unit" not in msg and "must be strictly between 0 and 90 deg" in msg
+
+
+def test_angle_sweep_is_shown_in_degrees_and_stored_in_rad(tmp_path, capsys):
+    """Reports and the console show a swept angle in deg; study.csv keeps base units (rad)."""
+    import math
+
+    spec = tmp_path / "angle_study.toml"
+    spec.write_text(BASE + '\n[study]\nmode = "sweep"\n[[study.sweep]]\nkey = "errors.angular"\n'
+                    'values = ["0.05 deg", "0.2 deg"]\n')
+    out = tmp_path / "out"
+    assert main(["trade", str(spec), "--workers", "1", "--out", str(out), "--format", "md"]) == 0
+    console = capsys.readouterr().out
+    assert "errors.angular deg" in console
+    rows = [ln.split() for ln in console.splitlines() if ln.split()[:1] in (["0"], ["1"])]
+    assert [r[1] for r in rows] == ["0.05", "0.2"]
+    df = pd.read_csv(out / "study.csv")
+    assert df["errors.angular"].tolist() == pytest.approx([math.radians(0.05), math.radians(0.2)])
+    md = (out / "report.md").read_text()
+    assert "| errors.angular | deg | 0.05, 0.2 (study.csv: rad) |" in md
+    assert "errors. angular (deg)" in md and "| 0 | 0.05 | optimal" in md
+
+
+def test_log_axis_labels_plain_numbers_and_minor_ticks_only_within_a_decade():
+    """Sweep figure: a log axis spanning under a decade labels its minor ticks as plain numbers
+    (matplotlib's default there is large mathtext); over a decade minor ticks are unlabelled."""
+    from matplotlib.ticker import NullFormatter
+
+    from rcc_opt.study.plan import Axis
+    from rcc_opt.study.report import sweep_figure
+
+    df = pd.DataFrame({"errors.lateral": [0.4, 0.8, 1.2], "status": ["optimal"] * 3,
+                       "Kx": [1.0, 1.0, 1.0], "Ktheta": [5000.0, 5400.0, 5800.0],
+                       "Lg": [10.0, 20.0, 30.0], "objective": [1.0, 2.0, 3.0],
+                       "sweep": ["errors.lateral"] * 3, "chain": [0, 0, 0]})
+    ax_kx, ax_kt = sweep_figure(df, Axis("errors.lateral", "length", (), (), "study.sweep[0]")).axes[:2]
+    assert ax_kt.get_yscale() == "log"
+    assert not isinstance(ax_kt.yaxis.get_minor_formatter(), NullFormatter)
+    assert ax_kt.yaxis.get_minor_formatter()(5400.0, 0) == "5400"
+    assert isinstance(ax_kx.yaxis.get_minor_formatter(), NullFormatter)
+    assert ax_kx.yaxis.get_major_formatter()(1.0, 0) == "1"

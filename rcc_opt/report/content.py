@@ -196,7 +196,9 @@ def figure_blocks(res, idx, labels, what: str) -> list:
                               f"dashed), lateral force F_x, moment M about the tip and tilt "
                               f"theta against depth for {what}; the background shows the contact "
                               f"configuration (Whitney 1982, Figs. 20-25).",
-               F.history_figure(hs, labels)),
+               # 85 % of the text width: the 4-row figure then takes under 2/3 of an A4 page
+               # and fits below its heading more often (at 100 % it left most of a page blank)
+               F.history_figure(hs, labels), "85%"),
         Figure("fig_lifecycle", "Life-cycle plot (Whitney 1982, Figs. 6, 8): |theta| against "
                                 "depth with the two-point geometry theta = cD/l [14], the wobble "
                                 "limit theta_m = sqrt(2c) [15], the wedging angle theta_w = c/mu "

@@ -60,6 +60,14 @@ _PARETO_KEYS = ("key", "values", "range", "sense")
 _RANGE_KEYS = ("start", "stop", "count", "scale")
 
 
+# how the reports and the console show a swept key: (unit, factor from base units).  Angles in
+# degrees (a designer reads 0.5 deg, not 0.008727 rad); study.csv, study.parquet and the point
+# records keep base units.
+SHOWN_UNIT = {"length": ("mm", 1.0), "angle": ("deg", 180.0 / math.pi), "force": ("N", 1.0),
+              "lateral_stiffness": ("N/mm", 1.0), "angular_stiffness": ("N mm/rad", 1.0),
+              "mass": ("kg", 1.0), "acceleration": ("mm/s^2", 1.0), "dimensionless": ("", 1.0)}
+
+
 @dataclass(frozen=True)
 class Axis:
     """One swept key: the values as applied (raw) and in base units."""
@@ -70,6 +78,11 @@ class Axis:
     base: tuple  # floats, base units
     path: str  # "study.sweep[0]" or "study.pareto"
     from_range: bool = False
+
+    @property
+    def shown(self) -> tuple[str, float]:
+        """(unit, factor from base units) in which reports and the console show this key."""
+        return SHOWN_UNIT.get(self.kind, (base_unit(self.kind), 1.0))
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ from ..report.figures import new_figure
 from ..report.content import SPEC_VAR, VAR_TEXT
 from ..report.fmt import fmt, num, words
 from ..report.write import write_blocks
+from ..units import base_unit
 
 
 def _short(name: str) -> str:
@@ -20,17 +21,26 @@ def _short(name: str) -> str:
     return words(name)
 
 
-UNIT = {"length": "mm", "angle": "rad", "force": "N", "lateral_stiffness": "N/mm",
-        "angular_stiffness": "N mm/rad", "mass": "kg", "acceleration": "mm/s^2",
-        "dimensionless": ""}
 OUT = (("Kx", "K_x (N/mm)", True), ("Ktheta", "K_theta (N mm/rad)", True),
        ("Lg", "L_g (mm)", False), ("objective", "objective (N)", False))
 STATUS_STYLE = {"infeasible": ("x", "#d62728"), "failed": ("s", "#ff7f0e")}
 
 
 def _label(axis) -> str:
-    u = UNIT.get(axis.kind, "")
+    u = axis.shown[0]
     return f"{axis.key} ({u})" if u else axis.key
+
+
+def _plain_log_labels(axis):
+    """Tick labels of a log axis as the tables print numbers (5000, not 5 x 10^3).  Minor ticks
+    are labelled only when the axis spans less than a decade (then there may be no major tick);
+    matplotlib's own minor labels there come out in large mathtext."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    f = FuncFormatter(lambda v, _: num(v, 3))
+    axis.set_major_formatter(f)
+    lo, hi = axis.get_view_interval()
+    axis.set_minor_formatter(f if 0 < lo and hi / lo < 10 else NullFormatter())
 
 
 def sweep_figure(df, axis):
@@ -39,7 +49,7 @@ def sweep_figure(df, axis):
     fig = new_figure((7.2, 5.4), left=0.11, right=0.98, top=0.93, bottom=0.11, hspace=0.35,
                      wspace=0.3)
     axes = fig.subplots(2, 2).ravel()
-    x = sub[axis.key].to_numpy(float)
+    x = sub[axis.key].to_numpy(float) * axis.shown[1]
     ok = (sub["status"] == "optimal").to_numpy()
     log_x = axis.from_range and len(x) > 2 and np.all(x > 0) and np.allclose(
         np.diff(np.log(np.sort(x))), np.diff(np.log(np.sort(x)))[0])
@@ -49,7 +59,7 @@ def sweep_figure(df, axis):
         if factorial:
             # one line per chain (the other keys fixed)
             for _, g in sub[ok].groupby("chain"):
-                ax.plot(g[axis.key], g[col], "o-", ms=4, lw=1)
+                ax.plot(g[axis.key] * axis.shown[1], g[col], "o-", ms=4, lw=1)
         else:
             ax.plot(x[ok], y[ok], "o-", ms=4, lw=1.2, color="#1f77b4", label="optimal")
         for st, (m, c) in STATUS_STYLE.items():
@@ -59,11 +69,13 @@ def sweep_figure(df, axis):
                         color=c, ms=7, label=st, clip_on=False)
         if logy and ok.any() and np.all(y[ok] > 0):
             ax.set_yscale("log")
+            _plain_log_labels(ax.yaxis)
         if log_x:
             ax.set_xscale("log")
+            _plain_log_labels(ax.xaxis)
         ax.set_xlabel(_label(axis), fontsize=8)
         ax.set_ylabel(lab, fontsize=8)
-        ax.tick_params(labelsize=7)
+        ax.tick_params(which="both", labelsize=7)
         ax.grid(alpha=0.3)
     if any((sub["status"] == st).any() for st in STATUS_STYLE):
         axes[-1].legend(fontsize=7)
@@ -75,7 +87,7 @@ def pareto_figure(df, axis, sense):
     fig = new_figure((6.0, 4.0), left=0.12, right=0.97, top=0.9, bottom=0.14)
     ax = fig.subplots()
     ok = (df["status"] == "optimal").to_numpy()
-    x = df[axis.key].to_numpy(float)
+    x = df[axis.key].to_numpy(float) * axis.shown[1]
     y = df["objective"].to_numpy(float)
     front = df["pareto"].to_numpy(bool)
     ax.plot(x[ok], y[ok], "o", color="#9ecae1", ms=6, label="optimal designs")
@@ -117,12 +129,17 @@ def study_document(spec, plan, df, info: dict) -> list:
                   f"certified on a {plan.n_grid} x {plan.n_grid} grid). Status: "
                   + ", ".join(f"{v} {k}" for k, v in counts.items()) + "."))
     b.append(Heading("Swept values"))
-    rows = [[a.key, UNIT.get(a.kind, "") or "-", ", ".join(num(v) for v in a.base),
-             a.path] for a in plan.axes]
-    b.append(Table(["key", "unit", "values (base units)", "spec"], rows))
+    rows = []
+    for a in plan.axes:
+        u, f = a.shown
+        vals = ", ".join(num(v * f) for v in a.base)
+        if f != 1.0:  # not the base unit: say what study.csv holds
+            vals += f" (study.csv: {base_unit(a.kind)})"
+        rows.append([a.key, u or "-", vals, a.path])
+    b.append(Table(["key", "unit", "values", "spec"], rows))
     b.append(Heading("Results"))
     # dotted keys break at their dots, with the unit below (no header runs into the next)
-    head = ["#", *[a.key.replace(".", ". ") + (f" ({UNIT[a.kind]})" if UNIT.get(a.kind) else "")
+    head = ["#", *[a.key.replace(".", ". ") + (f" ({a.shown[0]})" if a.shown[0] else "")
                    for a in plan.axes], "status", "K_x N/mm", "K_theta N mm/rad", "L_g mm",
             "objective N"]
     if plan.mode == "pareto":
@@ -130,7 +147,7 @@ def study_document(spec, plan, df, info: dict) -> list:
     head.append("active constraints")
     rows = []
     for _, r in df.iterrows():
-        row = [str(r["point"]), *[num(r[k]) for k in plan.keys], r["status"], num(r["Kx"]),
+        row = [str(r["point"]), *[num(r[a.key] * a.shown[1]) for a in plan.axes], r["status"], num(r["Kx"]),
                num(r["Ktheta"]), num(r["Lg"]), num(r["objective"])]
         if plan.mode == "pareto":
             row.append("yes" if r["pareto"] else "")
@@ -140,7 +157,9 @@ def study_document(spec, plan, df, info: dict) -> list:
     bad = df[df["status"] != "optimal"]
     if len(bad):
         b.append(Heading("Infeasible and failed points"))
-        b.append(Bullets([f"point {r['point']} ({', '.join(f'{k} = {num(r[k])}' for k in plan.keys)}): "
+        b.append(Bullets([f"point {r['point']} ("
+                          + ", ".join(f"{a.key} = {num(r[a.key] * a.shown[1])} {a.shown[0]}".rstrip()
+                                      for a in plan.axes) + f"): "
                           f"{r['status']}: {r['message']}" for _, r in bad.iterrows()]))
     b.append(Heading("Figures"))
     for k, a in enumerate(plan.axes):
