@@ -60,3 +60,22 @@ def test_study_rows_without_study(bench, monkeypatch):
     assert len(rows) == 3 and all("not available" in r["status"] for r in rows)
     t = bench.targets([], rows, [])
     assert t[0]["status"] == "not measured"
+
+
+def test_fuzz_design_reports_statuses_and_exact_checks():
+    """benchmarks/fuzz_design.py on 3 random specs: every spec accounted for, every optimal design
+    exact-checked, the solver spy removed afterwards."""
+    import rcc_opt.design.nlp as nlp_mod
+
+    spec = importlib.util.spec_from_file_location("rcc_benchmarks_fuzz", ROOT / "benchmarks" / "fuzz_design.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    real = nlp_mod.DesignNLP.solve
+    lines = []
+    res = mod.run(3, seed=0, out=lines.append)
+    assert nlp_mod.DesignNLP.solve is real
+    assert sum(res["counts"].values()) == 3 and len(res["rows"]) == 3
+    assert lines[0].startswith("3 random specs (seed 0): ")
+    opt = [r for r in res["rows"] if r["status"] == "optimal"]
+    assert opt and all("exact" in r and r["solves"] > 0 for r in opt)
+    assert any(ln.startswith("exact geometry at the certified worst case: same sequence") for ln in lines)

@@ -343,3 +343,88 @@ def test_reused_nlp_solution_never_replaces_a_better_start():
     again = nlp.solve(good)
     assert (evaluate_worst(pb, again.support, sc).value
             <= evaluate_worst(pb, good, sc).value * (1 + 1e-9))
+
+
+# a random spec (fuzz seed 3, case 52) on which IPOPT's quasi-Newton solves all stopped at max_iter
+# near a corner optimum (K_x and L_g on their bounds): before the exact-Hessian second try the
+# design came out "failed" at 1.86915 N, 0.006 % above the optimum
+STALL_SPEC = """
+name = "lbfgs_stall"
+[peg]
+diameter = "15.812873263250964 mm"
+[hole]
+diameter = "15.828901625649376 mm"
+chamfer_width = "2.1310942921971314 mm"
+chamfer_angle = "53.51186474427557 deg"
+depth = "10.478994700756918 mm"
+[contact]
+friction = 0.1226504813944854
+[errors]
+lateral = "1.4504228569021675 mm"
+angular = "0.04701085645955264 deg"
+[support]
+lateral_stiffness = {min = "1 N/mm", max = "100 N/mm"}
+angular_stiffness = {min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}
+compliance_center = {min = "0 mm", max = "100 mm"}
+[machine]
+max_insertion_force = "100 N"
+"""
+
+
+def test_fallback_solve_reaches_the_corner_optimum_where_lbfgs_stalls(monkeypatch):
+    import tomllib
+
+    import rcc_opt.design.nlp as nlp_mod
+    from rcc_opt.spec import parse_spec
+
+    real = nlp_mod.DesignNLP.solve
+    sols = []
+
+    def spy(self, start, radius=np.inf):
+        sols.append(real(self, start, radius))
+        return sols[-1]
+
+    monkeypatch.setattr(nlp_mod.DesignNLP, "solve", spy)
+    r = design(parse_spec(tomllib.loads(STALL_SPEC)))
+    assert r.status == "optimal", r.message
+    assert sum(s.fallbacks for s in sols) >= 1  # the second try was needed and used
+    assert r.support["Kx"] == pytest.approx(1.0) and r.support["Lg"] == pytest.approx(100.0)
+    # no support near the answer is better: K_theta on a fine line through it (K_x, L_g bound)
+    pb = r.problem
+    kts = r.support["Kt"] * np.exp(np.linspace(-0.05, 0.05, 41))
+    vals = [certify(pb, {"Kx": 1.0, "Kt": float(k), "Lg": 100.0}).value for k in kts]
+    assert r.objective <= min(vals) * (1 + 1e-6)
+    assert r.objective < 1.86915  # the stalled answer
+
+
+def test_fallback_answer_only_taken_when_it_converged(monkeypatch):
+    """Cut the quasi-Newton try short (1 iteration) near an optimum: the exact-Hessian try
+    converges and its answer is a success, no worse than the reference solve; if both are cut short, the solve
+    reports no success."""
+    import casadi as ca
+
+    from rcc_opt.design.nlp import DesignNLP, identify_templates
+
+    pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
+    sc = pb.corner_scenarios()
+    x = {"Kx": 10.0, "Kt": 2e4, "Lg": 30.0}
+    tpl = identify_templates(pb, x, sc)
+    ref = DesignNLP(pb, sc, tpl, scale=1.0).solve(x)
+    assert ref.success and ref.fallbacks == 0
+    x0 = {v: ref.support[v] * 1.01 if v != "Lg" else ref.support[v] + 0.3 for v in ref.support}
+    real = ca.nlpsol
+    limit = {"limited-memory": 1, "exact": 200}
+
+    def capped(name, solver, nlp, opts):
+        opts = dict(opts, **{"ipopt.max_iter": limit[opts["ipopt.hessian_approximation"]]})
+        return real(name, solver, nlp, opts)
+
+    monkeypatch.setattr(ca, "nlpsol", capped)
+    pb._nlps.clear()
+    sol = DesignNLP(pb, sc, tpl, scale=1.0).solve(x0)
+    assert sol.success and sol.fallbacks >= 1, sol.status
+    assert sol.objective <= ref.objective * (1 + 1e-6)  # no worse (the NLP is not convex)
+    pb._nlps.clear()
+    limit["exact"] = 1
+    sol = DesignNLP(pb, sc, tpl, scale=1.0).solve(x0)
+    assert not sol.success and sol.fallbacks >= 1

@@ -311,3 +311,31 @@ def test_exact_check_paragraph_and_its_warning(designed, monkeypatch):
 
     monkeypatch.setattr(verify, "exact_check", blocked)
     assert "Warning: here the exact geometry disagrees (it stops: blocked)" in text()
+
+
+@pytest.mark.parametrize("change, warned", [
+    ({"peak_insertion_force_rel": 0.2286}, "the peak insertion force by 22.9 %"),
+    ({"peak_contact_force_rel": 0.06, "peak_insertion_force_rel": 0.07},
+     "the peak contact force by 6 % and the peak insertion force by 7 %"),
+    ({"peak_insertion_force_rel": 0.049}, None),
+    # sequences that differ at the end of the hole with agreeing peaks: reported, not warned
+    ({"same_sequence": False, "sequence": "chamfer > one_point_lip | chamfer > one_point_lip > line"}, None),
+])
+def test_exact_check_warns_on_large_force_differences(designed, monkeypatch, change, warned):
+    """A peak force more than 5 % off the exact geometry's is warned about (the case of a random
+    spec: 10.4 N closed against 13.5 N exact at theta0/mu = 1.1); a sequence difference alone is
+    not."""
+    import rcc_opt.verify as verify
+    from rcc_opt.report.doc import Para
+
+    result, doc = designed
+    real = verify.exact_check
+    monkeypatch.setattr(verify, "exact_check", lambda *a, **k: {**real(*a, **k), **change})
+    text = " ".join(b.text for b in design_document(result, doc) if isinstance(b, Para))
+    assert "Exact-geometry check of this case" in text
+    if warned is None:
+        assert "Warning" not in text
+    else:
+        assert f"Warning: here the closed forms and the exact geometry differ in {warned} (more than 5 %)" in text
+    if "sequence" in change:
+        assert "configuration sequences differ: chamfer > one_point_lip | " in text

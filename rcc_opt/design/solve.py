@@ -302,6 +302,7 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
         fxn = evaluate_worst(problem, xn, sc).value
         tpl_new = identify_templates(problem, xn, sc)
         entry = {"outer": outer, "status": sol.status, "iterations": sol.iterations,
+                 "fallbacks": sol.fallbacks,
                  "scenarios": len(sc), "objective_nlp": sol.objective,
                  "objective_scenarios": fxn, "templates_changed": tpl_new != tpl,
                  "trust_radius": radius, "support": dict(xn)}
@@ -451,7 +452,9 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
         worst=cert, constraints=constraints, seed=seed,
         solver={"status": sol.status, "iterations": info["iterations"],
                 "outer_iterations": info["outer"], "scenarios": len(sc), "time_s": elapsed,
-                "start": info.get("start"), "nlp_objective": sol.objective},
+                "start": info.get("start"), "nlp_objective": sol.objective,
+                # exact-Hessian second tries after unconverged quasi-Newton solves, all starts
+                "fallbacks": sum(e.get("fallbacks", 0) for e in log)},
         sensitivities=sensitivities(problem, sol, sc), history=log)
 
 
