@@ -413,9 +413,9 @@ def test_angle_sweep_is_shown_in_degrees_and_stored_in_rad(tmp_path, capsys):
     assert "errors. angular (deg)" in md and "| 0 | 0.05 | optimal" in md
 
 
-def test_log_axis_labels_plain_numbers_and_minor_ticks_only_within_a_decade():
-    """Sweep figure: a log axis spanning under a decade labels its minor ticks as plain numbers
-    (matplotlib's default there is large mathtext); over a decade minor ticks are unlabelled."""
+def test_log_axis_labels_plain_numbers_and_minor_ticks_only_when_decades_are_few():
+    """Sweep figure: log-axis labels are plain numbers (matplotlib's minor labels are large
+    mathtext); minor ticks are labelled only when fewer than two decades are marked in view."""
     from matplotlib.ticker import NullFormatter
 
     from rcc_opt.study.plan import Axis
@@ -431,3 +431,9 @@ def test_log_axis_labels_plain_numbers_and_minor_ticks_only_within_a_decade():
     assert ax_kt.yaxis.get_minor_formatter()(5400.0, 0) == "5400"
     assert isinstance(ax_kx.yaxis.get_minor_formatter(), NullFormatter)
     assert ax_kx.yaxis.get_major_formatter()(1.0, 0) == "1"
+    # one decade mark in view (5000 to 60000): minor labels at 2 and 5 times a power of ten only
+    df["Ktheta"] = [5000.0, 15000.0, 60000.0]
+    ax_kt = sweep_figure(df, Axis("errors.lateral", "length", (), (), "study.sweep[0]")).axes[1]
+    f = ax_kt.yaxis.get_minor_formatter()
+    assert [f(v, 0) for v in (5000.0, 20000.0, 30000.0, 50000.0)] == ["5000", "20000", "", "50000"]
+    assert ax_kt.yaxis.get_major_formatter()(10000.0, 0) == "10000"

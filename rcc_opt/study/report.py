@@ -32,15 +32,29 @@ def _label(axis) -> str:
 
 
 def _plain_log_labels(axis):
-    """Tick labels of a log axis as the tables print numbers (5000, not 5 x 10^3).  Minor ticks
-    are labelled only when the axis spans less than a decade (then there may be no major tick);
-    matplotlib's own minor labels there come out in large mathtext."""
+    """Tick labels of a log axis as the tables print numbers (5000, not 5 x 10^3; matplotlib's
+    minor labels are large mathtext).  With two or more decades marked in view the minor ticks
+    are unlabelled; with fewer, those at 2 and 5 times a power of ten are labelled, and on a
+    range under a factor of 3 every minor tick is."""
+    import math
+
     from matplotlib.ticker import FuncFormatter, NullFormatter
 
-    f = FuncFormatter(lambda v, _: num(v, 3))
-    axis.set_major_formatter(f)
+    axis.set_major_formatter(FuncFormatter(lambda v, _: num(v, 3)))
     lo, hi = axis.get_view_interval()
-    axis.set_minor_formatter(f if 0 < lo and hi / lo < 10 else NullFormatter())
+    if not 0 < lo < hi:
+        return
+    majors = math.floor(math.log10(hi)) - math.ceil(math.log10(lo)) + 1
+    if majors >= 2:
+        axis.set_minor_formatter(NullFormatter())
+        return
+    every = hi / lo < 3
+
+    def minor(v, _):
+        m = v / 10 ** math.floor(math.log10(v) + 1e-9)
+        return num(v, 3) if every or round(m) in (2, 5) and abs(m - round(m)) < 1e-6 else ""
+
+    axis.set_minor_formatter(FuncFormatter(minor))
 
 
 def sweep_figure(df, axis):
