@@ -2,6 +2,7 @@
 
     python benchmarks/fuzz_design.py                  # 60 specs, seed 0
     python benchmarks/fuzz_design.py --count 120 --seed 3
+    python benchmarks/fuzz_design.py --rich           # with the optional spec features
 
 Draws design specs from a box of plausible insertions (hole diameter 3-40 mm, clearance ratio
 1e-4 to 5e-3, chamfer 0.3-3 mm at 25-60 deg, friction 0.05-0.35, lateral error 10-100 % of the
@@ -33,28 +34,60 @@ from rcc_opt.spec import SpecError, parse_spec  # noqa: E402
 from rcc_opt.verify import exact_check  # noqa: E402
 
 
-def random_spec(rng, k: int) -> dict:
-    """One random design spec (a parsed-TOML dict)."""
+def random_spec(rng, k: int, rich: bool = False) -> dict:
+    """One random design spec (a parsed-TOML dict).  rich: each optional feature with
+    probability 0.3: friction and diameter bands, an asymmetric error box, a payload, the
+    insertion-force objective, a force-direction error, a contact-force limit, a fixed support
+    parameter."""
     D = rng.uniform(3, 40)
     c = 10 ** rng.uniform(-4, -2.3)  # clearance ratio (D - d) / D
     w = rng.uniform(0.3, 3.0)
     mu = rng.uniform(0.05, 0.35)
-    return {
+    lat = rng.uniform(0.1, 1.0) * w
+    ang = math.degrees(rng.uniform(0.05, 0.9) * c / mu)
+    raw = {
         "name": f"fuzz{k}",
         "peg": {"diameter": f"{D * (1 - c)} mm"},
         "hole": {"diameter": f"{D} mm", "chamfer_width": f"{w} mm",
                  "chamfer_angle": f"{rng.uniform(25, 60)} deg", "depth": f"{rng.uniform(0.5, 3) * D} mm"},
         "contact": {"friction": mu},
-        "errors": {"lateral": f"{rng.uniform(0.1, 1.0) * w} mm",
-                   "angular": f"{math.degrees(rng.uniform(0.05, 0.9) * c / mu)} deg"},
+        "errors": {"lateral": f"{lat} mm", "angular": f"{ang} deg"},
         "support": {"lateral_stiffness": {"min": "1 N/mm", "max": "100 N/mm"},
                     "angular_stiffness": {"min": "5000 N*mm/rad", "max": "1000000 N*mm/rad"},
                     "compliance_center": {"min": "0 mm", "max": "100 mm"}},
         "machine": {"max_insertion_force": "100 N"},
     }
+    if not rich:
+        return raw
+    on = lambda: rng.uniform() < 0.3  # noqa: E731
+    if on():
+        raw["contact"]["friction"] = {"min": mu * rng.uniform(0.3, 1.0), "max": mu}
+    if on():  # tolerance bands: the clearance varies by up to half of itself
+        t = D * c * rng.uniform(0.05, 0.25)
+        raw["peg"]["diameter"] = {"min": f"{D * (1 - c) - t} mm", "max": f"{D * (1 - c)} mm"}
+        raw["hole"]["diameter"] = {"min": f"{D} mm", "max": f"{D + t} mm"}
+    if on():
+        raw["errors"]["lateral"] = {"min": f"{-lat * rng.uniform(0, 1)} mm", "max": f"{lat} mm"}
+        raw["errors"]["angular"] = {"min": f"{-ang} deg", "max": f"{ang * rng.uniform(0, 1)} deg"}
+    if on():
+        raw["payload"] = {"mass": f"{rng.uniform(0.05, 1.0)} kg",
+                          "com_distance": f"{rng.uniform(0, 60)} mm",
+                          "orientation": f"{rng.uniform(0, 180)} deg"}
+    if on():
+        raw["objective"] = {"minimize": "peak_insertion_force"}
+    if on():
+        raw["machine"]["force_direction_error"] = f"{rng.uniform(0.5, 10)} deg"
+    if on():
+        raw["limits"] = {"max_contact_force": f"{rng.uniform(5, 100)} N"}
+    if on():
+        key, val = [("lateral_stiffness", f"{10 ** rng.uniform(0, 2)} N/mm"),
+                    ("angular_stiffness", f"{10 ** rng.uniform(3.7, 6)} N*mm/rad"),
+                    ("compliance_center", f"{rng.uniform(0, 100)} mm")][rng.integers(3)]
+        raw["support"][key] = val
+    return raw
 
 
-def run(count: int, seed: int, out=print) -> dict:
+def run(count: int, seed: int, out=print, rich: bool = False) -> dict:
     import numpy as np
 
     import rcc_opt.design.nlp as nlp_mod
@@ -71,7 +104,7 @@ def run(count: int, seed: int, out=print) -> dict:
     rows = []
     try:
         for k in range(count):
-            raw = random_spec(rng, k)
+            raw = random_spec(rng, k, rich)
             try:
                 spec = parse_spec(raw)
             except SpecError as e:
@@ -79,7 +112,12 @@ def run(count: int, seed: int, out=print) -> dict:
                 continue
             solves.clear()
             t = time.perf_counter()
-            r = design(spec)
+            try:
+                r = design(spec)
+            except Exception as e:  # a crash is a defect: record it with the spec, go on
+                rows.append({"k": k, "status": "crash", "message": f"{type(e).__name__}: {e}",
+                             "raw": raw})
+                continue
             row = {"k": k, "status": r.status, "message": r.message, "time_s": time.perf_counter() - t,
                    "unconverged": sum(not s.success for s in solves),
                    "fallbacks": sum(s.fallbacks for s in solves), "solves": len(solves)}
@@ -89,10 +127,12 @@ def run(count: int, seed: int, out=print) -> dict:
     finally:
         nlp_mod.DesignNLP.solve = real
     counts = Counter(r["status"] for r in rows)
-    out(f"{count} random specs (seed {seed}): " + ", ".join(f"{v} {k}" for k, v in counts.items()))
+    out(f"{count} random specs (seed {seed}{', rich' if rich else ''}): " + ", ".join(f"{v} {k}" for k, v in counts.items()))
     for r in rows:
         if r["status"] not in ("optimal", "infeasible"):
             out(f"  fuzz{r['k']}: {r['status']}: {r['message']}")
+            if r["status"] == "crash":
+                out(f"    spec: {r['raw']}")
     inf = Counter(r["message"].split(" (")[0].split(";")[0][:70] for r in rows if r["status"] == "infeasible")
     for msg, n in inf.most_common(5):
         out(f"  infeasible x{n}: {msg} ...")
@@ -127,11 +167,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=60, help="random specs (default 60)")
     ap.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    ap.add_argument("--rich", action="store_true",
+                    help="optional features too (bands, payload, objective, limits, fixed keys)")
     a = ap.parse_args(argv)
     t = time.perf_counter()
-    res = run(a.count, a.seed)
+    res = run(a.count, a.seed, rich=a.rich)
     print(f"{time.perf_counter() - t:.1f} s in all")
-    return 0 if res["counts"].get("failed", 0) == 0 else 1
+    return 0 if not (res["counts"].get("failed", 0) or res["counts"].get("crash", 0)) else 1
 
 
 if __name__ == "__main__":

@@ -428,3 +428,55 @@ def test_fallback_answer_only_taken_when_it_converged(monkeypatch):
     limit["exact"] = 1
     sol = DesignNLP(pb, sc, tpl, scale=1.0).solve(x0)
     assert not sol.success and sol.fallbacks >= 1
+
+
+# a random spec (benchmarks/fuzz_design.py --rich, seed 1, case 29): a tilted payload sags the
+# tip off the chamfer for a soft K_x, a stiff K_x wedges, K_theta is fixed.  It came out
+# "failed" (certification violations) with an NLP objective of -3e12 N (t unbounded below
+# when every scenario is blocked on the chamfer)
+NO_SUPPORT_SPEC = """
+name = "no_support"
+[peg]
+diameter = "39.228746645517575 mm"
+[hole]
+diameter = "39.297748749124366 mm"
+chamfer_width = "2.542144616314223 mm"
+chamfer_angle = "38.66449081699852 deg"
+depth = "68.49720842903301 mm"
+[contact]
+friction = {min = 0.27862536275953714, max = 0.31841619495857754}
+[errors]
+lateral = "0.8763158532081265 mm"
+angular = "0.28077970448451994 deg"
+[support]
+lateral_stiffness = {min = "1 N/mm", max = "100 N/mm"}
+angular_stiffness = "31585.63433893295 N*mm/rad"
+compliance_center = {min = "0 mm", max = "100 mm"}
+[machine]
+max_insertion_force = "100 N"
+[payload]
+mass = "0.38379490752737305 kg"
+com_distance = "23.054669176974404 mm"
+orientation = "42.59231890842832 deg"
+[objective]
+minimize = "peak_insertion_force"
+"""
+
+
+def test_spec_no_support_satisfies_is_infeasible_not_failed():
+    import tomllib
+
+    from rcc_opt.design.solve import robust_value, support_grid
+    from rcc_opt.spec import parse_spec
+
+    r = design(parse_spec(tomllib.loads(NO_SUPPORT_SPEC)))
+    assert r.status == "infeasible", r.message
+    assert "violates chamfer_crossed by" in r.message
+    assert any(c["name"] == "chamfer_crossed" and c["margin"] < 0 for c in r.constraints)
+    # the NLPs stay bounded: no epigraph value below 0 N
+    assert all(e["objective_nlp"] >= -1e-9 for e in r.history if "objective_nlp" in e)
+    # and it is infeasible: no support of a 30 x 30 grid (K_theta fixed) is feasible on a
+    # 15 x 15 grid of the box
+    pb = r.problem
+    _, marg = robust_value(pb, support_grid(pb, 30), pb.grid_scenarios(15))
+    assert marg.max() < 0

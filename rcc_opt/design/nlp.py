@@ -304,7 +304,13 @@ class DesignNLP:
             else:
                 self.lbx.append(np.log(lo))
                 self.ubx.append(np.log(hi))
-        self.lbx.append(-ca.inf)
+        # the epigraph variable bounds peak forces, which are >= 0 (a peak over depth includes
+        # the zero force at first contact).  An NLP with no objective row (every scenario
+        # blocked on the chamfer) is unbounded below without t >= 0: IPOPT ran to max_iter
+        # towards t = -3e12 on a random infeasible spec (benchmarks/fuzz_design.py --rich).
+        # With objective rows t is bounded by them and left free (a bound there changes
+        # IPOPT's barrier path and cost iterations)
+        self.lbx.append(-ca.inf if any(n == "objective" for n in gname) else 0.0)
         self.ubx.append(ca.inf)
         self.lbg, self.ubg = lbg, ubg
         Pv = ca.vertcat(ca.vec(P), s_obj)

@@ -435,6 +435,12 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
     elapsed = time.perf_counter() - t0
     if best is None:
         return _infeasible(problem, seed, log, elapsed, starts)
+    if not best[0] and violated(best[2].margins) and all(p[0] for p in phase1):
+        # no start became feasible even on the corner scenarios, and the best phase-2 design
+        # violates the certification: the spec is reported infeasible with the constraint
+        # nearest to satisfiable, not as a solver failure (a search result, not a proof; the
+        # message says "found")
+        return _infeasible(problem, seed, log, elapsed, starts, also=[best[1][0]])
     good, (xn, sol, sc, w, info), cert = best
     feasible = not violated(cert.margins)
     status = "optimal" if good else "failed"
@@ -546,9 +552,13 @@ def sensitivities(problem: RobustProblem, sol, sc: Scenarios) -> list:
     return out
 
 
-def _infeasible(problem, seed, log, elapsed, starts) -> DesignResult:
-    """No start reached a feasible NLP point: report the constraint nearest to satisfiable."""
+def _infeasible(problem, seed, log, elapsed, starts, also=()) -> DesignResult:
+    """No start reached a feasible NLP point: report the constraint nearest to satisfiable, at
+    the least-violated support of the screening grid and of ``also`` (designs the search
+    reached)."""
     sup = support_grid(problem, SCREEN_GRID)
+    for x in also:
+        sup = {v: np.append(sup[v], x[v]) for v in VARIABLES}
     corners = problem.corner_scenarios()
     res_best = None
     worst, marg = robust_value(problem, sup, corners)
