@@ -24,3 +24,24 @@ max_insertion_force = "100 N"
 
 def errors(lateral: str, angular: str) -> str:
     return f'[errors]\nlateral = "{lateral}"\nangular = "{angular}"\n'
+
+
+# the support bounds of problems/design_paper.toml (all three free) and its machine limit
+PAPER_BOUNDS = """\
+[support]
+lateral_stiffness = {min = "1 N/mm", max = "100 N/mm"}
+angular_stiffness = {min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}
+compliance_center = {min = "0 mm", max = "100 mm"}
+[machine]
+max_insertion_force = "100 N"
+"""
+
+
+def design_toml(text: str):
+    """Design a spec given as TOML text."""
+    import tomllib
+
+    from rcc_opt.design.solve import design
+    from rcc_opt.spec import parse_spec
+
+    return design(parse_spec(tomllib.loads(text)))

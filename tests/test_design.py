@@ -11,6 +11,7 @@ from rcc_opt.design.brute import brute_force
 from rcc_opt.design.problem import build_problem
 from rcc_opt.design.solve import certify, design, violated
 from rcc_opt.spec import load_spec
+from specs import PAPER_BOUNDS, design_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = sorted(p for p in (ROOT / "problems").glob("design_*.toml") if "infeasible" not in p.name)
@@ -362,20 +363,11 @@ friction = 0.1226504813944854
 [errors]
 lateral = "1.4504228569021675 mm"
 angular = "0.04701085645955264 deg"
-[support]
-lateral_stiffness = {min = "1 N/mm", max = "100 N/mm"}
-angular_stiffness = {min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}
-compliance_center = {min = "0 mm", max = "100 mm"}
-[machine]
-max_insertion_force = "100 N"
-"""
+""" + PAPER_BOUNDS
 
 
 def test_fallback_solve_reaches_the_corner_optimum_where_lbfgs_stalls(monkeypatch):
-    import tomllib
-
     import rcc_opt.design.nlp as nlp_mod
-    from rcc_opt.spec import parse_spec
 
     real = nlp_mod.DesignNLP.solve
     sols = []
@@ -385,7 +377,7 @@ def test_fallback_solve_reaches_the_corner_optimum_where_lbfgs_stalls(monkeypatc
         return sols[-1]
 
     monkeypatch.setattr(nlp_mod.DesignNLP, "solve", spy)
-    r = design(parse_spec(tomllib.loads(STALL_SPEC)))
+    r = design_toml(STALL_SPEC)
     assert r.status == "optimal", r.message
     assert sum(s.fallbacks for s in sols) >= 1  # the second try was needed and used
     assert r.support["Kx"] == pytest.approx(1.0) and r.support["Lg"] == pytest.approx(100.0)
@@ -448,12 +440,8 @@ friction = {min = 0.27862536275953714, max = 0.31841619495857754}
 [errors]
 lateral = "0.8763158532081265 mm"
 angular = "0.28077970448451994 deg"
-[support]
-lateral_stiffness = {min = "1 N/mm", max = "100 N/mm"}
-angular_stiffness = "31585.63433893295 N*mm/rad"
-compliance_center = {min = "0 mm", max = "100 mm"}
-[machine]
-max_insertion_force = "100 N"
+""" + PAPER_BOUNDS.replace('{min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}',
+                          '"31585.63433893295 N*mm/rad"') + """\
 [payload]
 mass = "0.38379490752737305 kg"
 com_distance = "23.054669176974404 mm"
@@ -464,12 +452,9 @@ minimize = "peak_insertion_force"
 
 
 def test_spec_no_support_satisfies_is_infeasible_not_failed():
-    import tomllib
-
     from rcc_opt.design.solve import robust_value, support_grid
-    from rcc_opt.spec import parse_spec
 
-    r = design(parse_spec(tomllib.loads(NO_SUPPORT_SPEC)))
+    r = design_toml(NO_SUPPORT_SPEC)
     assert r.status == "infeasible", r.message
     assert "violates chamfer_crossed by" in r.message
     assert any(c["name"] == "chamfer_crossed" and c["margin"] < 0 for c in r.constraints)
@@ -480,3 +465,75 @@ def test_spec_no_support_satisfies_is_infeasible_not_failed():
     pb = r.problem
     _, marg = robust_value(pb, support_grid(pb, 30), pb.grid_scenarios(15))
     assert marg.max() < 0
+
+
+# a random spec (benchmarks/fuzz_design.py --rich, seed 2, case 25): clearance band, payload,
+# force-direction error and contact-force limit; the one phase-2 run ended 0.0075 mm inside the
+# wedging limit (IPOPT locally infeasible once the box search added the violating scenarios)
+THIN_SPEC = """
+name = "thin_feasible_region"
+[peg]
+diameter = {min = "6.523624138083086 mm", max = "6.527308801298908 mm"}
+[hole]
+diameter = {min = "6.542988289467927 mm", max = "6.546672952683749 mm"}
+chamfer_width = "1.16728542659205 mm"
+chamfer_angle = "28.36515577470772 deg"
+depth = "10.407857096306117 mm"
+[contact]
+friction = 0.13639185805600174
+[errors]
+lateral = "0.844118529261578 mm"
+angular = "0.8819033676108147 deg"
+""" + PAPER_BOUNDS + """\
+force_direction_error = "1.9372708611206821 deg"
+[payload]
+mass = "0.1970271536486244 kg"
+com_distance = "8.595294381737514 mm"
+orientation = "82.08082491596083 deg"
+[limits]
+max_contact_force = "59.443679430521115 N"
+"""
+
+
+def test_restoration_finds_a_certified_design_in_a_thin_feasible_region():
+    r = design_toml(THIN_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.solver["start"].startswith("restoration grid point")
+    assert not violated(r.worst.margins)
+    # the certification is independent of the search: redo it
+    c = certify(r.problem, r.support)
+    assert not violated(c.margins) and c.value == pytest.approx(r.objective, rel=1e-9)
+    # a finer certification grid agrees that the design is feasible
+    assert not violated(certify(r.problem, r.support, 61).margins)
+
+
+def test_certified_design_beats_an_uncertified_one_and_converged_wins_ties():
+    from rcc_opt.design.solve import Worst, _phase2
+    import rcc_opt.design.solve as S
+
+    pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
+
+    def cert(value, margin):
+        return Worst(value=value, index=0, scenario={}, margins={"no_wedging": (margin, 0)},
+                     grid="41x41", n=1, wedging_exact=0)
+
+    def run(value, margin, converged, best):
+        out = ({"Kx": 1.0, "Kt": 5e3, "Lg": value}, None, None, cert(value, margin),
+               {} if converged else {"not_converged": True})
+        orig = S._exchange
+        S._exchange = lambda *a, **k: out
+        try:
+            return _phase2(pb, {}, None, [], 41, "x", best, [])
+        finally:
+            S._exchange = orig
+
+    b, done = run(10.0, -1.0, True, None)  # violates: not good
+    assert not b[0] and not done
+    b, done = run(12.0, 0.1, False, b)  # certified but stopped early: replaces the violating one
+    assert b[2].value == 12.0 and not done
+    b, done = run(13.0, 0.1, True, b)  # converged but worse: the better certified design stays
+    assert b[2].value == 12.0 and done
+    b, done = run(12.0, 0.1, True, b)  # converged, equal: wins the tie
+    assert b[0] and b[2].value == 12.0
+    b, done = run(14.0, -0.5, True, b)  # violating never replaces a certified design
+    assert b[0] and b[2].value == 12.0

@@ -12,6 +12,10 @@ Multi-start (the robust objective is not convex in the support): the starts of
 to the full loop with the box search (phase 2), until one certifies.  Inside the loop a step
 that changes a template is globalised by the true worst (accept / backtrack / shrink the trust
 region, :func:`_line_search`); phase-1 runs that meet an earlier run's path reuse its result.
+If no phase-2 run certifies, a restoration screens a finer support grid on every scenario the
+runs reached and runs phase 2 from its feasible points (up to RESTORE_ROUNDS rounds).  A spec on
+which no start is feasible even on the corners and whose best design fails certification is
+reported infeasible with its most-violated constraint at the least-violated support found.
 """
 from __future__ import annotations
 
@@ -371,6 +375,55 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     return starts + [(f"grid point {k + 1}", x) for k, x in enumerate(picked)]
 
 
+# support grid per axis of the restoration screen: finer than SCREEN_GRID, since it runs where
+# the feasible region is thin (the random spec of the restoration test has no feasible support
+# on a 7^3 grid, 2 on 15^3; 0.23 s on its 17 scenarios)
+RESTORE_GRID = 15
+RESTORE_ROUNDS = 3  # screen-and-run rounds of the restoration
+
+
+def _screen_starts(problem: RobustProblem, sc: Scenarios, avoid: list, k: int = 2) -> list:
+    """Up to k supports of a RESTORE_GRID^3 support grid feasible on ``sc``, best first, in
+    distinct L_g regions and not at a support in ``avoid``."""
+    sup = support_grid(problem, RESTORE_GRID)
+    worst, marg = robust_value(problem, sup, sc)
+    picked = []
+    for i in np.argsort(np.where(marg >= 0, worst, np.inf)):
+        if marg[i] < 0 or len(picked) == k:
+            break
+        x = {v: float(sup[v][i]) for v in VARIABLES}
+        if any(_same_support(problem, x, y) for y in avoid):
+            continue
+        if all(abs(x["Lg"] - y["Lg"]) > 0.2 * max(problem.bounds["Lg"][1], 1e-9) for _, y in picked):
+            picked.append((f"restoration grid point {len(picked) + 1}", x))
+    return picked
+
+
+def _phase2(problem, x1, scenarios, log, n_grid, name, best, tried):
+    """One phase-2 exchange run from x1 on ``scenarios``; returns (best so far, done), best as
+    (good, exchange result, certification); done when the run gave a good design."""
+    out = _exchange(problem, x1, scenarios, log, n_grid)
+    tried.append((dict(x1), out))
+    xn, sol, sc, w, info = out
+    if xn is None:
+        return best, False
+    info["start"] = name
+    # the exchange loop's last box search is the certification at this design (same grid,
+    # same polish); rerun it only if the loop stopped early
+    cert = w if (w is not None and w.grid == f"{n_grid}x{n_grid}") else certify(problem, xn, n_grid)
+    feasible = not violated(cert.margins)
+    good = feasible and not info.get("not_converged")
+    if best is None:
+        return (good, out, cert), good
+    # a certified design beats an uncertified one; between certified ones the lower objective
+    # wins, and a converged run (good) wins a tie with one that stopped early
+    b_feasible, b_value = not violated(best[2].margins), best[2].value
+    if feasible and (not b_feasible or cert.value < b_value - 1e-9
+                     or (good and not best[0] and cert.value <= b_value * (1 + REL_TOL) + 1e-9)):
+        best = (good, out, cert)
+    return best, good
+
+
 def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = None,
            use_seed: bool = True) -> DesignResult:
     """Choose K_x, K_theta, L_g for the spec's whole error box (see module docstring).
@@ -417,21 +470,34 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
             f"{w.value:.5g} N")
     phase1.sort(key=lambda t: (t[0], t[1]))
     best = None
+    tried = []  # (start, result) of the phase-2 runs
     for _, _, name, x1 in phase1[:3]:
-        out = _exchange(problem, x1, corners, log, n_grid)
-        xn, sol, sc, w, info = out
-        if xn is None:
-            continue
-        info["start"] = name
-        # the exchange loop's last box search is the certification at this design (same grid,
-        # same polish); rerun it only if the loop stopped early
-        cert = w if (w is not None and w.grid == f"{n_grid}x{n_grid}") else certify(problem, xn, n_grid)
-        feasible = not violated(cert.margins)
-        good = feasible and not info.get("not_converged")
-        if best is None or (good and (not best[0] or cert.value < best[2].value - 1e-9)):
-            best = (good, out, cert)
-        if good:
+        best, done = _phase2(problem, x1, corners, log, n_grid, name, best, tried)
+        if done:
             break
+    # restoration: the phase-2 runs found box scenarios that their templates could not satisfy
+    # (IPOPT: locally infeasible) or stopped early.  Screen a finer support grid on the corners
+    # plus every scenario the runs reached (and the violators at their last designs), run phase
+    # 2 from its best feasible points, and repeat with what those runs found.  On a random spec
+    # (tests/test_design.py::test_restoration...) the one phase-2 run ended 0.0075 mm inside the
+    # wedging limit; restoration finds a certified design.
+    aug, done_runs = corners, 0
+    for _ in range(RESTORE_ROUNDS):
+        if best is not None and best[0]:
+            break
+        sets = [aug]
+        for _, out in tried[done_runs:]:
+            if out[0] is not None:
+                sets += [out[2], search_worst(problem, out[0], n_grid)[1]]
+        done_runs = len(tried)
+        aug = Scenarios.concat(*sets).unique()
+        picks = _screen_starts(problem, aug, [x for x, _ in tried])
+        if not picks:
+            break
+        for name, x1 in picks:
+            best, done = _phase2(problem, x1, aug, log, n_grid, name, best, tried)
+            if done:
+                break
     elapsed = time.perf_counter() - t0
     if best is None:
         return _infeasible(problem, seed, log, elapsed, starts)
