@@ -96,8 +96,8 @@ def run(count: int, seed: int, out=print, rich: bool = False) -> dict:
     real = nlp_mod.DesignNLP.solve
     solves: list = []
 
-    def spy(self, start, radius=np.inf):
-        solves.append(real(self, start, radius))
+    def spy(self, start, radius=np.inf, **kw):
+        solves.append(real(self, start, radius, **kw))
         return solves[-1]
 
     nlp_mod.DesignNLP.solve = spy
@@ -137,9 +137,10 @@ def run(count: int, seed: int, out=print, rich: bool = False) -> dict:
     for msg, n in inf.most_common(5):
         out(f"  infeasible x{n}: {msg} ...")
     designed = [r for r in rows if "solves" in r]
-    out(f"IPOPT solves: {sum(r['solves'] for r in designed)}, of which unconverged after the "
-        f"second try {sum(r['unconverged'] for r in designed)}; second tries (exact Hessian) "
-        f"{sum(r['fallbacks'] for r in designed)} in {sum(r['fallbacks'] > 0 for r in designed)} designs")
+    out(f"IPOPT solves: {sum(r['solves'] for r in designed)}, of which unconverged "
+        f"{sum(r['unconverged'] for r in designed)} (phase 1 solves get no second try); second "
+        f"tries (exact Hessian, phase 2) {sum(r['fallbacks'] for r in designed)} in "
+        f"{sum(r['fallbacks'] > 0 for r in designed)} designs")
     ex = [r["exact"] for r in rows if "exact" in r]
     if ex:
         same = sum(e["same_sequence"] for e in ex)

@@ -259,9 +259,9 @@ def test_multistart_shortcuts_give_the_same_design(monkeypatch, results, shortcu
     else:
         real = nlp_mod.DesignNLP.solve
 
-        def forgetful(self, start, radius=np.inf):
+        def forgetful(self, start, radius=np.inf, **kw):
             self._solved.clear()
-            return real(self, start, radius)
+            return real(self, start, radius, **kw)
 
         monkeypatch.setattr(nlp_mod.DesignNLP, "solve", forgetful)
     r2 = design(load_spec(ROOT / "problems" / "design_uncertain.toml"))
@@ -281,8 +281,8 @@ def test_never_optimal_when_ipopt_did_not_converge(monkeypatch):
 
     real = nlp_mod.DesignNLP.solve
 
-    def unconverged(self, start, radius=np.inf):
-        return dataclasses.replace(real(self, start, radius), success=False,
+    def unconverged(self, start, radius=np.inf, **kw):
+        return dataclasses.replace(real(self, start, radius, **kw), success=False,
                                    status="Maximum_Iterations_Exceeded")
 
     monkeypatch.setattr(nlp_mod.DesignNLP, "solve", unconverged)
@@ -302,8 +302,8 @@ def test_optimal_only_on_a_converged_final_solve(monkeypatch, first_failure):
     real = nlp_mod.DesignNLP.solve
     calls = []
 
-    def flaky(self, start, radius=np.inf):
-        sol = real(self, start, radius)
+    def flaky(self, start, radius=np.inf, **kw):
+        sol = real(self, start, radius, **kw)
         calls.append(sol)
         if len(calls) >= first_failure:
             sol = dataclasses.replace(sol, success=False, status="Maximum_Iterations_Exceeded")
@@ -372,8 +372,8 @@ def test_fallback_solve_reaches_the_corner_optimum_where_lbfgs_stalls(monkeypatc
     real = nlp_mod.DesignNLP.solve
     sols = []
 
-    def spy(self, start, radius=np.inf):
-        sols.append(real(self, start, radius))
+    def spy(self, start, radius=np.inf, **kw):
+        sols.append(real(self, start, radius, **kw))
         return sols[-1]
 
     monkeypatch.setattr(nlp_mod.DesignNLP, "solve", spy)
@@ -537,3 +537,27 @@ def test_certified_design_beats_an_uncertified_one_and_converged_wins_ties():
     assert b[0] and b[2].value == 12.0
     b, done = run(14.0, -0.5, True, b)  # violating never replaces a certified design
     assert b[0] and b[2].value == 12.0
+
+
+def test_second_try_only_in_phase_two(monkeypatch):
+    """The exact-Hessian second try is offered to phase-2 solves (box search on) only."""
+    import rcc_opt.design.nlp as nlp_mod
+    import rcc_opt.design.solve as S
+
+    real_solve, real_loop = nlp_mod.DesignNLP.solve, S._exchange_loop
+    calls, phase = [], []
+
+    def spy(self, start, radius=np.inf, **kw):
+        calls.append((phase[-1], kw.get("second_try", True)))
+        return real_solve(self, start, radius, **kw)
+
+    def loop(problem, start, scenarios, log, n_grid, *a, **k):
+        phase.append(2 if n_grid is not None else 1)
+        return real_loop(problem, start, scenarios, log, n_grid, *a, **k)
+
+    monkeypatch.setattr(nlp_mod.DesignNLP, "solve", spy)
+    monkeypatch.setattr(S, "_exchange_loop", loop)
+    r = design(load_spec(ROOT / "problems" / "design_paper.toml"))
+    assert r.status == "optimal"
+    assert {p for p, _ in calls} == {1, 2}
+    assert all(second == (p == 2) for p, second in calls)

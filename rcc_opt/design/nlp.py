@@ -154,6 +154,7 @@ WORKING_OBJ = 0.5
 WORKING_MARGIN = 0.5
 WORKING_TOL = 1e-8
 WORKING_ROUNDS = 8
+FALLBACK_MAX_ITER = 200  # iterations of the exact-Hessian second try
 
 
 def template_function(problem: RobustProblem, tpl: Template):
@@ -399,13 +400,15 @@ class DesignNLP:
                     "ipopt.hessian_approximation": "limited-memory"}
             if fallback:
                 # L-BFGS can stall near a degenerate optimum (a corner of the bounds with
-                # several active rows).  Over 120 random specs (benchmarks/fuzz_design.py) 104
-                # solves stopped at max_iter without this second try and 6 with it, one design
-                # went from "failed" (0.006 % above the optimum: every phase-2 solve stalled,
-                # tests/test_design.py::test_fallback_solve_reaches...) to optimal, and the
-                # total time did not grow (51.6 s -> 50.3 s: fewer futile outer iterations).
-                # Not the first try: from far starts the exact Hessian is the slower of the two.
-                opts.update({"ipopt.hessian_approximation": "exact", "ipopt.max_iter": 200})
+                # several active rows): on a random spec every phase-2 solve stopped at max_iter
+                # 0.006 % above the optimum and the design came out "failed"; the exact Hessian
+                # converges there in 29 iterations (tests/test_design.py::test_fallback_solve_
+                # reaches...).  Of 55 successful second tries over 120 random specs
+                # (benchmarks/fuzz_design.py) 5 needed 100-175 iterations, the restoration
+                # test's among them, hence 200.  Used in phase 2 only (solve(second_try=)); with
+                # it the 120 designs took 47.7 s against 51.6 s without (fewer futile outer
+                # iterations).  Not the first try: from far starts the exact Hessian is slower.
+                opts.update({"ipopt.hessian_approximation": "exact", "ipopt.max_iter": FALLBACK_MAX_ITER})
             idx = np.flatnonzero(rows).tolist()
             nlp = {"x": self._zz, "p": self._Pv, "f": self._zz[-1], "g": self._G[idx]}
             self._solvers[key] = ca.nlpsol("design", "ipopt", nlp, opts)
@@ -436,9 +439,11 @@ class DesignNLP:
         keep |= ~isobj & (margin < WORKING_MARGIN)
         return keep | (name == "model_validity")
 
-    def solve(self, start: dict, radius: float = np.inf) -> NLPSolution:
+    def solve(self, start: dict, radius: float = np.inf, second_try: bool = True) -> NLPSolution:
         """Solve from ``start``; ``radius`` is a trust region on the scaled design variables
-        (log K, L_g / L_ref) around the start.
+        (log K, L_g / L_ref) around the start.  second_try: after an unconverged IPOPT run,
+        run again from the same start with the exact Hessian (:meth:`_solver`) and keep that
+        answer if it converged (``NLPSolution.fallbacks`` counts these tries).
 
         Working set (an exact constraint-generation scheme, not an approximation): IPOPT's
         linear algebra grows with the number of rows and most of the hundreds of peak
@@ -483,7 +488,7 @@ class DesignNLP:
             sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg[rows], ubg=ubg[rows])
             st = solver.stats()
             iters += int(st["iter_count"])
-            if not st["success"]:
+            if not st["success"] and second_try:
                 # second try from the same start with the exact Hessian; its answer is taken
                 # only if it converged (else the first try's status stands and the caller
                 # sees a solve that did not converge)

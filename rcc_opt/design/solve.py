@@ -295,7 +295,11 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
             mine.append((dict(x), radius))
         tpl = identify_templates(problem, x, sc)
         nlp = DesignNLP(problem, sc, tpl, scale=fx if np.isfinite(fx) and fx > 0 else 1.0)
-        sol = nlp.solve(x, radius)
+        # the exact-Hessian second try after an unconverged solve only in phase 2 (n_grid set):
+        # a phase-1 solve from a far start that runs out of iterations is mostly wandering where
+        # its templates no longer hold, and the second try there cost 0.1-0.3 s on the
+        # built-in problem for nothing; phase 1 only ranks the starts
+        sol = nlp.solve(x, radius, second_try=n_grid is not None)
         total_iter += sol.iterations
         if not sol.success and sol.max_violation > 1e-6:
             log.append({"outer": outer, "status": sol.status, "scenarios": len(sc)})
