@@ -379,7 +379,7 @@ def test_fallback_solve_reaches_the_corner_optimum_where_lbfgs_stalls(monkeypatc
     monkeypatch.setattr(nlp_mod.DesignNLP, "solve", spy)
     r = design_toml(STALL_SPEC)
     assert r.status == "optimal", r.message
-    assert sum(s.fallbacks for s in sols) >= 1  # the second try was needed and used
+    assert sum(s.fallbacks for s in sols) >= 1  # a second try is made here
     assert r.support["Kx"] == pytest.approx(1.0) and r.support["Lg"] == pytest.approx(100.0)
     # no support near the answer is better: K_theta on a fine line through it (K_x, L_g bound)
     pb = r.problem
@@ -468,8 +468,8 @@ def test_spec_no_support_satisfies_is_infeasible_not_failed():
 
 
 # a random spec (benchmarks/fuzz_design.py --rich, seed 2, case 25): clearance band, payload,
-# force-direction error and contact-force limit; the one phase-2 run ended 0.0075 mm inside the
-# wedging limit (IPOPT locally infeasible once the box search added the violating scenarios)
+# force-direction error and contact-force limit; the phase-2 runs ended with the wedging limit
+# violated by 0.0075 mm (IPOPT locally infeasible once the box search added the violators)
 THIN_SPEC = """
 name = "thin_feasible_region"
 [peg]
@@ -498,7 +498,7 @@ max_contact_force = "59.443679430521115 N"
 def test_restoration_finds_a_certified_design_in_a_thin_feasible_region():
     r = design_toml(THIN_SPEC)
     assert r.status == "optimal", r.message
-    assert r.solver["start"].startswith("restoration grid point")
+    assert r.solver["start"].startswith("restoration ")
     assert not violated(r.worst.margins)
     # the certification is independent of the search: redo it
     c = certify(r.problem, r.support)
@@ -507,9 +507,21 @@ def test_restoration_finds_a_certified_design_in_a_thin_feasible_region():
     assert not violated(certify(r.problem, r.support, 61).margins)
 
 
-def test_certified_design_beats_an_uncertified_one_and_converged_wins_ties():
-    from rcc_opt.design.solve import Worst, _phase2
+def _fake_phase2(pb, cert, info, best):
+    """_phase2 with an exchange run that returns ``cert`` as its certification (at once)."""
     import rcc_opt.design.solve as S
+
+    out = ({"Kx": 1.0, "Kt": 5e3, "Lg": cert.value}, None, None, cert, info)
+    orig = S._exchange
+    S._exchange = lambda *a, **k: out
+    try:
+        return S._phase2(pb, {}, None, [], 41, "x", best, [])
+    finally:
+        S._exchange = orig
+
+
+def test_certified_design_beats_an_uncertified_one_and_converged_wins_ties():
+    from rcc_opt.design.solve import Worst
 
     pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
 
@@ -518,25 +530,74 @@ def test_certified_design_beats_an_uncertified_one_and_converged_wins_ties():
                      grid="41x41", n=1, wedging_exact=0)
 
     def run(value, margin, converged, best):
-        out = ({"Kx": 1.0, "Kt": 5e3, "Lg": value}, None, None, cert(value, margin),
-               {} if converged else {"not_converged": True})
-        orig = S._exchange
-        S._exchange = lambda *a, **k: out
-        try:
-            return _phase2(pb, {}, None, [], 41, "x", best, [])
-        finally:
-            S._exchange = orig
+        return _fake_phase2(pb, cert(value, margin), {} if converged else {"not_converged": True},
+                            best)
 
     b, done = run(10.0, -1.0, True, None)  # violates: not good
     assert not b[0] and not done
     b, done = run(12.0, 0.1, False, b)  # certified but stopped early: replaces the violating one
     assert b[2].value == 12.0 and not done
-    b, done = run(13.0, 0.1, True, b)  # converged but worse: the better certified design stays
-    assert b[2].value == 12.0 and done
-    b, done = run(12.0, 0.1, True, b)  # converged, equal: wins the tie
-    assert b[0] and b[2].value == 12.0
+    b, done = run(13.0, 0.1, True, b)  # converged but worse: the better certified design stays,
+    assert b[2].value == 12.0 and not done  # and the search goes on (the best is unconverged)
+    b, done = run(12.0, 0.1, True, b)  # converged, equal: wins the tie, and the search ends
+    assert b[0] and b[2].value == 12.0 and done
     b, done = run(14.0, -0.5, True, b)  # violating never replaces a certified design
     assert b[0] and b[2].value == 12.0
+
+
+def test_less_violated_uncertified_design_is_kept():
+    from rcc_opt.design.solve import Worst
+
+    pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
+
+    def run(margin, best):
+        return _fake_phase2(pb, Worst(value=1.0, index=0, scenario={},
+                                      margins={"no_wedging": (margin, 0)}, grid="41x41", n=1,
+                                      wedging_exact=0), {}, best)
+
+    b, _ = run(-1.0, None)
+    b, _ = run(-0.1, b)
+    assert b[2].margins["no_wedging"][0] == -0.1
+    b, _ = run(-0.5, b)
+    assert b[2].margins["no_wedging"][0] == -0.1
+
+
+# found by a review: rich fuzz seed 2 case 73 with the lateral error scaled by 0.996 has a
+# certified design (K_x 68.59, K_theta 3.85e5, L_g 16.01: 83.26 N), but no start was feasible on
+# the corners in phase 1 and the infeasible rule called it infeasible; restoration picks are
+# feasible on the corners, so the search failed and the status must say so
+SEARCH_FAILS_SPEC = """
+name = "search_fails"
+[peg]
+diameter = {min = "27.00990104309586 mm", max = "27.01105626990435 mm"}
+[hole]
+diameter = {min = "27.02198934442962 mm", max = "27.023144571238113 mm"}
+chamfer_width = "1.0669577656819185 mm"
+chamfer_angle = "56.966448625615584 deg"
+depth = "24.178411515901725 mm"
+[contact]
+friction = 0.28139409788006403
+[errors]
+lateral = {min = "-0.9794618518937012 mm", max = "1.044160892007065 mm"}
+angular = {min = "-0.04583123253801772 deg", max = "0.006928900259458001 deg"}
+""" + PAPER_BOUNDS + """\
+force_direction_error = "2.5943668257250496 deg"
+[payload]
+mass = "0.3791797828398769 kg"
+com_distance = "25.807076970819786 mm"
+orientation = "146.48957834021567 deg"
+[objective]
+minimize = "peak_insertion_force"
+"""
+
+
+def test_spec_with_a_certified_design_is_never_called_infeasible():
+    r = design_toml(SEARCH_FAILS_SPEC)
+    known = {"Kx": 68.59, "Kt": 3.85e5, "Lg": 16.01}
+    assert not violated(certify(r.problem, known).margins)  # the spec is feasible
+    assert r.status != "infeasible", r.message
+    if r.status == "failed" and r.solver["status"] == "exchange loop not converged":
+        assert r.solver["nlp_objective"] is None and r.sensitivities == []
 
 
 def test_second_try_only_in_phase_two(monkeypatch):

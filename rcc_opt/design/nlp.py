@@ -404,10 +404,11 @@ class DesignNLP:
                 # 0.006 % above the optimum and the design came out "failed"; the exact Hessian
                 # converges there in 29 iterations (tests/test_design.py::test_fallback_solve_
                 # reaches...).  Of 55 successful second tries over 120 random specs
-                # (benchmarks/fuzz_design.py) 5 needed 100-175 iterations, the restoration
-                # test's among them, hence 200.  Used in phase 2 only (solve(second_try=)); with
-                # it the 120 designs took 47.7 s against 51.6 s without (fewer futile outer
-                # iterations).  Not the first try: from far starts the exact Hessian is slower.
+                # (benchmarks/fuzz_design.py) 5 needed 100-175 iterations, and the restoration
+                # test's needs about 186, hence 200.  Used in phase 2 only (solve(second_try=)):
+                # the 120 designs took 51.6 s without second tries, 50.3 s with them in both
+                # phases and 47.7 s in phase 2 only (one run each; the phase-1 tries were the
+                # cost).  Not the first try: from far starts the exact Hessian is slower.
                 opts.update({"ipopt.hessian_approximation": "exact", "ipopt.max_iter": FALLBACK_MAX_ITER})
             idx = np.flatnonzero(rows).tolist()
             nlp = {"x": self._zz, "p": self._Pv, "f": self._zz[-1], "g": self._G[idx]}

@@ -302,7 +302,8 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
         sol = nlp.solve(x, radius, second_try=n_grid is not None)
         total_iter += sol.iterations
         if not sol.success and sol.max_violation > 1e-6:
-            log.append({"outer": outer, "status": sol.status, "scenarios": len(sc)})
+            log.append({"outer": outer, "status": sol.status, "iterations": sol.iterations,
+                        "fallbacks": sol.fallbacks, "scenarios": len(sc)})
             if last is None:
                 return None, sol, sc, None, {"outer": outer, "iterations": total_iter}
             break
@@ -386,9 +387,10 @@ RESTORE_GRID = 15
 RESTORE_ROUNDS = 3  # screen-and-run rounds of the restoration
 
 
-def _screen_starts(problem: RobustProblem, sc: Scenarios, avoid: list, k: int = 2) -> list:
+def _screen_starts(problem: RobustProblem, sc: Scenarios, avoid: list, rnd: int = 1,
+                   k: int = 2) -> list:
     """Up to k supports of a RESTORE_GRID^3 support grid feasible on ``sc``, best first, in
-    distinct L_g regions and not at a support in ``avoid``."""
+    distinct L_g regions and not at a support in ``avoid``; named by restoration round rnd."""
     sup = support_grid(problem, RESTORE_GRID)
     worst, marg = robust_value(problem, sup, sc)
     picked = []
@@ -399,7 +401,7 @@ def _screen_starts(problem: RobustProblem, sc: Scenarios, avoid: list, k: int = 
         if any(_same_support(problem, x, y) for y in avoid):
             continue
         if all(abs(x["Lg"] - y["Lg"]) > 0.2 * max(problem.bounds["Lg"][1], 1e-9) for _, y in picked):
-            picked.append((f"restoration grid point {len(picked) + 1}", x))
+            picked.append((f"restoration {rnd}, grid point {len(picked) + 1}", x))
     return picked
 
 
@@ -420,12 +422,25 @@ def _phase2(problem, x1, scenarios, log, n_grid, name, best, tried):
     if best is None:
         return (good, out, cert), good
     # a certified design beats an uncertified one; between certified ones the lower objective
-    # wins, and a converged run (good) wins a tie with one that stopped early
+    # wins, and a converged run (good) wins a tie with one that stopped early; between
+    # uncertified ones the less violated (worst normalised margin) wins
     b_feasible, b_value = not violated(best[2].margins), best[2].value
-    if feasible and (not b_feasible or cert.value < b_value - 1e-9
-                     or (good and not best[0] and cert.value <= b_value * (1 + REL_TOL) + 1e-9)):
+    if feasible:
+        better = (not b_feasible or cert.value < b_value - 1e-9
+                  or (good and not best[0] and cert.value <= b_value * (1 + REL_TOL) + 1e-9))
+    else:
+        better = not b_feasible and _worst_margin(problem, cert) > _worst_margin(problem, best[2])
+    if better:
         best = (good, out, cert)
-    return best, good
+    # done only when the best design is converged and certified: a converged run that loses to
+    # a lower certified but unconverged design does not end the search
+    return best, best[0]
+
+
+def _worst_margin(problem: RobustProblem, w: Worst) -> float:
+    """Smallest constraint margin of a certification, normalised as in robust_value."""
+    scale = {"mm": problem.w, "N": problem.max_insertion_force, "rad": 1.0, "-": 1.0}
+    return min(m / scale[UNIT_OF[k]] for k, (m, _) in w.margins.items())
 
 
 def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = None,
@@ -483,10 +498,11 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
     # (IPOPT: locally infeasible) or stopped early.  Screen a finer support grid on the corners
     # plus every scenario the runs reached (and the violators at their last designs), run phase
     # 2 from its best feasible points, and repeat with what those runs found.  On a random spec
-    # (tests/test_design.py::test_restoration...) the one phase-2 run ended 0.0075 mm inside the
-    # wedging limit; restoration finds a certified design.
+    # (tests/test_design.py::test_restoration...) the phase-2 runs ended with the wedging limit
+    # violated by 0.0075 mm; restoration finds a certified design.
     aug, done_runs = corners, 0
-    for _ in range(RESTORE_ROUNDS):
+    corner_feasible = any(not p[0] for p in phase1)  # some design feasible on the corners
+    for rnd in range(1, RESTORE_ROUNDS + 1):
         if best is not None and best[0]:
             break
         sets = [aug]
@@ -495,7 +511,8 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
                 sets += [out[2], search_worst(problem, out[0], n_grid)[1]]
         done_runs = len(tried)
         aug = Scenarios.concat(*sets).unique()
-        picks = _screen_starts(problem, aug, [x for x, _ in tried])
+        picks = _screen_starts(problem, aug, [x for x, _ in tried], rnd)
+        corner_feasible |= bool(picks)  # aug holds the corners
         if not picks:
             break
         for name, x1 in picks:
@@ -503,15 +520,22 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
             if done:
                 break
     elapsed = time.perf_counter() - t0
+    reached = [out[0] for _, out in tried if out[0] is not None]
+    corner_feasible |= any(not violated(evaluate_worst(problem, x, corners).margins) for x in reached)
     if best is None:
-        return _infeasible(problem, seed, log, elapsed, starts)
-    if not best[0] and violated(best[2].margins) and all(p[0] for p in phase1):
-        # no start became feasible even on the corner scenarios, and the best phase-2 design
-        # violates the certification: the spec is reported infeasible with the constraint
-        # nearest to satisfiable, not as a solver failure (a search result, not a proof; the
-        # message says "found")
-        return _infeasible(problem, seed, log, elapsed, starts, also=[best[1][0]])
+        return _infeasible(problem, seed, log, elapsed, starts, also=reached, scenarios=aug)
+    if violated(best[2].margins) and not corner_feasible:
+        # no start and no support of the restoration screen is feasible even on the corner
+        # scenarios, and no design found passes the certification: the spec is reported
+        # infeasible with the constraint nearest to satisfiable, not as a solver failure (a
+        # search result, not a proof; the message says "found").  Where some design was
+        # feasible on the corners the search failed, and the status says so ("failed").
+        return _infeasible(problem, seed, log, elapsed, starts, also=reached, scenarios=aug)
     good, (xn, sol, sc, w, info), cert = best
+    if info.get("not_converged") and not _same_support(problem, sol.support, xn):
+        # the loop stopped on a point other than its last NLP solution (an accepted line-search
+        # step): that solution's status, multipliers and sensitivities are not this design's
+        sol = None
     feasible = not violated(cert.margins)
     status = "optimal" if good else "failed"
     if not feasible:
@@ -526,12 +550,18 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
     return DesignResult(
         status=status, message=msg, problem=problem, support=xn, objective=cert.value,
         worst=cert, constraints=constraints, seed=seed,
-        solver={"status": sol.status, "iterations": info["iterations"],
+        solver={"status": sol.status if sol is not None else "exchange loop not converged",
+                "iterations": info["iterations"],
                 "outer_iterations": info["outer"], "scenarios": len(sc), "time_s": elapsed,
-                "start": info.get("start"), "nlp_objective": sol.objective,
-                # exact-Hessian second tries after unconverged quasi-Newton solves, all starts
-                "fallbacks": sum(e.get("fallbacks", 0) for e in log)},
-        sensitivities=sensitivities(problem, sol, sc), history=log)
+                "start": info.get("start"),
+                "nlp_objective": sol.objective if sol is not None else None,
+                "fallbacks": _fallbacks(log)},
+        sensitivities=sensitivities(problem, sol, sc) if sol is not None else [], history=log)
+
+
+def _fallbacks(log: list) -> int:
+    """Exact-Hessian second tries after unconverged quasi-Newton solves, over all runs."""
+    return sum(e.get("fallbacks", 0) for e in log)
 
 
 def certify(problem: RobustProblem, support: dict, n: int = 41) -> Worst:
@@ -558,17 +588,21 @@ def run_seed(spec, problem) -> dict:
 
 
 def constraint_records(problem, support, cert: Worst, sol, sc) -> list:
+    """Margins of the certification, with NLP sensitivities where sol (the NLP solution at
+    this support) is given; sol None: no sensitivities."""
     out = []
-    lam = sol.lam
+    lam = sol.lam if sol is not None else {}
     for name, (m, _) in cert.margins.items():
         unit = UNIT_OF[name]
         tol = {"mm": 1e-3, "N": 1e-3 * problem.max_insertion_force, "rad": 1e-6, "-": 0}[unit]
         sens = None
         # multipliers of the normalised limits e / limit <= 1: d(objective)/d(limit) =
         # -lambda * scale / limit (CasADi's lam_g > 0 on an active upper bound)
-        if name == "insertion_force":
+        if sol is None:
+            pass
+        elif name == "insertion_force":
             sens = -lam.get(name, 0.0) * sol.scale / problem.max_insertion_force
-        if name == "contact_force_limit" and problem.max_contact_force:
+        elif name == "contact_force_limit" and problem.max_contact_force:
             sens = -lam.get(name, 0.0) * sol.scale / problem.max_contact_force
         active = bool(abs(m) <= tol)
         if sens is not None and not active:
@@ -585,7 +619,8 @@ def constraint_records(problem, support, cert: Worst, sol, sc) -> list:
         active = bool(rel < 1e-4)
         out.append({"name": f"support.{SPEC_KEY[v]}.{side}", "margin": float(min(x - lo, hi - x)),
                     "unit": UNITS[v], "active": active,
-                    "sensitivity": sol.bound_sensitivity.get(v) if active else None})
+                    "sensitivity": sol.bound_sensitivity.get(v) if active and sol is not None
+                    else None})
     return out
 
 
@@ -622,31 +657,38 @@ def sensitivities(problem: RobustProblem, sol, sc: Scenarios) -> list:
     return out
 
 
-def _infeasible(problem, seed, log, elapsed, starts, also=()) -> DesignResult:
-    """No start reached a feasible NLP point: report the constraint nearest to satisfiable, at
-    the least-violated support of the screening grid and of ``also`` (designs the search
-    reached)."""
-    sup = support_grid(problem, SCREEN_GRID)
+def _infeasible(problem, seed, log, elapsed, starts, also=(), scenarios=None) -> DesignResult:
+    """No design found passes the certification and none is feasible even on the corners:
+    report the constraint nearest to satisfiable at the least-violated support of the
+    restoration grid and of ``also`` (designs the search reached), on ``scenarios`` (the
+    corners and the scenarios the search added; default the corners)."""
+    sc = problem.corner_scenarios() if scenarios is None else scenarios
+    sup = support_grid(problem, RESTORE_GRID)
     for x in also:
         sup = {v: np.append(sup[v], x[v]) for v in VARIABLES}
-    corners = problem.corner_scenarios()
-    res_best = None
-    worst, marg = robust_value(problem, sup, corners)
+    worst, marg = robust_value(problem, sup, sc)
     i = int(np.argmax(marg))
     x = {v: float(sup[v][i]) for v in VARIABLES}
-    w = evaluate_worst(problem, x, corners)
-    v = violated(w.margins) or {k: m for k, m in w.margins.items()}
-    name, (m, _) = min(v.items(), key=lambda kv: kv[1][0])
-    msg = (f"no support within the bounds satisfies every constraint; the least-violated design "
-           f"found ({_fmt_support(x)}) still violates {name} by {-m:.4g} {UNIT_OF[name]}")
+    w = evaluate_worst(problem, x, sc)
+    v = violated(w.margins)
+    if v:
+        name, (m, _) = min(v.items(), key=lambda kv: kv[1][0])
+        msg = (f"no support within the bounds satisfies every constraint; the least-violated "
+               f"design found ({_fmt_support(x)}) still violates {name} by {-m:.4g} "
+               f"{UNIT_OF[name]}")
+    else:  # every NLP solve failed, yet a screened support satisfies the scenarios checked
+        msg = (f"no design could be certified: every IPOPT solve failed; the support "
+               f"{_fmt_support(x)} satisfies the {len(sc)} scenarios checked but was not certified")
     return DesignResult(status="infeasible", message=msg, problem=problem, support=None,
                         objective=None, worst=w,
                         constraints=[{"name": k, "margin": mm, "unit": UNIT_OF[k],
                                       "active": mm < 0, "sensitivity": None}
                                      for k, (mm, _) in w.margins.items()],
                         seed=seed, solver={"status": log[-1]["status"] if log else "not run",
-                                           "iterations": 0, "outer_iterations": len(log),
-                                           "scenarios": len(corners), "time_s": elapsed})
+                                           "iterations": sum(e.get("iterations", 0) for e in log),
+                                           "outer_iterations": len(log),
+                                           "scenarios": len(sc), "time_s": elapsed,
+                                           "fallbacks": _fallbacks(log)})
 
 
 def _fmt_support(x: dict) -> str:
