@@ -409,7 +409,8 @@ class DesignNLP:
                 # the 120 designs took 51.6 s without second tries, 50.3 s with them in both
                 # phases and 47.7 s in phase 2 only (one run each; the phase-1 tries were the
                 # cost).  Not the first try: from far starts the exact Hessian is slower.
-                opts.update({"ipopt.hessian_approximation": "exact", "ipopt.max_iter": FALLBACK_MAX_ITER})
+                opts.update({"ipopt.hessian_approximation": "exact",
+                             "ipopt.max_iter": FALLBACK_MAX_ITER})
             idx = np.flatnonzero(rows).tolist()
             nlp = {"x": self._zz, "p": self._Pv, "f": self._zz[-1], "g": self._G[idx]}
             self._solvers[key] = ca.nlpsol("design", "ipopt", nlp, opts)

@@ -212,10 +212,15 @@ def robust_value(problem: RobustProblem, supports: dict, sc: Scenarios) -> tuple
     obj = problem.objective_values(res).reshape(n, m)
     worst = np.where(np.isfinite(obj), obj, np.inf).max(axis=1)
     marg = problem.margins(res, rep)
-    scale = {"mm": problem.w, "N": problem.max_insertion_force, "rad": 1.0, "-": 1.0}
+    scale = _margin_scale(problem)
     mm = np.min(np.stack([v.reshape(n, m).min(axis=1) / scale[UNIT_OF[k]]
                           for k, v in marg.items()]), axis=0)
     return worst, mm
+
+
+def _margin_scale(problem: RobustProblem) -> dict:
+    """Per unit, what a constraint margin is divided by to compare constraints (robust_value)."""
+    return {"mm": problem.w, "N": problem.max_insertion_force, "rad": 1.0, "-": 1.0}
 
 
 def midpoint(problem: RobustProblem) -> dict:
@@ -370,14 +375,23 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     worst, marg = robust_value(problem, sup, problem.corner_scenarios())
     feas = marg >= 0
     order = np.argsort(np.where(feas, worst, np.inf)) if feas.any() else np.argsort(-marg)
-    picked = []
+    picked = _distinct_lg(problem, sup, order, 2)
+    return starts + [(f"grid point {k + 1}", x) for k, x in enumerate(picked)]
+
+
+def _distinct_lg(problem: RobustProblem, sup: dict, order, k: int, avoid=()) -> list[dict]:
+    """The first k supports of grid ``sup`` in ``order`` whose L_g differ pairwise by more than
+    a fifth of the L_g range's top, skipping any at a support in ``avoid``."""
+    picked: list = []
     for i in order:
         x = {v: float(sup[v][i]) for v in VARIABLES}
+        if any(_same_support(problem, x, y) for y in avoid):
+            continue
         if all(abs(x["Lg"] - y["Lg"]) > 0.2 * max(problem.bounds["Lg"][1], 1e-9) for y in picked):
             picked.append(x)
-        if len(picked) == 2:
+        if len(picked) == k:
             break
-    return starts + [(f"grid point {k + 1}", x) for k, x in enumerate(picked)]
+    return picked
 
 
 # support grid per axis of the restoration screen: finer than SCREEN_GRID, since it runs where
@@ -393,21 +407,15 @@ def _screen_starts(problem: RobustProblem, sc: Scenarios, avoid: list, rnd: int 
     distinct L_g regions and not at a support in ``avoid``; named by restoration round rnd."""
     sup = support_grid(problem, RESTORE_GRID)
     worst, marg = robust_value(problem, sup, sc)
-    picked = []
-    for i in np.argsort(np.where(marg >= 0, worst, np.inf)):
-        if marg[i] < 0 or len(picked) == k:
-            break
-        x = {v: float(sup[v][i]) for v in VARIABLES}
-        if any(_same_support(problem, x, y) for y in avoid):
-            continue
-        if all(abs(x["Lg"] - y["Lg"]) > 0.2 * max(problem.bounds["Lg"][1], 1e-9) for _, y in picked):
-            picked.append((f"restoration {rnd}, grid point {len(picked) + 1}", x))
-    return picked
+    order = np.argsort(np.where(marg >= 0, worst, np.inf))
+    order = order[marg[order] >= 0]  # feasible on sc, best first
+    return [(f"restoration {rnd}, grid point {j + 1}", x)
+            for j, x in enumerate(_distinct_lg(problem, sup, order, k, avoid))]
 
 
 def _phase2(problem, x1, scenarios, log, n_grid, name, best, tried):
     """One phase-2 exchange run from x1 on ``scenarios``; returns (best so far, done), best as
-    (good, exchange result, certification); done when the run gave a good design."""
+    (good, exchange result, certification); done when the best is good (converged, certified)."""
     out = _exchange(problem, x1, scenarios, log, n_grid)
     tried.append((dict(x1), out))
     xn, sol, sc, w, info = out
@@ -439,7 +447,7 @@ def _phase2(problem, x1, scenarios, log, n_grid, name, best, tried):
 
 def _worst_margin(problem: RobustProblem, w: Worst) -> float:
     """Smallest constraint margin of a certification, normalised as in robust_value."""
-    scale = {"mm": problem.w, "N": problem.max_insertion_force, "rad": 1.0, "-": 1.0}
+    scale = _margin_scale(problem)
     return min(m / scale[UNIT_OF[k]] for k, (m, _) in w.margins.items())
 
 

@@ -60,14 +60,6 @@ _PARETO_KEYS = ("key", "values", "range", "sense")
 _RANGE_KEYS = ("start", "stop", "count", "scale")
 
 
-# how the reports and the console show a swept key: (unit, factor from base units).  Angles in
-# degrees (a designer reads 0.5 deg, not 0.008727 rad); study.csv, study.parquet and the point
-# records keep base units.
-SHOWN_UNIT = {"length": ("mm", 1.0), "angle": ("deg", 180.0 / math.pi), "force": ("N", 1.0),
-              "lateral_stiffness": ("N/mm", 1.0), "angular_stiffness": ("N mm/rad", 1.0),
-              "mass": ("kg", 1.0), "acceleration": ("mm/s^2", 1.0), "dimensionless": ("", 1.0)}
-
-
 @dataclass(frozen=True)
 class Axis:
     """One swept key: the values as applied (raw) and in base units."""
@@ -81,8 +73,13 @@ class Axis:
 
     @property
     def shown(self) -> tuple[str, float]:
-        """(unit, factor from base units) in which reports and the console show this key."""
-        return SHOWN_UNIT.get(self.kind, (base_unit(self.kind), 1.0))
+        """(unit, factor from base units) in which reports and the console show this key: the
+        base unit, but angles in deg (a designer reads 0.5 deg, not 0.008727 rad); study.csv,
+        study.parquet and the point records keep base units."""
+        if self.kind == "angle":
+            return "deg", 180.0 / math.pi
+        u = base_unit(self.kind)
+        return ("" if u == "1" else u.replace("*", " ")), 1.0
 
 
 @dataclass(frozen=True)

@@ -161,8 +161,8 @@ def study_document(spec, plan, df, info: dict) -> list:
     head.append("active constraints")
     rows = []
     for _, r in df.iterrows():
-        row = [str(r["point"]), *[num(r[a.key] * a.shown[1]) for a in plan.axes], r["status"], num(r["Kx"]),
-               num(r["Ktheta"]), num(r["Lg"]), num(r["objective"])]
+        row = [str(r["point"]), *[num(r[a.key] * a.shown[1]) for a in plan.axes], r["status"],
+               num(r["Kx"]), num(r["Ktheta"]), num(r["Lg"]), num(r["objective"])]
         if plan.mode == "pareto":
             row.append("yes" if r["pareto"] else "")
         row.append(", ".join(_short(c) for c in r["active"].split(";") if c) or "-")
@@ -173,7 +173,7 @@ def study_document(spec, plan, df, info: dict) -> list:
         b.append(Heading("Infeasible and failed points"))
         b.append(Bullets([f"point {r['point']} ("
                           + ", ".join(f"{a.key} = {num(r[a.key] * a.shown[1])} {a.shown[0]}".rstrip()
-                                      for a in plan.axes) + f"): "
+                                      for a in plan.axes) + "): "
                           f"{r['status']}: {r['message']}" for _, r in bad.iterrows()]))
     b.append(Heading("Figures"))
     for k, a in enumerate(plan.axes):
