@@ -34,6 +34,9 @@ from rcc_opt.spec import SpecError, parse_spec  # noqa: E402
 from rcc_opt.verify import exact_check  # noqa: E402
 
 
+SLOW_S = 5.0  # designs slower than this are listed by name
+
+
 def random_spec(rng, k: int, rich: bool = False) -> dict:
     """One random design spec (a parsed-TOML dict).  rich: each optional feature with
     probability 0.3: friction and diameter bands, an asymmetric error box, a payload, the
@@ -133,9 +136,12 @@ def run(count: int, seed: int, out=print, rich: bool = False) -> dict:
             out(f"  fuzz{r['k']}: {r['status']}: {r['message']}")
             if r["status"] == "crash":
                 out(f"    spec: {r['raw']}")
-    inf = Counter(r["message"].split(" (")[0].split(";")[0][:70] for r in rows if r["status"] == "infeasible")
-    for msg, n in inf.most_common(5):
-        out(f"  infeasible x{n}: {msg} ...")
+    inf: dict = {}
+    for r in rows:
+        if r["status"] == "infeasible":
+            inf.setdefault(r["message"].split(" (")[0].split(";")[0][:70], []).append(r["k"])
+    for msg, ks in sorted(inf.items(), key=lambda kv: -len(kv[1])):
+        out(f"  infeasible x{len(ks)}: {msg} ... (fuzz{', fuzz'.join(map(str, ks))})")
     designed = [r for r in rows if "solves" in r]
     out(f"IPOPT solves: {sum(r['solves'] for r in designed)}, of which unconverged "
         f"{sum(r['unconverged'] for r in designed)} (phase 1 solves get no second try); second "
@@ -161,6 +167,9 @@ def run(count: int, seed: int, out=print, rich: bool = False) -> dict:
     if times:
         out(f"design time (non-infeasible): median {statistics.median(times):.3f} s, "
             f"max {max(times):.3f} s, total {sum(times):.1f} s")
+        slow = sorted((r for r in designed if r["time_s"] > SLOW_S), key=lambda r: -r["time_s"])
+        for r in slow:
+            out(f"  slow: fuzz{r['k']} {r['time_s']:.2f} s ({r['status']}, {r['solves']} IPOPT solves)")
     return {"rows": rows, "counts": counts}
 
 

@@ -287,10 +287,9 @@ class DesignNLP:
         # model validity of the one-point formulas: K_theta > K_x (mu r)^2/4 [10]-[11]
         mur = max(problem.mu) * max(r for r, _ in problem.radii)
         add(Kt / (Kx * mur**2 / 4) - 1.01 + 0 * t, 0.0, ca.inf, "model_validity")
-        if problem.force_direction_error is not None:
+        Lmax = problem.lg_max_force_direction
+        if Lmax is not None:
             # [69] with lambda = 1: tan(phi) = 1/(L_g/r - 2 mu) >= tan(phi_err) unless 1/mu binds
-            r_min = min(r for r, _ in problem.radii)
-            Lmax = r_min * (2 * min(problem.mu) + 1 / np.tan(problem.force_direction_error))
             add(Lg / Lmax + 0 * t, -ca.inf, 1.0, "force_direction")
         self.gname = gname
         self.gscen = np.array(gscen)
@@ -362,6 +361,11 @@ class DesignNLP:
                 out[v] = lo
             else:
                 x = float(z[self.names.index(v)])
+                if v == "Lg" and self.problem.lg_max_force_direction is not None:
+                    # IPOPT meets the force_direction row to its tolerance (1e-9 rad over, on a
+                    # random spec, where it binds); the row is a bound on L_g alone, so the
+                    # support is clipped onto it and the numeric check sees it met
+                    hi = min(hi, max(lo, self.problem.lg_max_force_direction))
                 out[v] = float(np.clip(x * self.Lref if v == "Lg" else np.exp(x), lo, hi))
         return out
 

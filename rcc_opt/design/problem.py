@@ -95,6 +95,20 @@ class RobustProblem:
         lo, hi = self.bounds[v]
         return lo if lo == hi else None
 
+    @property
+    def lg_max_force_direction(self) -> float | None:
+        """Largest L_g at which the force-direction error still slides, or None (no error given).
+
+        [69] with lambda = 1: tan(phi) = 1/(L_g/r - 2 mu) >= tan(phi_err), i.e. L_g <= r (2 mu +
+        cot phi_err); the smallest peg radius and the least friction bind (tan(phi) falls with
+        L_g/r and rises with mu).  Where 1/mu binds instead ([61]) the bound is not needed; the
+        precheck rejects phi_err >= atan(1/mu_max) outright."""
+        phi = self.force_direction_error
+        if phi is None or phi <= 0:
+            return None
+        r_min = min(r for r, _ in self.radii)
+        return r_min * (2 * min(self.mu) + 1 / np.tan(phi))
+
     # -- payload sag ---------------------------------------------------------------------------
     def sag(self, Kx, Kt, Lg):
         """Static deflection of the support under the payload: (tip shift mm, tilt rad).

@@ -154,10 +154,9 @@ def precheck(problem: RobustProblem) -> list[tuple[str, str]]:
         out.append(("force_direction",
                     f"force direction error {np.degrees(phi):.4g} deg exceeds atan(1/mu) = "
                     f"{np.degrees(np.arctan(1 / mu_hi)):.4g} deg, the most any L_g allows [61]"))
-    if phi is not None and phi > 0:
+    lmax = problem.lg_max_force_direction
+    if lmax is not None:
         # [69] (lambda = 1): sliding needs L_g <= r (2 mu + cot(phi)); L_g is bounded below
-        r_min = min(r for r, _ in problem.radii)
-        lmax = r_min * (2 * min(problem.mu) + 1 / np.tan(phi))
         if problem.bounds["Lg"][0] > lmax:
             out.append(("force_direction",
                         f"force direction error {np.degrees(phi):.4g} deg needs L_g <= "
@@ -234,7 +233,7 @@ def midpoint(problem: RobustProblem) -> dict:
 LINE_STEPS = (0.5, 0.25, 0.125, 0.0625)
 
 
-def _line_search(problem, x: dict, xn: dict, fx: float, sc: Scenarios):
+def _line_search(problem, x: dict, xn: dict, fx: float, sc: Scenarios, mx: float | None = None):
     """Backtracking on the segment x -> xn (log K, linear L_g) with the numeric model.
 
     The NLP step was computed with the configuration sequences of x; where a sequence changes
@@ -243,8 +242,14 @@ def _line_search(problem, x: dict, xn: dict, fx: float, sc: Scenarios):
     is a descent direction.  All fractions are evaluated in one vectorised call; the largest
     that is feasible on the scenarios and improves the worst is returned as (support, worst,
     fraction), else None (the caller then shrinks the trust region and re-solves).
+
+    mx: the worst normalised margin of an infeasible x (None: x is feasible).  From an
+    infeasible x the worst value means little, so the largest fraction (the whole step
+    included) that raises the margin is taken: a restoration step.  On a random spec the
+    feasible band of K_x was 10 % wide and every start stepped into it once its templates
+    changed; requiring feasibility at once rejected those steps and the design failed.
     """
-    a = np.array(LINE_STEPS)
+    a = np.array(LINE_STEPS if mx is None else (1.0, *LINE_STEPS))
     cand = {}
     for v in VARIABLES:
         if v == "Lg" or x[v] <= 0 or xn[v] <= 0:
@@ -253,7 +258,9 @@ def _line_search(problem, x: dict, xn: dict, fx: float, sc: Scenarios):
             cand[v] = np.exp(np.log(x[v]) + a * (np.log(xn[v]) - np.log(x[v])))
     worst, marg = robust_value(problem, cand, sc)
     for k in range(len(a)):
-        if marg[k] >= 0 and worst[k] < fx * (1 - 1e-9):
+        if mx is not None and marg[k] > mx + 1e-9:
+            return {v: float(cand[v][k]) for v in VARIABLES}, float(worst[k]), float(a[k])
+        if mx is None and marg[k] >= 0 and worst[k] < fx * (1 - 1e-9):
             return {v: float(cand[v][k]) for v in VARIABLES}, float(worst[k]), float(a[k])
     return None
 
@@ -308,7 +315,17 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
         total_iter += sol.iterations
         if not sol.success and sol.max_violation > 1e-6:
             log.append({"outer": outer, "status": sol.status, "iterations": sol.iterations,
-                        "fallbacks": sol.fallbacks, "scenarios": len(sc)})
+                        "fallbacks": sol.fallbacks, "scenarios": len(sc), "trust_radius": radius})
+            shrunk = 0.5 * min(radius, nlp.distance(x, sol.support))
+            if shrunk >= 1e-7 and not violated(evaluate_worst(problem, x, sc).margins):
+                # the start satisfies every scenario, so the NLP on its templates is feasible
+                # there: IPOPT ran off to where the templates do not hold and its restoration
+                # failed.  Retry inside a trust region, like a rejected step.  On a random spec
+                # every start ended on one such point (K_x and L_g at their lower bounds, IPOPT
+                # "Infeasible_Problem_Detected" at L_g = 100 mm) and the design failed; within
+                # half that distance IPOPT converges in 5 iterations.
+                radius = shrunk
+                continue
             if last is None:
                 return None, sol, sc, None, {"outer": outer, "iterations": total_iter}
             break
@@ -325,7 +342,9 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
             if ok_xn and fxn < fx * (1 - 1e-9):
                 x, fx = xn, fxn  # the true worst improved: accept the step
             else:
-                step = _line_search(problem, x, xn, fx, sc)
+                wx = evaluate_worst(problem, x, sc)
+                mx = _worst_margin(problem, wx) if violated(wx.margins) else None
+                step = _line_search(problem, x, xn, fx, sc, mx)
                 if step is not None:  # part of the step improves the true worst: take it
                     entry["line_search"] = step[2]
                     x, fx = step[0], step[1]
@@ -349,7 +368,13 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
         if (sol.success and consistent and w.value <= fxn * (1 + REL_TOL) + 1e-9
                 and not violated(w.margins)):
             return last
-        sc = Scenarios.concat(sc, extra).unique()
+        grown = Scenarios.concat(sc, extra).unique()
+        if len(grown) == len(sc) and radius == np.inf and _same_support(problem, x, xn):
+            # nothing new to add and the solve returned its start: the next solve would be this
+            # one again (IPOPT is deterministic), so stop, not converged (a random spec repeated
+            # one solve 15 times, 19 s, on a scenario-free violation)
+            break
+        sc = grown
         x = xn
         fx = evaluate_worst(problem, x, sc).value
         radius = np.inf
@@ -527,9 +552,19 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
             best, done = _phase2(problem, x1, aug, log, n_grid, name, best, tried)
             if done:
                 break
-    elapsed = time.perf_counter() - t0
     reached = [out[0] for _, out in tried if out[0] is not None]
-    corner_feasible |= any(not violated(evaluate_worst(problem, x, corners).margins) for x in reached)
+    if best is None or violated(best[2].margins):
+        # the relaxation every design the search reached is judged on: the corners and the
+        # box scenarios that violate those designs (aug, plus those of the runs after the last
+        # restoration screen).  A run can end feasible on the corners yet violate the box: on a
+        # random spec with no feasible support on a 25^3 grid, a run crept onto such a point
+        # and, judged on the corners alone, made the verdict "failed" instead of "infeasible"
+        sets = [aug] + [search_worst(problem, out[0], n_grid)[1]
+                        for _, out in tried[done_runs:] if out[0] is not None]
+        aug = Scenarios.concat(*sets).unique()
+        corner_feasible |= any(not violated(evaluate_worst(problem, x, aug).margins)
+                               for x in reached)
+    elapsed = time.perf_counter() - t0
     if best is None:
         return _infeasible(problem, seed, log, elapsed, starts, also=reached, scenarios=aug)
     if violated(best[2].margins) and not corner_feasible:
@@ -679,15 +714,19 @@ def _infeasible(problem, seed, log, elapsed, starts, also=(), scenarios=None) ->
     x = {v: float(sup[v][i]) for v in VARIABLES}
     w = evaluate_worst(problem, x, sc)
     v = violated(w.margins)
+    status = "infeasible"
     if v:
         name, (m, _) = min(v.items(), key=lambda kv: kv[1][0])
         msg = (f"no support within the bounds satisfies every constraint; the least-violated "
                f"design found ({_fmt_support(x)}) still violates {name} by {-m:.4g} "
                f"{UNIT_OF[name]}")
-    else:  # every NLP solve failed, yet a screened support satisfies the scenarios checked
+    else:  # every NLP solve failed, yet a screened support satisfies the scenarios checked:
+        # that is a solver failure, not a proof of infeasibility (a random spec was reported
+        # infeasible this way)
+        status = "failed"
         msg = (f"no design could be certified: every IPOPT solve failed; the support "
                f"{_fmt_support(x)} satisfies the {len(sc)} scenarios checked but was not certified")
-    return DesignResult(status="infeasible", message=msg, problem=problem, support=None,
+    return DesignResult(status=status, message=msg, problem=problem, support=None,
                         objective=None, worst=w,
                         constraints=[{"name": k, "margin": mm, "unit": UNIT_OF[k],
                                       "active": mm < 0, "sensitivity": None}

@@ -1,0 +1,222 @@
+"""Random specs on which the design once failed (benchmarks/fuzz_design.py --rich), one per fix.
+
+Each test names the seed and case that exposed the defect, what went wrong and checks the
+design now ends as it must; where it claims a status the test checks it independently (a
+support grid over the box) rather than trusting the search."""
+import numpy as np
+import pytest
+
+from rcc_opt.design.problem import RobustProblem
+from rcc_opt.design.solve import certify, robust_value, support_grid, violated
+from specs import PAPER_BOUNDS, design_toml
+
+
+def grid_best(problem, n: int, n_box: int = 9):
+    """Least worst objective over the feasible points of an n-per-axis support grid, judged on an
+    n_box x n_box grid of the box (a subset of the certification's scenarios, so a lower bound on
+    each grid support's certified value), and how many grid supports are feasible there."""
+    sup, sc = support_grid(problem, n), problem.grid_scenarios(n_box)
+    parts = [robust_value(problem, {v: a[i:i + 500] for v, a in sup.items()}, sc)
+             for i in range(0, len(sup["Kx"]), 500)]
+    w, m = (np.concatenate([p[k] for p in parts]) for k in (0, 1))
+    ok = m >= 0
+    return (float(w[ok].min()) if ok.any() else None), int(ok.sum())
+
+
+# rich seed 3, case 72: the force-direction limit binds (L_g <= r (2 mu + cot phi), [69]); IPOPT
+# met its row to its tolerance, 1.1e-9 rad over, the certification called that a violation and
+# the exchange loop solved the same NLP 15 times per run (19.6 s) before reporting "failed"
+DIRECTION_SPEC = """
+name = "force_direction_binds"
+[peg]
+diameter = {min = "6.906849339567307 mm", max = "6.90739406911184 mm"}
+[hole]
+diameter = {min = "6.911376152070247 mm", max = "6.91192088161478 mm"}
+chamfer_width = "0.965561433428918 mm"
+chamfer_angle = "56.4544578647236 deg"
+depth = "8.706688928343645 mm"
+[contact]
+friction = {min = 0.11478523643947582, max = 0.33414730055039793}
+[errors]
+lateral = {min = "-0.243339215389884 mm", max = "0.35997057779374075 mm"}
+angular = {min = "-0.016910024141293636 deg", max = "0.01504688185791929 deg"}
+""" + PAPER_BOUNDS + """\
+force_direction_error = "7.134725958036375 deg"
+[payload]
+mass = "0.08616991369915944 kg"
+com_distance = "45.60701615097986 mm"
+orientation = "119.3525444232316 deg"
+[limits]
+max_contact_force = "22.6092844779333 N"
+"""
+
+
+def test_binding_force_direction_limit_is_met_exactly():
+    r = design_toml(DIRECTION_SPEC)
+    assert r.status == "optimal", r.message
+    lmax = r.problem.lg_max_force_direction
+    assert r.support["Lg"] <= lmax
+    assert r.support["Lg"] == pytest.approx(lmax, rel=1e-6)  # it binds
+    assert r.worst.margins["force_direction"][0] >= 0
+    best, n = grid_best(r.problem, 12)
+    assert n > 0 and r.objective <= best * (1 + 1e-6)
+
+
+def test_exchange_loop_stops_when_a_solve_returns_its_own_start(monkeypatch):
+    """A violation no scenario can fix (here: the NLP's force-direction bound moved 1e-6 above
+    the true one) makes every solve return its start; the loop stops instead of repeating it."""
+    true = RobustProblem.lg_max_force_direction.fget
+    monkeypatch.setattr(RobustProblem, "lg_max_force_direction",
+                        property(lambda self: true(self) * (1 + 1e-6)))
+    r = design_toml(DIRECTION_SPEC)
+    assert r.status == "failed"
+    assert "force_direction" in r.message
+    runs, run = [], []
+    for e in r.history:  # one run per outer-iteration count restart
+        if e.get("outer") == 1 and run:
+            runs.append(run)
+            run = []
+        run.append(e)
+    runs.append(run)
+    for run in runs:
+        same = [a.get("support") is not None and a.get("support") == b.get("support")
+                and a["scenarios"] == b["scenarios"] for a, b in zip(run, run[1:])]
+        assert not any(x and y for x, y in zip(same, same[1:])), run  # never 3 alike in a row
+
+
+# rich seed 3, case 25: K_theta fixed, optimum with K_x and L_g on their lower bounds.  From that
+# corner (every start ended there) IPOPT ran to L_g = 100 mm and stopped "Infeasible_Problem_
+# Detected", though the start satisfies every scenario; the design failed and was reported
+# "infeasible" ("every IPOPT solve failed")
+CORNER_SPEC = """
+name = "ipopt_leaves_a_feasible_corner"
+[peg]
+diameter = "22.427979884391753 mm"
+[hole]
+diameter = "22.432216461819447 mm"
+chamfer_width = "0.5924905737815326 mm"
+chamfer_angle = "28.97649565274333 deg"
+depth = "48.73554128731467 mm"
+[contact]
+friction = 0.266042283120141
+[errors]
+lateral = "0.09139240763957746 mm"
+angular = "0.02282411751477896 deg"
+""" + PAPER_BOUNDS.replace('{min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}',
+                           '"6715.020655837755 N*mm/rad"')
+
+
+def test_failed_solve_from_a_feasible_start_retries_in_a_trust_region():
+    r = design_toml(CORNER_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.support["Kx"] == pytest.approx(1.0) and r.support["Lg"] == pytest.approx(0.0, abs=1e-6)
+    assert any(e.get("status") == "Infeasible_Problem_Detected" for e in r.history)
+    best, n = grid_best(r.problem, 30)
+    assert n > 0 and r.objective <= best * (1 + 1e-6)
+
+
+def test_all_solves_failing_on_a_feasible_support_is_failed_not_infeasible(monkeypatch):
+    import rcc_opt.design.nlp as nlp_mod
+
+    real = nlp_mod.DesignNLP.solve
+
+    def broken(self, start, radius=np.inf, **kw):
+        sol = real(self, start, radius, **kw)
+        return sol.__class__(**{**sol.__dict__, "success": False, "max_violation": 1.0,
+                                "status": "Infeasible_Problem_Detected"})
+
+    monkeypatch.setattr(nlp_mod.DesignNLP, "solve", broken)
+    r = design_toml(CORNER_SPEC)
+    assert r.status == "failed", r.message  # the feasible start, not converged
+    # with no design at all and a feasible support on the screen: a failure, not a verdict
+    from rcc_opt.design.solve import _infeasible
+
+    out = _infeasible(r.problem, r.seed, [], 0.0, [])
+    assert out.status == "failed" and "every IPOPT solve failed" in out.message
+
+
+# rich seed 3, case 114: K_theta fixed and a heavy tilted payload; only K_x in about 27-30 N/mm at
+# small L_g is feasible (1 point of a 60 x 60 grid).  Every start stepped into that band once its
+# templates changed, but steps from an infeasible point were taken only if feasible at once, so
+# they were refused and the design "failed" with wedging violated by 0.14 mm
+BAND_SPEC = """
+name = "narrow_feasible_band"
+[peg]
+diameter = "27.148636364993852 mm"
+[hole]
+diameter = "27.15656422250856 mm"
+chamfer_width = "0.4828903041618642 mm"
+chamfer_angle = "32.932895037866395 deg"
+depth = "63.88630471792807 mm"
+[contact]
+friction = 0.2533069024931064
+[errors]
+lateral = "0.2135067223227558 mm"
+angular = "0.05275838393203485 deg"
+""" + PAPER_BOUNDS.replace('{min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}',
+                           '"516714.9843053228 N*mm/rad"') + """\
+[payload]
+mass = "0.9564412561754461 kg"
+com_distance = "17.801208762738156 mm"
+orientation = "52.179209624617236 deg"
+"""
+
+
+def test_restoration_steps_reach_a_narrow_feasible_band():
+    r = design_toml(BAND_SPEC)
+    assert r.status == "optimal", r.message
+    assert 25 < r.support["Kx"] < 31
+    assert not violated(certify(r.problem, r.support).margins)
+    best, n = grid_best(r.problem, 60)
+    assert n >= 1 and r.objective <= best * (1 + 1e-6)
+
+
+def test_line_search_from_an_infeasible_point_takes_a_step_that_raises_the_margin():
+    from rcc_opt.design.solve import _line_search, _worst_margin, evaluate_worst
+
+    r = design_toml(BAND_SPEC)
+    pb, sc = r.problem, r.problem.corner_scenarios()
+    x = {"Kx": 21.5, "Kt": r.support["Kt"], "Lg": 0.0}  # too soft: the payload sags it off
+    wx = evaluate_worst(pb, x, sc)
+    assert violated(wx.margins)
+    mx = _worst_margin(pb, wx)
+    step = _line_search(pb, x, r.support, wx.value, sc, mx)
+    assert step is not None
+    assert _worst_margin(pb, evaluate_worst(pb, step[0], sc)) > mx
+    # toward a worse point (softer still) it refuses
+    assert _line_search(pb, x, {**x, "Kx": 5.0}, wx.value, sc, mx) is None
+
+
+# rich seed 1, case 24: no support of a 25^3 grid is feasible on a 15 x 15 grid of the box.  With
+# restoration steps a run crept onto a support feasible on the 8 corners but not on the box, and
+# the verdict, judged on the corners alone, became "failed"
+NONE_SPEC = """
+name = "corner_feasible_box_infeasible"
+[peg]
+diameter = "35.649635937543316 mm"
+[hole]
+diameter = "35.657668699821336 mm"
+chamfer_width = "1.8164128811313638 mm"
+chamfer_angle = "29.743235130923818 deg"
+depth = "88.41319664114711 mm"
+[contact]
+friction = 0.28334525154130985
+[errors]
+lateral = {min = "-0.28579332932594387 mm", max = "1.7013384136719658 mm"}
+angular = {min = "-0.036098989403838135 deg", max = "0.027054778424742826 deg"}
+""" + PAPER_BOUNDS + """\
+force_direction_error = "4.019199967253107 deg"
+[payload]
+mass = "0.34701742873866087 kg"
+com_distance = "15.312746296596266 mm"
+orientation = "134.29816144175533 deg"
+"""
+
+
+def test_infeasible_verdict_judges_the_reached_designs_on_the_box_scenarios_found():
+    r = design_toml(NONE_SPEC)
+    assert r.status == "infeasible", r.message
+    assert "no support within the bounds satisfies every constraint" in r.message
+    best, n = grid_best(r.problem, 15)
+    assert n == 0
+
