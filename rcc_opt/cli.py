@@ -226,6 +226,9 @@ def print_design_summary(doc: dict, spec) -> None:
             print(f"  active: {c['name']}")
     for sens in doc.get("sensitivities", []):
         print(f"  sensitivity: {sens['text']}")
+    xc = doc.get("exact_check") or {}
+    if xc.get("warning"):
+        print(f"  warning: at the certified worst case {xc['warning']}")
     sv = doc["solver"]
     if sv.get("time_s") is not None and sv.get("status") != "not run":
         print(f"  solver: {sv['status']}, {sv['iterations']} IPOPT iterations, "

@@ -91,3 +91,48 @@ def exact_check(problem, support: dict, scenario: dict) -> dict:
             "peak_insertion_force_closed_N": row["peak_Fz_closed_N"],
             "peak_insertion_force_exact_N": row["peak_Fz_exact_N"],
             "peak_insertion_force_rel": row["peak_Fz_rel"]}
+
+
+# relative difference of a peak force, closed forms against exact geometry, above which a design
+# is flagged (the closed forms' error is of order theta/mu; on the problems/ designs it stays
+# under 0.1 %, over 120 random specs (benchmarks/fuzz_design.py) the median is 3e-4)
+EXACT_WARN_REL = 0.05
+
+
+def exact_disagreement(xc: dict) -> str | None:
+    """What is wrong where the exact geometry disagrees with the closed forms at a design's
+    worst case (``xc`` from :func:`exact_check`), or None: the exact solver stops (blocked,
+    wedged) or a peak force differs by more than EXACT_WARN_REL.  Sequences that differ with
+    agreeing peaks (e.g. a short line contact at the end of the hole) are not flagged."""
+    if xc["stop_reason"] != "depth":
+        return (f"the exact geometry disagrees (it stops: {xc['stop_reason']}), so the closed "
+                f"forms are outside their small-angle range at this case; treat the certified "
+                f"value with care and check the support with `verify`")
+    big = [(k, xc[f"peak_{key}_force_rel"], xc[f"peak_{key}_force_closed_N"],
+            xc[f"peak_{key}_force_exact_N"])
+           for k, key in (("contact force", "contact"), ("insertion force", "insertion"))]
+    big = [b for b in big if b[1] is not None and b[1] > EXACT_WARN_REL]
+    if not big:
+        return None
+    what = " and ".join(f"the peak {k} by {100 * v:.3g} % ({_n(c)} N closed, {_n(e)} N exact)"
+                        for k, v, c, e in big)
+    return (f"the closed forms and the exact geometry differ in {what} (more than "
+            f"{100 * EXACT_WARN_REL:g} %): the tilt is large against the friction or the "
+            f"clearance, at the edge of the small-angle range; treat the certified value with "
+            f"care and check the support with `verify`")
+
+
+def exact_record(problem, support: dict, scenario: dict) -> dict:
+    """:func:`exact_check` of a design's worst case with its ``warning`` (None if it agrees):
+    the ``exact_check`` field of design.json, which the design report prints."""
+    xc = exact_check(problem, support, scenario)
+    warning = exact_disagreement(xc)
+    fz = xc["peak_insertion_force_exact_N"]
+    if warning and fz is not None and fz > problem.max_insertion_force:
+        warning += (f"; by the exact geometry this case needs more than the machine's "
+                    f"{_n(problem.max_insertion_force)} N (a wedge the closed forms do not see)")
+    return {**xc, "warning": warning}
+
+
+def _n(x) -> str:
+    return "-" if x is None else f"{x:.4g}"

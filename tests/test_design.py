@@ -121,6 +121,16 @@ def test_cli_design_contract(tmp_path):
     assert set(doc["certification"]) >= {"grid", "worst_peak_contact_force_N", "violations"}
     assert doc["status"] == "optimal" and doc["certification"]["violations"] == []
     assert doc["spec_sha256"] == load_spec(ROOT / "problems" / "design_paper.toml").sha256
+    xc = doc["exact_check"]
+    assert set(xc) == {"same_sequence", "sequence", "stop_reason", "peak_contact_force_closed_N",
+                       "peak_contact_force_exact_N", "peak_contact_force_rel",
+                       "peak_insertion_force_closed_N", "peak_insertion_force_exact_N",
+                       "peak_insertion_force_rel", "warning"}
+    assert xc["stop_reason"] == "depth" and xc["warning"] is None
+    assert xc["peak_contact_force_closed_N"] == pytest.approx(
+        doc["worst_case"]["peak_contact_force_N"], rel=1e-9)
+    assert xc["peak_contact_force_rel"] < 0.01
+    assert "warning" not in p.stdout
 
 
 def test_cli_design_exit_codes(tmp_path):

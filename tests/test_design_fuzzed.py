@@ -220,3 +220,46 @@ def test_infeasible_verdict_judges_the_reached_designs_on_the_box_scenarios_foun
     best, n = grid_best(r.problem, 15)
     assert n == 0
 
+
+# rich seed 4, case 83: theta0 = 3.7 deg against c = 0.0046 and mu = 0.054 (theta0/mu = 1.2).
+# The closed forms certify 202 N; the exact geometry at that worst case meets an unnamed
+# contact pair (the far corner still on the far chamfer) and wedges at 4e8 N.  Outside the
+# small-angle model: the design stays "optimal" by the closed forms, but design.json, the
+# summary and the report must say that the exact geometry disagrees
+LARGE_TILT_SPEC = """
+name = "large_tilt_tight_fit"
+[peg]
+diameter = "16.519972348029864 mm"
+[hole]
+diameter = "16.59553736344733 mm"
+chamfer_width = "2.255074153119163 mm"
+chamfer_angle = "55.46686848361593 deg"
+depth = "27.959664328453485 mm"
+[contact]
+friction = {min = 0.04332306357271098, max = 0.053643696305035585}
+[errors]
+lateral = "1.9946323401559085 mm"
+angular = "3.7146505519281723 deg"
+""" + PAPER_BOUNDS + """\
+[payload]
+mass = "0.9950577109289539 kg"
+com_distance = "27.630516569506145 mm"
+orientation = "35.454651154932144 deg"
+"""
+
+
+def test_exact_disagreement_is_flagged_in_the_record_and_the_summary(capsys):
+    from rcc_opt.cli import print_design_summary
+    from rcc_opt.design.record import design_record
+
+    r = design_toml(LARGE_TILT_SPEC)
+    assert r.status == "optimal", r.message
+    doc = design_record(r)
+    xc = doc["exact_check"]
+    assert xc["peak_insertion_force_exact_N"] > 100 * xc["peak_insertion_force_closed_N"]
+    assert xc["warning"].startswith("the closed forms and the exact geometry differ in the peak "
+                                    "contact force by")
+    assert "needs more than the machine's 100 N" in xc["warning"]
+    print_design_summary(doc, r.problem.spec)
+    assert "warning: at the certified worst case the closed forms and the exact geometry" in \
+        capsys.readouterr().out

@@ -297,10 +297,13 @@ def test_exact_check_paragraph_and_its_warning(designed, monkeypatch):
     import rcc_opt.verify as verify
     from rcc_opt.report.doc import Para
 
+    from rcc_opt.design.record import design_record
+
     result, doc = designed
 
-    def text():
-        return " ".join(b.text for b in design_document(result, doc) if isinstance(b, Para))
+    def text():  # the report prints the check design.json carries
+        return " ".join(b.text for b in design_document(result, design_record(result))
+                        if isinstance(b, Para))
 
     assert "Exact-geometry check of this case" in text() and "Warning" not in text()
     real = verify.exact_check
@@ -314,9 +317,14 @@ def test_exact_check_paragraph_and_its_warning(designed, monkeypatch):
 
 
 @pytest.mark.parametrize("change, warned", [
-    ({"peak_insertion_force_rel": 0.2286}, "the peak insertion force by 22.9 %"),
-    ({"peak_contact_force_rel": 0.06, "peak_insertion_force_rel": 0.07},
-     "the peak contact force by 6 % and the peak insertion force by 7 %"),
+    ({"peak_insertion_force_rel": 0.2286, "peak_insertion_force_closed_N": 10.4,
+      "peak_insertion_force_exact_N": 13.48}, "the peak insertion force by 22.9 % (10.4 N "
+     "closed, 13.48 N exact)"),
+    ({"peak_contact_force_rel": 0.06, "peak_insertion_force_rel": 0.07,
+      "peak_contact_force_closed_N": 2.0, "peak_contact_force_exact_N": 2.128,
+      "peak_insertion_force_closed_N": 3.0, "peak_insertion_force_exact_N": 3.226},
+     "the peak contact force by 6 % (2 N closed, 2.128 N exact) and the peak insertion force by "
+     "7 % (3 N closed, 3.226 N exact)"),
     ({"peak_insertion_force_rel": 0.049}, None),
     # sequences that differ at the end of the hole with agreeing peaks: reported, not warned
     ({"same_sequence": False, "sequence": "chamfer > one_point_lip | chamfer > one_point_lip > line"}, None),
@@ -328,14 +336,21 @@ def test_exact_check_warns_on_large_force_differences(designed, monkeypatch, cha
     import rcc_opt.verify as verify
     from rcc_opt.report.doc import Para
 
-    result, doc = designed
+    from rcc_opt.design.record import design_record
+
+    result, _ = designed
     real = verify.exact_check
     monkeypatch.setattr(verify, "exact_check", lambda *a, **k: {**real(*a, **k), **change})
+    doc = design_record(result)
+    assert (doc["exact_check"]["warning"] is None) == (warned is None)
     text = " ".join(b.text for b in design_document(result, doc) if isinstance(b, Para))
     assert "Exact-geometry check of this case" in text
     if warned is None:
         assert "Warning" not in text
     else:
-        assert f"Warning: here the closed forms and the exact geometry differ in {warned} (more than 5 %)" in text
+        head = "Warning: here the closed forms and the exact geometry differ in "
+        assert head in text and "(more than 5 %)" in text
+        said = text.split(head)[1].split(" (more than 5 %)")[0]
+        assert said == warned, said
     if "sequence" in change:
         assert "configuration sequences differ: chamfer > one_point_lip | " in text

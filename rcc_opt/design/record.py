@@ -64,6 +64,12 @@ def design_record(result: DesignResult) -> dict:
             res = pb.evaluate(result.support, pb.grid_scenarios(41))
             cert["worst_peak_contact_force_N"] = _f(float(np.nanmax(res.peak_contact_force)))
     seed = result.seed
+    exact = None
+    if result.support is not None and result.worst is not None and result.worst.scenario:
+        from .. import verify  # the exact-geometry re-run of the certified worst case
+
+        exact = {k: (_f(v) if isinstance(v, float) else v)
+                 for k, v in verify.exact_record(pb, result.support, result.worst.scenario).items()}
     return {
         "status": result.status,
         "message": result.message,
@@ -80,6 +86,7 @@ def design_record(result: DesignResult) -> dict:
                          else _f(seed["objective"] - result.objective))},
         "solver": {k: (_f(v) if isinstance(v, float) else v) for k, v in result.solver.items()},
         "certification": cert,
+        "exact_check": exact,
         "spec_sha256": pb.spec.sha256,
         "version": __version__,
     }

@@ -214,33 +214,6 @@ def figure_blocks(res, idx, labels, what: str) -> list:
 
 # ---------------------------------------------------------------------------------- design
 
-# relative difference of a peak force, closed forms against exact geometry, above which the
-# design report warns (the closed forms' error is of order theta/mu; on the problems/ designs it
-# stays under 0.1 %, over 120 random specs (benchmarks/fuzz_design.py) the median is 3e-4)
-EXACT_WARN_REL = 0.05
-
-
-def _exact_warning(xc: dict) -> str:
-    """The design report's warning on its exact-geometry check of the worst case ('' if none):
-    the exact solver stops (blocked, wedged), or a peak force differs by more than
-    EXACT_WARN_REL.  Sequences that differ with agreeing peaks (e.g. a short line contact at the
-    end of the hole) are reported in the paragraph but not warned about."""
-    if xc["stop_reason"] != "depth":
-        return (f" Warning: here the exact geometry disagrees (it stops: {xc['stop_reason']}), so "
-                f"the closed forms are outside their small-angle range at this case; treat the "
-                f"certified value with care and check the support with `verify`.")
-    rel = {"contact force": xc["peak_contact_force_rel"],
-           "insertion force": xc["peak_insertion_force_rel"]}
-    big = {k: v for k, v in rel.items() if v is not None and v > EXACT_WARN_REL}
-    if not big:
-        return ""
-    what = " and ".join(f"the peak {k} by {num(100 * v, 3)} %" for k, v in big.items())
-    return (f" Warning: here the closed forms and the exact geometry differ in {what} (more "
-            f"than {num(100 * EXACT_WARN_REL)} %): the tilt is large against the friction, at the "
-            f"edge of the small-angle range; treat the certified value with care and check the "
-            f"support with `verify`.")
-
-
 def _bound_text(c: dict) -> str:
     """'raising the minimum lateral stiffness by 1 N/mm costs X N'."""
     parts = c["name"].split(".")  # support.<key>.<min|max>
@@ -352,21 +325,24 @@ def design_document(result, doc: dict) -> list:
         f"configurations: {' > '.join(words(c) for c in wc['configurations'])}",
         f"peak contact force {fmt(wc['peak_contact_force_N'], 'N')}, peak insertion force "
         f"{fmt(wc['peak_insertion_force_N'], 'N')}"]))
-    from ..verify import exact_check
+    xc = doc.get("exact_check")
+    if xc is None:  # a document written before design.json carried the check
+        from ..verify import exact_record
 
-    xc = exact_check(pb, x, result.worst.scenario)
-    lower = xc["peak_contact_force_exact_N"] > xc["peak_contact_force_closed_N"]
+        xc = exact_record(pb, x, result.worst.scenario)
+    fe, fc, rel = (xc[k] for k in ("peak_contact_force_exact_N", "peak_contact_force_closed_N",
+                                   "peak_contact_force_rel"))
+    side = ("" if fe is None or fc is None
+            else f", the closed form {'lower' if fe > fc else 'higher'}")
     b.append(Para(
         f"Exact-geometry check of this case (rcc_opt/exact.py, no small-angle approximation): "
-        f"peak contact force {fmt(xc['peak_contact_force_exact_N'], 'N')} against "
-        f"{fmt(xc['peak_contact_force_closed_N'], 'N')} from the closed forms "
-        f"({num(100 * xc['peak_contact_force_rel'], 2)} %, the closed form "
-        f"{'lower' if lower else 'higher'}), peak insertion force "
+        f"peak contact force {fmt(fe, 'N')} against {fmt(fc, 'N')} from the closed forms "
+        f"({num(None if rel is None else 100 * rel, 2)} %{side}), peak insertion force "
         f"{fmt(xc['peak_insertion_force_exact_N'], 'N')} against "
         f"{fmt(xc['peak_insertion_force_closed_N'], 'N')}; configuration sequences "
         f"{'agree' if xc['same_sequence'] else 'differ: ' + xc['sequence']}. The certification "
         f"uses the closed forms (Whitney's small-angle model), whose error is of order "
-        f"theta/mu." + _exact_warning(xc)))
+        f"theta/mu." + (f" Warning: here {xc['warning']}." if xc.get("warning") else "")))
     box = P.box_map(pb, x, gres, N_GRID, result.worst)
     b.append(Figure("fig_error_box",
                     f"The error box (black outline) in the (eps0, theta0) plane over the peak contact force "
