@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rcc_opt.design.solve import design  # noqa: E402
 from rcc_opt.spec import SpecError, parse_spec  # noqa: E402
-from rcc_opt.verify import exact_check  # noqa: E402
+from rcc_opt.verify import exact_check, exact_disagreement  # noqa: E402
 
 
 SLOW_S = 5.0  # designs slower than this are listed by name
@@ -155,6 +155,9 @@ def run(count: int, seed: int, out=print, rich: bool = False) -> dict:
         out(f"exact geometry at the certified worst case: same sequence {same}/{len(ex)}; "
             f"peak contact force rel. diff. median {statistics.median(pf):.2e}, max {max(pf):.2e}; "
             f"peak insertion force median {statistics.median(pz):.2e}, max {max(pz):.2e}")
+        warned = [r for r in rows if "exact" in r and exact_disagreement(r["exact"])]
+        out(f"exact-geometry warnings (design.json exact_check.warning): {len(warned)} of {len(ex)}"
+            + (" (fuzz" + ", fuzz".join(str(r["k"]) for r in warned) + ")" if warned else ""))
         for r in rows:
             e = r.get("exact")
             if e and not e["same_sequence"]:
