@@ -133,6 +133,13 @@ def test_all_solves_failing_on_a_feasible_support_is_failed_not_infeasible(monke
 
     out = _infeasible(r.problem, r.seed, [], 0.0, [])
     assert out.status == "failed" and "every IPOPT solve failed" in out.message
+    # a failed result without a support is recorded and reported like an infeasible one
+    from rcc_opt.design.record import design_record
+    from rcc_opt.report.content import design_document
+
+    doc = design_record(out)
+    assert doc["status"] == "failed" and doc["support"] is None and doc["exact_check"] is None
+    assert design_document(out, doc)
 
 
 # rich seed 3, case 114: K_theta fixed and a heavy tilted payload; only K_x in about 27-30 N/mm at
