@@ -267,6 +267,12 @@ def test_exact_disagreement_is_flagged_in_the_record_and_the_summary(capsys):
     assert xc["warning"].startswith("the closed forms and the exact geometry differ in the peak "
                                     "contact force by")
     assert "needs more than the machine's 100 N" in xc["warning"]
+    from rcc_opt.report.content import design_document
+    from rcc_opt.report.doc import Para
+
+    paras = [b.text for b in design_document(r, doc) if isinstance(b, Para)]
+    at_top = [t for t in paras[:3] if t.startswith("Warning: at the certified worst case")]
+    assert at_top and xc["warning"] in at_top[0]  # the summary says it, not only section 7
     print_design_summary(doc, r.problem.spec)
     assert "warning: at the certified worst case the closed forms and the exact geometry" in \
         capsys.readouterr().out

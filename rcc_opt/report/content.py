@@ -240,6 +240,14 @@ def design_document(result, doc: dict) -> list:
     msg = status_detail(status, doc["message"].rstrip())  # without a repeat of the status
     msg = msg[:1].upper() + msg[1:]
     b.append(Para(f"Status: {status}. {msg}{'' if msg.endswith('.') else '.'}"))
+    xc = doc.get("exact_check")
+    if xc is None and result.support is not None and result.worst is not None:
+        from ..verify import exact_record  # a document written before design.json carried it
+
+        xc = exact_record(pb, result.support, result.worst.scenario)
+    if xc and xc.get("warning"):  # at a glance: the same warning as under the worst case
+        b.append(Para(f"Warning: at the certified worst case {xc['warning']}. Details under "
+                      f"\"Certified worst case\"."))
     s, o = doc["support"], doc["objective"]
     if s is not None:
         b.append(Table(["quantity", "value"], [
@@ -325,11 +333,6 @@ def design_document(result, doc: dict) -> list:
         f"configurations: {' > '.join(words(c) for c in wc['configurations'])}",
         f"peak contact force {fmt(wc['peak_contact_force_N'], 'N')}, peak insertion force "
         f"{fmt(wc['peak_insertion_force_N'], 'N')}"]))
-    xc = doc.get("exact_check")
-    if xc is None:  # a document written before design.json carried the check
-        from ..verify import exact_record
-
-        xc = exact_record(pb, x, result.worst.scenario)
     fe, fc, rel = (xc[k] for k in ("peak_contact_force_exact_N", "peak_contact_force_closed_N",
                                    "peak_contact_force_rel"))
     side = ("" if fe is None or fc is None
