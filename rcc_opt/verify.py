@@ -114,8 +114,8 @@ def exact_disagreement(xc: dict) -> str | None:
     big = [b for b in big if b[1] is not None and b[1] > EXACT_WARN_REL]
     if not big:
         return None
-    what = " and ".join(f"the peak {k} by {100 * v:.3g} % ({_n(c)} N closed, {_n(e)} N exact)"
-                        for k, v, c, e in big)
+    what = " and ".join(f"the peak {k} by {100 * v:.3g} % ({_n(c)} N closed, {_n(e)} N exact"
+                        f"{_times(c, e)})" for k, v, c, e in big)
     return (f"the closed forms and the exact geometry differ in {what} (more than "
             f"{100 * EXACT_WARN_REL:g} %): the tilt is large against the friction or the "
             f"clearance, at the edge of the small-angle range; treat the certified value with "
@@ -136,3 +136,11 @@ def exact_record(problem, support: dict, scenario: dict) -> dict:
 
 def _n(x) -> str:
     return "-" if x is None else f"{x:.4g}"
+
+
+def _times(closed, exact) -> str:
+    """', 2e+06 times the closed value' where the exact force is at least twice the closed one:
+    the relative difference (divided by the exact value) saturates at 100 % there."""
+    if closed is None or exact is None or closed <= 0 or exact < 2 * closed:
+        return ""
+    return f", {exact / closed:.2g} times the closed value"

@@ -267,6 +267,7 @@ def test_exact_disagreement_is_flagged_in_the_record_and_the_summary(capsys):
     assert xc["warning"].startswith("the closed forms and the exact geometry differ in the peak "
                                     "contact force by")
     assert "needs more than the machine's 100 N" in xc["warning"]
+    assert "2e+06 times the closed value" in xc["warning"]  # not only "by 100 %"
     from rcc_opt.report.content import design_document
     from rcc_opt.report.doc import Para
 
@@ -276,3 +277,35 @@ def test_exact_disagreement_is_flagged_in_the_record_and_the_summary(capsys):
     print_design_summary(doc, r.problem.spec)
     assert "warning: at the certified worst case the closed forms and the exact geometry" in \
         capsys.readouterr().out
+
+
+# rich seed 7, case 85 (found by a review): the solve that ended the search had stopped on its
+# trust region (radius 0.1668, step 0.1668), and the design was called optimal at 2.76293 N; a
+# warm start from it reached 2.76073 N and a 40^3 grid point certifies at 2.76103 N
+TRUST_SPEC = """
+name = "trust_region_bound"
+[peg]
+diameter = "34.061357578577265 mm"
+[hole]
+diameter = "34.068708323893915 mm"
+chamfer_width = "2.2015540226355177 mm"
+chamfer_angle = "50.59756105882623 deg"
+depth = "88.46741039740074 mm"
+[contact]
+friction = {min = 0.03596583231058887, max = 0.09854240199643291}
+[errors]
+lateral = "1.9672044285462111 mm"
+angular = "0.02774009143574548 deg"
+""" + PAPER_BOUNDS
+
+
+def test_a_solve_stopped_by_its_trust_region_does_not_end_the_search():
+    from rcc_opt.design.solve import design
+
+    r = design_toml(TRUST_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.objective < 2.7610  # below the 40^3 grid's best certified support
+    # the final solve was not bounded by a trust region, and a warm start finds nothing better
+    assert not r.history[-1].get("trust_bound")
+    again = design(r.problem.spec, warm_start=r.support)
+    assert again.objective >= r.objective * (1 - 1e-6)

@@ -363,9 +363,15 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
         log.append(entry)
         last = (xn, sol, sc, w, {"outer": outer, "iterations": total_iter})
         consistent = abs(sol.objective - fxn) <= REL_TOL * max(fxn, 1e-9)
+        # a solve that ended on its trust region is the best point of the region, not an
+        # optimum: the loop goes on from it without the region (a review found random specs
+        # called optimal 0.002-0.08 % above the optimum this way)
+        bounded = np.isfinite(radius) and nlp.distance(x, xn) >= radius * (1 - 1e-6)
+        if bounded:
+            entry["trust_bound"] = True
         # only a converged IPOPT solve ends the loop (a design is never called optimal on a
         # solve that stopped early); otherwise the next iteration solves again from xn
-        if (sol.success and consistent and w.value <= fxn * (1 + REL_TOL) + 1e-9
+        if (sol.success and consistent and not bounded and w.value <= fxn * (1 + REL_TOL) + 1e-9
                 and not violated(w.margins)):
             return last
         grown = Scenarios.concat(sc, extra).unique()
@@ -552,18 +558,13 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
             best, done = _phase2(problem, x1, aug, log, n_grid, name, best, tried)
             if done:
                 break
+    # the designs the phase-2 runs reached do not count towards corner_feasible: each was
+    # certified, so one that is not certified violates box scenarios of its own search (a run
+    # can end feasible on the corners yet violate the box: on a random spec with no feasible
+    # support on a 25^3 grid, a run crept onto such a point, and counting it made the verdict
+    # "failed" instead of "infeasible").  The verdict rests on the phase-1 results and the
+    # restoration screen (tests/test_design_fuzzed.py)
     reached = [out[0] for _, out in tried if out[0] is not None]
-    if best is None or violated(best[2].margins):
-        # the relaxation every design the search reached is judged on: the corners and the
-        # box scenarios that violate those designs (aug, plus those of the runs after the last
-        # restoration screen).  A run can end feasible on the corners yet violate the box: on a
-        # random spec with no feasible support on a 25^3 grid, a run crept onto such a point
-        # and, judged on the corners alone, made the verdict "failed" instead of "infeasible"
-        sets = [aug] + [search_worst(problem, out[0], n_grid)[1]
-                        for _, out in tried[done_runs:] if out[0] is not None]
-        aug = Scenarios.concat(*sets).unique()
-        corner_feasible |= any(not violated(evaluate_worst(problem, x, aug).margins)
-                               for x in reached)
     elapsed = time.perf_counter() - t0
     if best is None:
         return _infeasible(problem, seed, log, elapsed, starts, also=reached, scenarios=aug)
