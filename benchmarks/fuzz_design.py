@@ -13,9 +13,9 @@ bounds of problems/design_paper.toml), designs each and prints:
 - IPOPT solves that stopped unconverged, and the exact-Hessian second tries
   (`solver.fallbacks` of design.json);
 - for every optimal design, the exact-geometry check of its certified worst case (the design
-  report's check, rcc_opt.verify.exact_check): same configuration sequence, relative
-  differences of the peak forces;
-- the design time (median, max).
+  report's check, rcc_opt.verify.exact_record, as in design.json): same configuration
+  sequence, relative differences of the peak forces, the designs it warns about;
+- the design time (median, max) and every design slower than SLOW_S.
 """
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rcc_opt.design.solve import design  # noqa: E402
 from rcc_opt.spec import SpecError, parse_spec  # noqa: E402
-from rcc_opt.verify import exact_check, exact_disagreement  # noqa: E402
+from rcc_opt.verify import exact_record  # noqa: E402
 
 
 SLOW_S = 5.0  # designs slower than this are listed by name
@@ -125,7 +125,7 @@ def run(count: int, seed: int, out=print, rich: bool = False) -> dict:
                    "unconverged": sum(not s.success for s in solves),
                    "fallbacks": sum(s.fallbacks for s in solves), "solves": len(solves)}
             if r.status == "optimal":
-                row["exact"] = exact_check(r.problem, r.support, r.worst.scenario)
+                row["exact"] = exact_record(r.problem, r.support, r.worst.scenario)
             rows.append(row)
     finally:
         nlp_mod.DesignNLP.solve = real
@@ -155,7 +155,7 @@ def run(count: int, seed: int, out=print, rich: bool = False) -> dict:
         out(f"exact geometry at the certified worst case: same sequence {same}/{len(ex)}; "
             f"peak contact force rel. diff. median {statistics.median(pf):.2e}, max {max(pf):.2e}; "
             f"peak insertion force median {statistics.median(pz):.2e}, max {max(pz):.2e}")
-        warned = [r for r in rows if "exact" in r and exact_disagreement(r["exact"])]
+        warned = [r for r in rows if "exact" in r and r["exact"]["warning"]]
         out(f"exact-geometry warnings (design.json exact_check.warning): {len(warned)} of {len(ex)}"
             + (" (fuzz" + ", fuzz".join(str(r["k"]) for r in warned) + ")" if warned else ""))
         for r in rows:

@@ -257,12 +257,12 @@ def _line_search(problem, x: dict, xn: dict, fx: float, sc: Scenarios, mx: float
         else:
             cand[v] = np.exp(np.log(x[v]) + a * (np.log(xn[v]) - np.log(x[v])))
     worst, marg = robust_value(problem, cand, sc)
-    for k in range(len(a)):
-        if mx is not None and marg[k] > mx + 1e-9:
-            return {v: float(cand[v][k]) for v in VARIABLES}, float(worst[k]), float(a[k])
-        if mx is None and marg[k] >= 0 and worst[k] < fx * (1 - 1e-9):
-            return {v: float(cand[v][k]) for v in VARIABLES}, float(worst[k]), float(a[k])
-    return None
+    ok = marg > mx + 1e-9 if mx is not None else (marg >= 0) & (worst < fx * (1 - 1e-9))
+    hit = np.flatnonzero(ok)
+    if not hit.size:
+        return None
+    k = hit[0]  # the largest fraction that qualifies
+    return {v: float(cand[v][k]) for v in VARIABLES}, float(worst[k]), float(a[k])
 
 
 def _same_support(problem, a: dict, b: dict, tol: float = 1e-7) -> bool:

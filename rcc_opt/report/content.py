@@ -240,12 +240,8 @@ def design_document(result, doc: dict) -> list:
     msg = status_detail(status, doc["message"].rstrip())  # without a repeat of the status
     msg = msg[:1].upper() + msg[1:]
     b.append(Para(f"Status: {status}. {msg}{'' if msg.endswith('.') else '.'}"))
-    xc = doc.get("exact_check")
-    if xc is None and result.support is not None and result.worst is not None:
-        from ..verify import exact_record  # a document written before design.json carried it
-
-        xc = exact_record(pb, result.support, result.worst.scenario)
-    if xc and xc.get("warning"):  # at a glance: the same warning as under the worst case
+    xc = doc["exact_check"]  # design_record's exact-geometry check (None without a design)
+    if xc and xc["warning"]:  # at a glance: the same warning as under the worst case
         b.append(Para(f"Warning: at the certified worst case {xc['warning']}. Details under "
                       f"\"Certified worst case\"."))
     s, o = doc["support"], doc["objective"]
@@ -345,7 +341,7 @@ def design_document(result, doc: dict) -> list:
         f"{fmt(xc['peak_insertion_force_closed_N'], 'N')}; configuration sequences "
         f"{'agree' if xc['same_sequence'] else 'differ: ' + xc['sequence']}. The certification "
         f"uses the closed forms (Whitney's small-angle model), whose error is of order "
-        f"theta/mu." + (f" Warning: here {xc['warning']}." if xc.get("warning") else "")))
+        f"theta/mu." + (f" Warning: here {xc['warning']}." if xc["warning"] else "")))
     box = P.box_map(pb, x, gres, N_GRID, result.worst)
     b.append(Figure("fig_error_box",
                     f"The error box (black outline) in the (eps0, theta0) plane over the peak contact force "
