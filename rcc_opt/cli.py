@@ -189,7 +189,17 @@ def _run_design(args):
               "lists its cases", file=sys.stderr)
     say = (lambda m: None) if args.quiet or not sys.stderr.isatty() else (
         lambda m: print(f"  {m}", file=sys.stderr))
-    result = design(spec, n_grid=args.grid, progress=say)
+    from .background import Background
+    from .design.solve import spec_seed
+
+    # the GP seed (most of it importing cvxpy, 0.7 s) in a child process, while this one imports
+    # what the exact check and the report need (pandas, matplotlib: 0.6 s); same seed either way
+    seed_job = Background(spec_seed, spec)
+    try:
+        _preload(report=bool(args.format))
+        result = design(spec, n_grid=args.grid, progress=say, seed_source=seed_job.result)
+    finally:
+        seed_job.cancel()  # not needed when the precheck ends the design
     doc = design_record(result)
     write_json_atomic(out / "design.json", doc)
     if args.format:
@@ -200,6 +210,19 @@ def _run_design(args):
     print(f"wrote {out / 'design.json'}" + (f" and the report ({', '.join(args.format)})"
                                            if args.format else ""))
     return {"optimal": EXIT_OK, "infeasible": EXIT_INFEASIBLE}.get(doc["status"], EXIT_FAILED)
+
+
+def _preload(report: bool) -> None:
+    """Import the modules a design run needs after the design (the exact check's pandas; with a
+    report, matplotlib and the report builders), e.g. while the seed is computed elsewhere."""
+    from . import exact, verify  # noqa: F401
+
+    if report:
+        from .report import content  # noqa: F401
+        from .report.figures import _mpl
+
+        _mpl()
+        import matplotlib.figure  # noqa: F401
 
 
 def print_design_summary(doc: dict, spec) -> None:

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 from typing import Any
 
@@ -202,10 +203,25 @@ def registry():
     """The project's single pint ``UnitRegistry`` (built on first use, then cached)."""
     global _REGISTRY
     if _REGISTRY is None:
-        import pint  # slow import: only when a string actually has to be parsed
-
-        _REGISTRY = pint.UnitRegistry()
+        _REGISTRY = _new_registry()
     return _REGISTRY
+
+
+def _new_registry():
+    """A pint ``UnitRegistry`` with pint's parsed-definitions disk cache (building the default
+    registry parses pint's definitions file: 0.16 s of the 3-4 s of ``design --format md``, 0.04 s
+    from the cache).  The cache folder is pint's user cache folder, or $RCC_OPT_UNIT_CACHE
+    ("0": no cache).  An unusable cache (unwritable folder, a file another process is still
+    writing) falls back to parsing: the same registry, only slower."""
+    import pint  # slow import: only when a string actually has to be parsed
+
+    folder = os.environ.get("RCC_OPT_UNIT_CACHE", ":auto:")
+    if folder != "0":
+        try:
+            return pint.UnitRegistry(cache_folder=folder)
+        except Exception:  # noqa: BLE001 - any cache failure: parse the definitions instead
+            pass
+    return pint.UnitRegistry()
 
 
 # Guard against pathological expressions ("9**9**9 mm") that pint would try

@@ -293,6 +293,33 @@ def test_to_base_direct():
     assert registry() is registry()
 
 
+UNIT_SAMPLES = ["12.672 mm", "0.5002 in", "30 arcmin", "3 lbf", "7000 N/m", "53 N*m/rad",
+                "925 N*mm/deg", "500 g", "9.81 m/s**2", "10 percent"]
+
+
+def _unit_values(ureg):
+    return [ureg.Quantity(t).to_base_units().magnitude for t in UNIT_SAMPLES]
+
+
+def test_the_unit_cache_gives_the_parsed_registry_and_survives_a_corrupt_cache(tmp_path, monkeypatch):
+    import pint
+
+    from rcc_opt import units
+
+    monkeypatch.setenv("RCC_OPT_UNIT_CACHE", str(tmp_path))
+    parsed = _unit_values(pint.UnitRegistry())
+    first = units._new_registry()  # builds the cache
+    assert list(tmp_path.iterdir()), "no cache file written"
+    assert _unit_values(first) == parsed
+    assert _unit_values(units._new_registry()) == parsed  # read from the cache
+    for f in tmp_path.rglob("*"):
+        if f.is_file():
+            f.write_bytes(b"not a pickle")  # e.g. a file another process is still writing
+    assert _unit_values(units._new_registry()) == parsed  # falls back to parsing
+    monkeypatch.setenv("RCC_OPT_UNIT_CACHE", "0")
+    assert _unit_values(units._new_registry()) == parsed
+
+
 def test_pint_is_imported_lazily():
     code = ("import sys, rcc_opt.spec, rcc_opt.units; "
             "assert 'pint' not in sys.modules, 'pint imported eagerly'; "

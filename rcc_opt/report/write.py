@@ -34,6 +34,38 @@ def _figure_bytes(fig, fmt: str) -> bytes:
     return buf.getvalue()
 
 
+def _render(figs: list, kinds: list) -> list:
+    return [[_figure_bytes(f.fig, k) for k in kinds] for f in figs]
+
+
+def _render_figures(figs: list, kinds: list) -> list:
+    """The bytes of every figure in every kind ("png", "svg"), in order.  Drawing is most of a
+    report's time (0.55 s of the 4 figures of a design report), so a forked child draws about
+    half of them (by number of axes) while this process draws the rest (rcc_opt/background.py:
+    the same bytes where the child cannot)."""
+    from ..background import Background
+
+    if len(figs) < 2:
+        return _render(figs, kinds)
+    weight = [max(len(f.fig.axes), 1) for f in figs]
+    order = sorted(range(len(figs)), key=lambda i: -weight[i])
+    mine, theirs, wm, wt = [], [], 0, 0
+    for i in order:  # greedy balance: the heavier figure to the lighter side
+        if wt < wm:
+            theirs.append(i)
+            wt += weight[i]
+        else:
+            mine.append(i)
+            wm += weight[i]
+    job = Background(_render, [figs[i] for i in theirs], kinds)
+    try:
+        out = dict(zip(mine, _render([figs[i] for i in mine], kinds)))
+        out.update(zip(theirs, job.result()))
+    finally:
+        job.cancel()
+    return [out[i] for i in range(len(figs))]
+
+
 def write_blocks(blocks: list, out_dir, formats=FORMATS) -> list[Path]:
     """Render ``blocks`` into ``out_dir`` as report.md (+ figure PNGs) and/or report.pdf.
 
@@ -48,12 +80,12 @@ def write_blocks(blocks: list, out_dir, formats=FORMATS) -> list[Path]:
     try:
         final: list[str] = []
         figs = [b for b in blocks if isinstance(b, Figure)]
-        for f in figs:
-            if "md" in formats:
-                write_bytes_atomic(tmp / f"{f.stem}.png", _figure_bytes(f.fig, "png"))
-                final.append(f"{f.stem}.png")
-            if "pdf" in formats:
-                write_bytes_atomic(tmp / f"{f.stem}.svg", _figure_bytes(f.fig, "svg"))
+        kinds = [k for k, f in (("png", "md"), ("svg", "pdf")) if f in formats]
+        for f, data in zip(figs, _render_figures(figs, kinds)):
+            for kind, b in zip(kinds, data):
+                write_bytes_atomic(tmp / f"{f.stem}.{kind}", b)
+                if kind == "png":
+                    final.append(f"{f.stem}.png")
         if "md" in formats:
             write_text_atomic(tmp / "report.md", render_markdown(blocks))
             final.append("report.md")

@@ -1,0 +1,119 @@
+"""rcc_opt.background: a value computed in a forked child is the value computed here, and every
+way the child can fail falls back to computing it here (or raising here)."""
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+# run in a fresh interpreter: Background forks only from a process without other Python threads,
+# and a test session may hold some (a Dask cluster of another test)
+SCRIPT = textwrap.dedent("""
+    import os, pickle, threading, time
+    from rcc_opt.background import Background
+
+    parent = os.getpid()
+
+    def square(x):
+        return {"x": x * x, "pid": os.getpid()}
+
+    def crash_in_child(x):
+        if os.getpid() != parent:
+            os._exit(5)
+        return x + 1
+
+    def raises(x):
+        raise ValueError(f"bad {x}")
+
+    def unpicklable(x):
+        return lambda: x
+
+    def sleep_long(x):
+        time.sleep(30)
+        return x
+
+    out = {}
+    j = Background(square, 7)
+    v = j.result()
+    out["forked"] = [j.forked, v["x"], v["pid"] != parent]
+    j = Background(crash_in_child, 1)
+    out["crash"] = [j.result(), j.forked]
+    j = Background(raises, 3)
+    try:
+        j.result()
+        out["raises"] = "no error"
+    except ValueError as e:
+        out["raises"] = str(e)
+    j = Background(unpicklable, 4)
+    f = j.result()
+    out["unpicklable"] = [f(), j.forked]
+    t = time.perf_counter()
+    j = Background(sleep_long, 1)
+    j.cancel()
+    j.cancel()  # idempotent
+    out["cancel_s"] = time.perf_counter() - t
+    ev = threading.Event()
+    th = threading.Thread(target=ev.wait)
+    th.start()
+    j = Background(square, 2)
+    out["with_thread"] = [j.pid is None, j.result()["x"], j.forked]
+    ev.set()
+    th.join()
+    print("RESULT" + __import__("json").dumps(out))
+""")
+
+
+def _run(env=None):
+    p = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
+                       env={**os.environ, **(env or {})}, timeout=120)
+    assert p.returncode == 0, p.stderr
+    line = [x for x in p.stdout.splitlines() if x.startswith("RESULT")][0]
+    return json.loads(line[len("RESULT"):])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forks on Linux only")
+def test_background_value_fallbacks_and_cancel():
+    out = _run()
+    assert out["forked"] == [True, 49, True]  # computed in the child, same value
+    assert out["crash"] == [2, False]  # the child died: computed here
+    assert out["raises"] == "bad 3"  # the function's own error, raised here
+    assert out["unpicklable"] == [4, False]  # the value does not pickle: computed here
+    assert out["cancel_s"] < 5  # a 30 s child is killed, not waited for
+    assert out["with_thread"] == [True, 4, False]  # another thread: no fork
+
+
+def test_rcc_opt_serial_turns_the_child_off():
+    out = _run({"RCC_OPT_SERIAL": "1"})
+    assert out["forked"][:2] == [False, 49] and out["forked"][2] is False
+    assert out["crash"] == [2, False]
+
+
+def test_design_cli_gives_the_same_record_with_and_without_child_processes(tmp_path):
+    """The seed and half of the figures come from child processes by default; the design and
+    the report are the same as with RCC_OPT_SERIAL=1 (only the times differ)."""
+    def run(name, env):
+        out = tmp_path / name
+        p = subprocess.run([sys.executable, "-m", "rcc_opt", "design", "--format", "md",
+                            "--out", str(out)], capture_output=True, text=True,
+                           env={**os.environ, **env}, timeout=300)
+        assert p.returncode == 0, p.stderr
+        return out
+
+    a, b = run("forked", {}), run("serial", {"RCC_OPT_SERIAL": "1"})
+
+    def strip(d):
+        if isinstance(d, dict):
+            return {k: strip(v) for k, v in d.items() if "time" not in k}
+        if isinstance(d, list):
+            return [strip(x) for x in d]
+        return d
+
+    da, db = (json.loads((x / "design.json").read_text()) for x in (a, b))
+    assert da["status"] == "optimal" and da["seed"]["status"] == "optimal"
+    assert strip(da) == strip(db)
+    for png in sorted(p.name for p in b.glob("*.png")):
+        assert (a / png).read_bytes() == (b / png).read_bytes(), png
+    drop = lambda t: [x for x in t.splitlines() if " s |" not in x]  # noqa: E731 (time cells)
+    assert drop((a / "report.md").read_text()) == drop((b / "report.md").read_text())
