@@ -38,6 +38,7 @@ class Background:
         self.fn, self.args = fn, args
         self.pid = None
         self.forked = False  # True once the value came from the child
+        self._done = False
         if not _can_fork():
             return
         sys.stdout.flush()
@@ -65,7 +66,13 @@ class Background:
         self.pid, self._read = pid, r
 
     def result(self):
-        """The function's value: the child's, else computed in this process."""
+        """The function's value: the child's, else computed in this process (once)."""
+        if not self._done:
+            self._value = self._result()
+            self._done = True
+        return self._value
+
+    def _result(self):
         if self.pid is not None:
             data = b""
             try:

@@ -37,7 +37,7 @@ SCRIPT = textwrap.dedent("""
     out = {}
     j = Background(square, 7)
     v = j.result()
-    out["forked"] = [j.forked, v["x"], v["pid"] != parent]
+    out["forked"] = [j.forked, v["x"], v["pid"] != parent, j.result() is v]
     j = Background(crash_in_child, 1)
     out["crash"] = [j.result(), j.forked]
     j = Background(raises, 3)
@@ -76,7 +76,7 @@ def _run(env=None):
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forks on Linux only")
 def test_background_value_fallbacks_and_cancel():
     out = _run()
-    assert out["forked"] == [True, 49, True]  # computed in the child, same value
+    assert out["forked"] == [True, 49, True, True]  # computed in the child, same value, once
     assert out["crash"] == [2, False]  # the child died: computed here
     assert out["raises"] == "bad 3"  # the function's own error, raised here
     assert out["unpicklable"] == [4, False]  # the value does not pickle: computed here
