@@ -610,8 +610,9 @@ def test_spec_with_a_certified_design_is_never_called_infeasible():
         assert r.solver["nlp_objective"] is None and r.sensitivities == []
 
 
-def test_second_try_only_in_phase_two(monkeypatch):
-    """The exact-Hessian second try is offered to phase-2 solves (box search on) only."""
+def _spy_phases(monkeypatch) -> list:
+    """Record (phase, second_try) of every IPOPT solve of the designs that follow (phase 1: the
+    starts on the corners; phase 2: the exchange loop with the box search)."""
     import rcc_opt.design.nlp as nlp_mod
     import rcc_opt.design.solve as S
 
@@ -628,7 +629,39 @@ def test_second_try_only_in_phase_two(monkeypatch):
 
     monkeypatch.setattr(nlp_mod.DesignNLP, "solve", spy)
     monkeypatch.setattr(S, "_exchange_loop", loop)
-    r = design(load_spec(ROOT / "problems" / "design_paper.toml"))
+    return calls
+
+
+def test_second_try_only_in_phase_two(monkeypatch):
+    """The exact-Hessian second try is offered to phase-2 solves (box search on) only."""
+    calls = _spy_phases(monkeypatch)
+    # a spec whose phase 2 solves (on the problems/ specs phase 2 reuses phase 1's last solve
+    # and certifies at once: test_phase_two_reuses_the_converged_phase_one_solve)
+    r = design_toml(STALL_SPEC)
     assert r.status == "optimal"
     assert {p for p, _ in calls} == {1, 2}
     assert all(second == (p == 2) for p, second in calls)
+
+
+def test_phase_two_reuses_the_converged_phase_one_solve(monkeypatch):
+    """A phase-2 run starts where a phase-1 run converged, on the same scenarios and templates:
+    its first solve would be that NLP again, so the phase-1 solution is taken (no IPOPT call in
+    phase 2 on design_paper), and the design is the one the second solve gives."""
+    import rcc_opt.design.solve as S
+
+    spec = load_spec(ROOT / "problems" / "design_paper.toml")
+    calls = _spy_phases(monkeypatch)
+    r = design(spec)
+    phases = [p for p, _ in calls]
+    assert r.status == "optimal" and phases.count(1) > 0 and phases.count(2) == 0
+    assert r.solver["iterations"] > 0  # the iterations of the solve the design rests on
+
+    real_phase2 = S._phase2
+    monkeypatch.setattr(S, "_phase2", lambda *a, **k: real_phase2(*a[:8]))  # no known: solve
+    calls.clear()
+    r2 = design(spec)
+    assert [p for p, _ in calls].count(2) > 0  # without the reuse phase 2 solves
+    assert r2.status == "optimal"
+    assert r.objective == pytest.approx(r2.objective, rel=1e-9)
+    for v in ("Kx", "Kt", "Lg"):
+        assert r.support[v] == pytest.approx(r2.support[v], rel=1e-7, abs=1e-7)

@@ -272,7 +272,7 @@ def _same_support(problem, a: dict, b: dict, tol: float = 1e-7) -> bool:
             and all(abs(np.log(a[v]) - np.log(b[v])) <= tol for v in ("Kx", "Kt")))
 
 
-def _exchange(problem, start, scenarios, log, n_grid, max_outer=15, paths=None):
+def _exchange(problem, start, scenarios, log, n_grid, max_outer=15, paths=None, known=None):
     """Exchange loop from one start; returns (support, nlp solution, scenarios, worst, info).
 
     A trust region guards the fixed templates: a step after which a scenario's configuration
@@ -283,15 +283,20 @@ def _exchange(problem, start, scenarios, log, n_grid, max_outer=15, paths=None):
     deterministic in (current support, trust radius), so a run that reaches a point another run
     passed through with the same radius would retrace that run: it returns that run's result
     (info "joined": the other run's start) instead of solving the same NLPs again.
+
+    known: (solution, templates) of a converged solve without trust region that ended at
+    ``start`` on these same scenarios (a phase-1 run's last solve, info "solved").  The first
+    solve here would be that NLP again from its own solution (the same templates: the phase-1
+    run ended because they did not change), so its solution is taken instead of solving again.
     """
     mine: list = []
-    out = _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, mine)
+    out = _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, mine, known)
     if paths is not None and out[0] is not None and not out[4].get("joined"):
         paths.extend((x, r, out) for x, r in mine)
     return out
 
 
-def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, mine):
+def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, mine, known=None):
     x = dict(start)
     sc = scenarios
     last = None
@@ -311,8 +316,12 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
         # a phase-1 solve from a far start that runs out of iterations is mostly wandering where
         # its templates no longer hold, and the second try there cost 0.1-0.3 s on the
         # built-in problem for nothing; phase 1 only ranks the starts
-        sol = nlp.solve(x, radius, second_try=n_grid is not None)
-        total_iter += sol.iterations
+        if (outer == 1 and known is not None and known[1] == tpl and radius == np.inf
+                and _same_support(problem, known[0].support, x, tol=0.0)):
+            sol = known[0]  # this NLP converged at x already (phase 1): no second solve
+        else:
+            sol = nlp.solve(x, radius, second_try=n_grid is not None)
+        total_iter += sol.iterations  # a reused solve: the iterations that found this point
         if not sol.success and sol.max_violation > 1e-6:
             log.append({"outer": outer, "status": sol.status, "iterations": sol.iterations,
                         "fallbacks": sol.fallbacks, "scenarios": len(sc), "trust_radius": radius})
@@ -357,7 +366,10 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
         if n_grid is None:  # phase 1: the scenario set only, no search of the box
             log.append(entry)
             w = evaluate_worst(problem, xn, sc)
-            return xn, sol, sc, w, {"outer": outer, "iterations": total_iter}
+            info = {"outer": outer, "iterations": total_iter}
+            if sol.success and radius == np.inf:
+                info["solved"] = (sol, tpl)  # for phase 2 from xn on the same scenarios
+            return xn, sol, sc, w, info
         w, extra = search_worst(problem, xn, n_grid)
         entry["objective_grid"] = w.value
         log.append(entry)
@@ -444,10 +456,11 @@ def _screen_starts(problem: RobustProblem, sc: Scenarios, avoid: list, rnd: int 
             for j, x in enumerate(_distinct_lg(problem, sup, order, k, avoid))]
 
 
-def _phase2(problem, x1, scenarios, log, n_grid, name, best, tried):
+def _phase2(problem, x1, scenarios, log, n_grid, name, best, tried, known=None):
     """One phase-2 exchange run from x1 on ``scenarios``; returns (best so far, done), best as
-    (good, exchange result, certification); done when the best is good (converged, certified)."""
-    out = _exchange(problem, x1, scenarios, log, n_grid)
+    (good, exchange result, certification); done when the best is good (converged, certified).
+    known: the converged phase-1 solve that ended at x1 on the same scenarios (see _exchange)."""
+    out = _exchange(problem, x1, scenarios, log, n_grid, known=known)
     tried.append((dict(x1), out))
     xn, sol, sc, w, info = out
     if xn is None:
@@ -526,14 +539,15 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
             say(f"start {name}: joined an earlier start's path")
             continue
         ok = not violated(w.margins)
-        phase1.append((not ok, w.value if np.isfinite(w.value) else np.inf, name, xn))
+        phase1.append((not ok, w.value if np.isfinite(w.value) else np.inf, name, xn,
+                       info.get("solved")))
         say(f"start {name}: {'feasible' if ok else 'infeasible'} on the corners, "
             f"{w.value:.5g} N")
     phase1.sort(key=lambda t: (t[0], t[1]))
     best = None
     tried = []  # (start, result) of the phase-2 runs
-    for _, _, name, x1 in phase1[:3]:
-        best, done = _phase2(problem, x1, corners, log, n_grid, name, best, tried)
+    for _, _, name, x1, known in phase1[:3]:
+        best, done = _phase2(problem, x1, corners, log, n_grid, name, best, tried, known)
         if done:
             break
     # restoration: the phase-2 runs found box scenarios that their templates could not satisfy

@@ -45,6 +45,18 @@ def _take(p: Frame, idx) -> Frame:
                                                     "e", "th0")})
 
 
+def codes_in(code) -> list[int]:
+    """The distinct configuration codes of an integer array (-1: no segment), ascending: the
+    values np.unique gives, from a bincount (the codes are small; np.unique's sort or hash was
+    a tenth of a vectorised evaluation)."""
+    c = np.asarray(code).ravel()
+    if c.size == 0:
+        return []
+    if not np.issubdtype(c.dtype, np.integer) or c.min() < -1:
+        return [int(x) for x in np.unique(c)]
+    return (np.flatnonzero(np.bincount(c + 1)) - 1).tolist()
+
+
 def quadratic_roots(a, b, c):
     """Real roots of a x^2 + b x + c = 0 (nan where none), stable for small a."""
     a, b, c = np.broadcast_arrays(*(np.asarray(v, float) for v in (a, b, c)))
@@ -174,7 +186,7 @@ def sequence(p: Frame, depth) -> Segments:
         l_exit = np.full(idx.size, np.inf)
         nxt = np.full(idx.size, BLOCKED)
         c_now = cur[idx]
-        for c in np.unique(c_now):
+        for c in codes_in(c_now):
             sel = c_now == c
             sub = idx[sel]
             if c == BLOCKED:
@@ -218,7 +230,7 @@ def sequence(p: Frame, depth) -> Segments:
 def evaluate_codes(code: np.ndarray, l: np.ndarray, p: Frame, rows: np.ndarray) -> dict:
     """State at depths ``l`` for configuration codes ``code`` of cases ``rows`` (same shapes)."""
     out = {k: np.zeros(l.shape) for k in ("theta", "u", "x_tip", "Fx", "Fz", "M", *FORCE_KEYS)}
-    for c in np.unique(code):
+    for c in codes_in(code):
         if c < 0 or c == BLOCKED:
             continue
         m = code == c
@@ -257,7 +269,7 @@ def peaks(p: Frame, seg: Segments) -> Peaks:
     best_fl = np.full(N, np.nan)
     for k in range(K):
         ck = seg.code[:, k]
-        for c in np.unique(ck):
+        for c in codes_in(ck):
             if c < 0 or c == BLOCKED:
                 continue
             rows = np.flatnonzero(ck == c)
