@@ -16,9 +16,13 @@ from __future__ import annotations
 
 import os
 import pickle
+import signal
 import sys
 
 _OK = b"o"
+# a child that has not answered after this long is killed and the value computed here (the
+# children of the CLI take about a second; a deadlocked one must not hang the command)
+TIMEOUT_S = 300.0
 
 
 def _can_fork() -> bool:
@@ -32,28 +36,39 @@ def _can_fork() -> bool:
 
 
 class Background:
-    """``fn(*args)`` in a forked child; :meth:`result` waits for it (or computes it here)."""
+    """``fn(*args)`` in a forked child; :meth:`result` waits for it (or computes it here).
 
-    def __init__(self, fn, *args):
-        self.fn, self.args = fn, args
+    Use it as a context manager, or call :meth:`cancel` in a ``finally``: a child whose value
+    is not wanted is then killed and reaped."""
+
+    def __init__(self, fn, *args, timeout: float = TIMEOUT_S):
+        self.fn, self.args, self.timeout = fn, args, timeout
         self.pid = None
+        self._read = None
         self.forked = False  # True once the value came from the child
         self._done = False
         if not _can_fork():
             return
-        sys.stdout.flush()
-        sys.stderr.flush()  # the child must not write the parent's buffered output again
+        for stream in (sys.stdout, sys.stderr):  # the child must not write the parent's
+            if stream is not None:              # buffered output a second time
+                stream.flush()
         r, w = os.pipe()
+        # no SIGINT between the fork and the bookkeeping: the parent would lose its child, the
+        # child would unwind the parent's stack; the child then takes the default action (dies)
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
         try:
             pid = os.fork()
         except OSError:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
             os.close(r)
             os.close(w)
             return
         if pid == 0:  # the child: compute, send, leave without running the parent's exit code
-            os.close(r)
             code = 1
             try:
+                signal.signal(signal.SIGINT, signal.SIG_DFL)
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+                os.close(r)
                 data = _OK + pickle.dumps(fn(*args), protocol=pickle.HIGHEST_PROTOCOL)
                 with os.fdopen(w, "wb") as f:
                     f.write(data)
@@ -62,8 +77,16 @@ class Background:
                 pass
             finally:
                 os._exit(code)
-        os.close(w)
         self.pid, self._read = pid, r
+        os.close(w)
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.cancel()
+        return False
 
     def result(self):
         """The function's value: the child's, else computed in this process (once)."""
@@ -72,16 +95,36 @@ class Background:
             self._done = True
         return self._value
 
+    def _receive(self) -> bytes | None:
+        """The child's bytes, or None (it failed, or did not answer within the timeout)."""
+        import select
+        import time
+
+        chunks, fd = [], self._read
+        end = time.monotonic() + self.timeout
+        try:
+            while True:
+                left = end - time.monotonic()
+                if left <= 0 or not select.select([fd], [], [], left)[0]:
+                    return None  # timed out: cancel() kills it
+                b = os.read(fd, 1 << 20)
+                if not b:
+                    break
+                chunks.append(b)
+        finally:
+            self._close_read()
+        _, status = os.waitpid(self.pid, 0)
+        self.pid = None
+        data = b"".join(chunks)
+        return data if status == 0 and data.startswith(_OK) else None
+
     def _result(self):
         if self.pid is not None:
-            data = b""
             try:
-                with os.fdopen(self._read, "rb") as f:
-                    data = f.read()
+                data = self._receive()
             finally:
-                _, status = os.waitpid(self.pid, 0)
-                self.pid = None
-            if status == 0 and data.startswith(_OK):
+                self.cancel()  # a child that timed out or was interrupted: kill and reap it
+            if data is not None:
                 try:
                     value = pickle.loads(data[len(_OK):])
                 except Exception:  # noqa: BLE001 - fall through to the in-process run
@@ -91,16 +134,19 @@ class Background:
                     return value
         return self.fn(*self.args)
 
+    def _close_read(self) -> None:
+        if self._read is not None:
+            fd, self._read = self._read, None
+            os.close(fd)
+
     def cancel(self) -> None:
-        """Stop a child whose value is not wanted (idempotent)."""
+        """Stop a child whose value is not wanted, and reap it (idempotent)."""
+        self._close_read()
         if self.pid is None:
             return
-        import signal
-
+        pid, self.pid = self.pid, None
         try:
-            os.kill(self.pid, signal.SIGKILL)
+            os.kill(pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
-        os.close(self._read)
-        os.waitpid(self.pid, 0)
-        self.pid = None
+        os.waitpid(pid, 0)

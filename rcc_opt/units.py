@@ -211,11 +211,13 @@ def _new_registry():
     """A pint ``UnitRegistry`` with pint's parsed-definitions disk cache (building the default
     registry parses pint's definitions file: 0.16 s of the 3-4 s of ``design --format md``, 0.04 s
     from the cache).  The cache folder is pint's user cache folder, or $RCC_OPT_UNIT_CACHE
-    ("0": no cache).  An unusable cache (unwritable folder, a file another process is still
-    writing) falls back to parsing: the same registry, only slower."""
+    ("0": no cache; unset or empty: pint's folder).  An unusable cache (unwritable folder, a
+    file another process is still writing) falls back to parsing, only slower.  Units and
+    conversions are the same either way (tested); pint does not restore its lookup tables of
+    compatible units from the cache, which nothing here uses."""
     import pint  # slow import: only when a string actually has to be parsed
 
-    folder = os.environ.get("RCC_OPT_UNIT_CACHE", ":auto:")
+    folder = os.environ.get("RCC_OPT_UNIT_CACHE", "") or ":auto:"
     if folder != "0":
         try:
             return pint.UnitRegistry(cache_folder=folder)

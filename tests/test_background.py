@@ -61,6 +61,43 @@ SCRIPT = textwrap.dedent("""
     out["with_thread"] = [j.pid is None, j.result()["x"], j.forked]
     ev.set()
     th.join()
+    def slow_in_child(x):
+        if os.getpid() != parent:
+            time.sleep(30)
+        return x * 10
+
+    t = time.perf_counter()
+    j = Background(slow_in_child, 3, timeout=0.5)
+    out["timeout"] = [j.result(), j.forked, time.perf_counter() - t < 5]
+
+    real_read = os.read
+
+    def interrupted(fd, n):  # Ctrl-C while waiting for the child
+        raise KeyboardInterrupt
+
+    j = Background(sleep_long, 1)
+    os.read = interrupted
+    try:
+        j.result()
+        out["interrupt"] = "no interrupt"
+    except KeyboardInterrupt:
+        out["interrupt"] = "raised"
+    finally:
+        os.read = real_read
+    j.cancel()  # after the interrupted wait: no error, the child is reaped
+    try:
+        os.waitpid(-1, os.WNOHANG)
+        out["children_left"] = True
+    except ChildProcessError:
+        out["children_left"] = False
+
+    import sys
+    saved, sys.stdout = sys.stdout, None  # library use with no stdout
+    try:
+        with Background(square, 5) as j:
+            out["no_stdout"] = j.result()["x"]
+    finally:
+        sys.stdout = saved
     print("RESULT" + __import__("json").dumps(out))
 """)
 
@@ -82,6 +119,9 @@ def test_background_value_fallbacks_and_cancel():
     assert out["unpicklable"] == [4, False]  # the value does not pickle: computed here
     assert out["cancel_s"] < 5  # a 30 s child is killed, not waited for
     assert out["with_thread"] == [True, 4, False]  # another thread: no fork
+    assert out["timeout"] == [30, False, True]  # a child that does not answer: killed, here
+    assert out["interrupt"] == "raised" and out["children_left"] is False
+    assert out["no_stdout"] == 25
 
 
 def test_rcc_opt_serial_turns_the_child_off():

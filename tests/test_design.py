@@ -645,8 +645,9 @@ def test_second_try_only_in_phase_two(monkeypatch):
 
 def test_phase_two_reuses_the_converged_phase_one_solve(monkeypatch):
     """A phase-2 run starts where a phase-1 run converged, on the same scenarios and templates:
-    its first solve would be that NLP again, so the phase-1 solution is taken (no IPOPT call in
-    phase 2 on design_paper), and the design is the one the second solve gives."""
+    its first solve would be that NLP again from its own solution, so the phase-1 solution is
+    taken (no IPOPT call in phase 2 on design_paper); there the design equals the one a second
+    solve gives (on some random specs a second solve wanders along a flat direction)."""
     import rcc_opt.design.solve as S
 
     spec = load_spec(ROOT / "problems" / "design_paper.toml")

@@ -439,3 +439,14 @@ def test_continuity_at_mirrored_phase_boundaries(kw, must):
         st = ins.evaluate_codes(np.array([c0, c1]), np.array([l, l]), res.frame, np.array([0, 0]))
         for key, sc in scale.items():
             assert abs(st[key][0] - st[key][1]) <= 1e-9 * sc, (cf.NAMES[c0], cf.NAMES[c1], key)
+
+
+def test_codes_in_gives_the_distinct_codes_np_unique_gives():
+    rng = np.random.default_rng(0)
+    for n in (0, 1, 7, 500):
+        for hi in (1, 5, 12):
+            c = rng.integers(-1, hi, size=n)
+            assert ins.codes_in(c) == np.unique(c).tolist()
+    assert ins.codes_in(np.full((3, 4), -1)) == [-1]
+    assert ins.codes_in(np.array([127, 3], dtype=np.int8)) == [3, 127]  # no int8 overflow
+    assert ins.codes_in(np.array([1.5, 2.5])) == [1.5, 2.5]  # not integers: np.unique's values

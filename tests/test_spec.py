@@ -318,6 +318,13 @@ def test_the_unit_cache_gives_the_parsed_registry_and_survives_a_corrupt_cache(t
     assert _unit_values(units._new_registry()) == parsed  # falls back to parsing
     monkeypatch.setenv("RCC_OPT_UNIT_CACHE", "0")
     assert _unit_values(units._new_registry()) == parsed
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    monkeypatch.chdir(cwd)
+    monkeypatch.setenv("RCC_OPT_UNIT_CACHE", "")  # empty: pint's own folder, not "."
+    ureg = units._new_registry()
+    assert ureg.cache_folder is not None and ureg.cache_folder.resolve() != cwd.resolve()
+    assert not list(cwd.iterdir())
 
 
 def test_pint_is_imported_lazily():

@@ -284,10 +284,14 @@ def _exchange(problem, start, scenarios, log, n_grid, max_outer=15, paths=None, 
     passed through with the same radius would retrace that run: it returns that run's result
     (info "joined": the other run's start) instead of solving the same NLPs again.
 
-    known: (solution, templates) of a converged solve without trust region that ended at
-    ``start`` on these same scenarios (a phase-1 run's last solve, info "solved").  The first
-    solve here would be that NLP again from its own solution (the same templates: the phase-1
-    run ended because they did not change), so its solution is taken instead of solving again.
+    known: (solution, templates, scenario data) of a converged solve without trust region that
+    ended at ``start`` on these same scenarios (a phase-1 run's last solve, info "solved").  The
+    first solve here would be that NLP again (the same templates: the phase-1 run ended because
+    they did not change), started from its own converged solution, so that solution is taken.
+    Solving again is not always a no-op: from t 1 % above the optimum, with its own working set,
+    IPOPT can wander along a flat direction (60 iterations on a random spec, ending 0.005 %
+    higher); a review over 214 designs (problems/ and 200 random specs) found the same statuses,
+    that objective lower, the problems/ objectives equal to 1e-12.
     """
     mine: list = []
     out = _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, mine, known)
@@ -317,6 +321,7 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
         # its templates no longer hold, and the second try there cost 0.1-0.3 s on the
         # built-in problem for nothing; phase 1 only ranks the starts
         if (outer == 1 and known is not None and known[1] == tpl and radius == np.inf
+                and known[2] == nlp.pval.tobytes()
                 and _same_support(problem, known[0].support, x, tol=0.0)):
             sol = known[0]  # this NLP converged at x already (phase 1): no second solve
         else:
@@ -368,7 +373,7 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
             w = evaluate_worst(problem, xn, sc)
             info = {"outer": outer, "iterations": total_iter}
             if sol.success and radius == np.inf:
-                info["solved"] = (sol, tpl)  # for phase 2 from xn on the same scenarios
+                info["solved"] = (sol, tpl, nlp.pval.tobytes())  # phase 2 from xn, same scenarios
             return xn, sol, sc, w, info
         w, extra = search_worst(problem, xn, n_grid)
         entry["objective_grid"] = w.value

@@ -53,8 +53,8 @@ def codes_in(code) -> list[int]:
     if c.size == 0:
         return []
     if not np.issubdtype(c.dtype, np.integer) or c.min() < -1:
-        return [int(x) for x in np.unique(c)]
-    return (np.flatnonzero(np.bincount(c + 1)) - 1).tolist()
+        return np.unique(c).tolist()
+    return (np.flatnonzero(np.bincount(c.astype(np.int64) + 1)) - 1).tolist()
 
 
 def quadratic_roots(a, b, c):
