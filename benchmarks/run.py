@@ -164,6 +164,9 @@ def slsqp_design(problem, start: dict, *, n_scen: int = 41, maxiter: int = 100, 
     return support(res.x), res
 
 
+CHEAP_REPEAT = 7  # runs of each short design timing (see bench_design)
+
+
 def bench_design(spec_path, *, repeat: int = 3, brute_kw: dict | None = None,
                  slsqp_kw: dict | None = None, n_cert: int = 41) -> list[dict]:
     """One row per method on one spec: median time, certified objective, ratios vs rcc_opt."""
@@ -182,11 +185,14 @@ def bench_design(spec_path, *, repeat: int = 3, brute_kw: dict | None = None,
                      "times_s": " ".join(f"{t:.3g}" for t in times), "objective_N": obj,
                      "certified_feasible": feasible, "note": note})
 
-    med, times, r = _timed(lambda: design(spec), repeat)
+    # the short runs (rcc_opt's, single-start SLSQP: 0.1-4 s) at least CHEAP_REPEAT times: their
+    # medians of 3 moved by 30-50 % between runs on a busy 2-core VM (one of 0.42/0.32/0.29 s)
+    cheap = max(repeat, CHEAP_REPEAT) if repeat > 1 else repeat
+    med, times, r = _timed(lambda: design(spec), cheap)
     row("rcc_opt", med, times, r.objective, r.status == "optimal",
         f"{r.status}; start {r.solver.get('start')}; seed {r.seed.get('status')}")
 
-    med, times, r2 = _timed(lambda: design(spec, use_seed=False), repeat)
+    med, times, r2 = _timed(lambda: design(spec, use_seed=False), cheap)
     row("rcc_opt, no seed", med, times, r2.objective, r2.status == "optimal",
         f"{r2.status}; start {r2.solver.get('start')}")
 
@@ -207,7 +213,7 @@ def bench_design(spec_path, *, repeat: int = 3, brute_kw: dict | None = None,
         x, res = slsqp_design(problem, start, **skw)
         return x, res, certify(problem, x, n_cert)
 
-    med, times, (sx, sres, scert) = _timed(run_slsqp, repeat)
+    med, times, (sx, sres, scert) = _timed(run_slsqp, cheap)
     ok = not violated(scert.margins)
     row("scipy SLSQP", med, times, scert.value, ok,
         f"start {start_name}; {sres.nit} it, {sres.nfev} f-evals; {'ok' if sres.success else sres.message}"
@@ -637,7 +643,8 @@ def write_results(path: Path, data: dict) -> None:
         md_table(data["targets"], TARGET_COLS),
         "## 1. Design\n",
         "Median wall time of repeated in-process runs (after import; the first run of each method "
-        "also pays its one-off caches, see 'runs s'). Every objective is the certified worst case "
+        "also pays its one-off caches, see 'runs s'; rcc_opt's rows and single-start SLSQP at "
+        f"least {CHEAP_REPEAT} runs, brute force and multi-start SLSQP --repeat). Every objective is the certified worst case "
         "(`certify(problem, x, 41)`: 41 x 41 grid over (eps0, theta0) at the friction and "
         "clearance extremes, plus local polish); 'feasible' is the certification's verdict. "
         "SLSQP starts from rcc_opt's GP seed when that is feasible, else from the bound midpoint "
