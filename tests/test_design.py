@@ -666,3 +666,51 @@ def test_phase_two_reuses_the_converged_phase_one_solve(monkeypatch):
     assert r.objective == pytest.approx(r2.objective, rel=1e-9)
     for v in ("Kx", "Kt", "Lg"):
         assert r.support[v] == pytest.approx(r2.support[v], rel=1e-7, abs=1e-7)
+
+
+INTERRUPT_SCRIPT = """
+import os, signal, threading, time
+import casadi as ca
+from rcc_opt.design.nlp import keep_interrupts
+
+out = []
+def swallowing_solver():  # what CasADi does with a Ctrl-C during IPOPT
+    try:
+        signal.raise_signal(signal.SIGINT)
+    except KeyboardInterrupt:
+        return "NonIpopt_Exception_Thrown"
+try:
+    with keep_interrupts():
+        status = swallowing_solver()
+    out.append("not raised")
+except KeyboardInterrupt:
+    out.append("raised")
+out.append(signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+
+# the real thing: many small IPOPT solves, a Ctrl-C 0.3 s in (it lands inside IPOPT, which
+# is where the time goes); without keep_interrupts the loop runs on to its end
+x = ca.SX.sym("x", 400)
+s = ca.nlpsol("s", "ipopt", {"x": x, "f": ca.sumsqr(x - 1) + ca.sum1(ca.sin(3 * x) ** 2)},
+              {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+               "ipopt.hessian_approximation": "limited-memory", "ipopt.tol": 1e-12})
+threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+t = time.time()
+try:
+    while time.time() - t < 5:
+        with keep_interrupts():
+            s(x0=[1.5 + 0.01 * k for k in range(400)])
+    out.append("ran on")
+except KeyboardInterrupt:
+    out.append("raised")
+print("RESULT", out)
+"""
+
+
+def test_a_ctrl_c_during_ipopt_stops_the_design():
+    """CasADi swallows a KeyboardInterrupt raised while IPOPT runs (the solve ends
+    "NonIpopt_Exception_Thrown"); keep_interrupts raises it again after the solve."""
+    p = subprocess.run([sys.executable, "-c", INTERRUPT_SCRIPT], capture_output=True, text=True,
+                       timeout=60)
+    line = [x for x in p.stdout.splitlines() if x.startswith("RESULT")]
+    assert line, p.stderr
+    assert line[0] == "RESULT ['raised', True, 'raised']", line[0]

@@ -27,7 +27,10 @@ theta1 >= -cD/l_w.  Both hold trivially when the other family applies.
 """
 from __future__ import annotations
 
+import signal
+import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -207,6 +210,34 @@ class NLPSolution:
     d_scenarios: np.ndarray  # (5, N): d objective / d (eps0, theta0, mu, r, R) of each scenario
     bound_sensitivity: dict  # variable -> d objective / d (its active bound), N per unit
     fallbacks: int = 0  # second tries with the exact Hessian after a solve that did not converge
+
+
+@contextmanager
+def keep_interrupts():
+    """Let a Ctrl-C during an IPOPT solve stop the program.
+
+    CasADi checks for SIGINT while IPOPT runs, catches the KeyboardInterrupt, ends the solve
+    with status "NonIpopt_Exception_Thrown" and clears the Python exception (casadi issue
+    #2006), so a design went on as if one solve had failed and finished with exit status 0.
+    While the block runs (main thread, Python's default SIGINT handler only) a handler notes the
+    signal; afterwards the interrupt is raised again."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield
+        return
+    hit = []
+
+    def note(signum, frame):
+        hit.append(signum)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, note)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if hit:
+        raise KeyboardInterrupt
 
 
 class DesignNLP:
@@ -491,7 +522,8 @@ class DesignNLP:
             if rnd == WORKING_ROUNDS:
                 rows = np.ones_like(rows)  # still growing after WORKING_ROUNDS: take every row
             solver = self._solver(rows)
-            sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg[rows], ubg=ubg[rows])
+            with keep_interrupts():
+                sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg[rows], ubg=ubg[rows])
             st = solver.stats()
             iters += int(st["iter_count"])
             if not st["success"] and second_try:
@@ -499,7 +531,8 @@ class DesignNLP:
                 # only if it converged (else the first try's status stands and the caller
                 # sees a solve that did not converge)
                 fb = self._solver(rows, fallback=True)
-                sol_fb = fb(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg[rows], ubg=ubg[rows])
+                with keep_interrupts():
+                    sol_fb = fb(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg[rows], ubg=ubg[rows])
                 st_fb = fb.stats()
                 iters += int(st_fb["iter_count"])
                 fallbacks += 1
