@@ -673,6 +673,9 @@ import os, signal, threading, time
 import casadi as ca
 from rcc_opt.design.nlp import keep_interrupts
 
+# as in a terminal: a job started in the background (CI, nohup) inherits SIGINT ignored, and
+# Python then installs no handler (nor can a Ctrl-C arrive)
+signal.signal(signal.SIGINT, signal.default_int_handler)
 out = []
 def swallowing_solver():  # what CasADi does with a Ctrl-C during IPOPT
     try:
