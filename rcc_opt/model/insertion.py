@@ -40,9 +40,11 @@ def make_frame(*, r, R, chamfer_width, chamfer_angle, mu, Kx, Kt, Lg, eps0, thet
                  th0=sigma * theta0), sigma
 
 
+FRAME_FIELDS = ("r", "R", "w", "alpha", "mu", "Kx", "Kt", "Lg", "e", "th0")
+
+
 def _take(p: Frame, idx) -> Frame:
-    return Frame(**{k: getattr(p, k)[idx] for k in ("r", "R", "w", "alpha", "mu", "Kx", "Kt", "Lg",
-                                                    "e", "th0")})
+    return Frame(**{k: getattr(p, k)[idx] for k in FRAME_FIELDS})
 
 
 def codes_in(code) -> list[int]:
@@ -278,8 +280,12 @@ def peaks(p: Frame, seg: Segments) -> Peaks:
             cands = [a, b] + [np.clip(np.where(np.isfinite(x), x, a), a, b)
                               for x in _stationary(int(c), q)]
             L = np.stack(cands, axis=1)  # (n, m)
-            rr = np.repeat(rows[:, None], L.shape[1], axis=1)
-            st = evaluate_codes(np.full(L.shape, c), L, p, rr)
+            # every candidate depth of a case in one broadcast evaluation: the frame as (n, 1)
+            # columns against the (n, m) depths (the same elementwise arithmetic as one call per
+            # depth; gathering the frame again for every candidate was a fifth of this loop)
+            q2 = Frame(**{f: getattr(q, f)[:, None] for f in FRAME_FIELDS})
+            with np.errstate(divide="ignore", invalid="ignore"):
+                st = cf.evaluate(int(c), L, q2)
             Fz, fc = st["Fz"], contact_force(st)
             iF, jf = np.nanargmax(Fz, axis=1), np.nanargmax(fc, axis=1)
             ar = np.arange(rows.size)
