@@ -1,16 +1,18 @@
-"""One function computed in a forked child process while the caller goes on (the CLI only).
+"""One function computed in a forked child process while the caller goes on.
 
 ``design`` on the command line is a chain of steps of which some need nothing from each other:
-the GP seed (importing cvxpy alone takes 0.7 s) does not need matplotlib, which the report
-needs; the exact-geometry check of the certified worst case (0.3 s) does not need the figures.
-On a machine with two cores the CLI runs the first of such a pair in a child process.
+the GP seed (importing cvxpy alone takes 0.7 s) does not need pandas and matplotlib, which the
+exact check and the report import (rcc_opt/cli.py), and the figures of a report are drawn
+independently of each other (rcc_opt/report/write.py).  On a machine with two cores one of
+such a pair runs in a child process.
 
 A :class:`Background` is a convenience, never a second code path for the answer: the child
 runs the same function on the same (inherited) arguments and returns its value through a
-pipe.  Where the child cannot (no ``os.fork`` on this platform, ``RCC_OPT_SERIAL=1`` in the
-environment, the child crashed or its value does not pickle), :meth:`Background.result` runs
-the function in this process instead, so the value is the same either way; an exception the
-function raises in the child is raised again from the in-process run, with its traceback.
+pipe.  Where the child cannot (no ``os.fork`` or not Linux, other Python threads running,
+``RCC_OPT_SERIAL=1`` in the environment, the child crashed, timed out or its value does not
+pickle), :meth:`Background.result` runs the function in this process instead, so the value is
+the same either way; an exception the function raises in the child is raised again from the
+in-process run, with its traceback.
 """
 from __future__ import annotations
 

@@ -194,12 +194,9 @@ def _run_design(args):
 
     # the GP seed (most of it importing cvxpy, 0.7 s) in a child process, while this one imports
     # what the exact check and the report need (pandas, matplotlib: 0.6 s); same seed either way
-    seed_job = Background(spec_seed, spec)
-    try:
+    with Background(spec_seed, spec) as seed_job:  # leaving it kills an unused child (precheck)
         _preload(report=bool(args.format))
         result = design(spec, n_grid=args.grid, progress=say, seed_source=seed_job.result)
-    finally:
-        seed_job.cancel()  # not needed when the precheck ends the design
     doc = design_record(result)
     write_json_atomic(out / "design.json", doc)
     if args.format:

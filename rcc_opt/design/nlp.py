@@ -521,9 +521,12 @@ class DesignNLP:
         for rnd in range(WORKING_ROUNDS + 1):
             if rnd == WORKING_ROUNDS:
                 rows = np.ones_like(rows)  # still growing after WORKING_ROUNDS: take every row
+            def run(s):
+                with keep_interrupts():
+                    return s(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg[rows], ubg=ubg[rows])
+
             solver = self._solver(rows)
-            with keep_interrupts():
-                sol = solver(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg[rows], ubg=ubg[rows])
+            sol = run(solver)
             st = solver.stats()
             iters += int(st["iter_count"])
             if not st["success"] and second_try:
@@ -531,8 +534,7 @@ class DesignNLP:
                 # only if it converged (else the first try's status stands and the caller
                 # sees a solve that did not converge)
                 fb = self._solver(rows, fallback=True)
-                with keep_interrupts():
-                    sol_fb = fb(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg[rows], ubg=ubg[rows])
+                sol_fb = run(fb)
                 st_fb = fb.stats()
                 iters += int(st_fb["iter_count"])
                 fallbacks += 1

@@ -57,12 +57,9 @@ def _render_figures(figs: list, kinds: list) -> list:
         else:
             mine.append(i)
             wm += weight[i]
-    job = Background(_render, [figs[i] for i in theirs], kinds)
-    try:
+    with Background(_render, [figs[i] for i in theirs], kinds) as job:
         out = dict(zip(mine, _render([figs[i] for i in mine], kinds)))
         out.update(zip(theirs, job.result()))
-    finally:
-        job.cancel()
     return [out[i] for i in range(len(figs))]
 
 
