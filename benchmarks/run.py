@@ -192,6 +192,18 @@ def bench_design(spec_path, *, repeat: int = 3, brute_kw: dict | None = None,
     row("rcc_opt", med, times, r.objective, r.status == "optimal",
         f"{r.status}; start {r.solver.get('start')}; seed {r.seed.get('status')}")
 
+    # every NLP built anew (as the one design of a CLI run builds them): the shared cache of
+    # built NLPs (rcc_opt/design/nlp.py) cleared before each run
+    from rcc_opt.design.nlp import clear_nlp_cache
+
+    def cold():
+        clear_nlp_cache()
+        return design(spec)
+
+    med, times, r1 = _timed(cold, cheap)
+    row("rcc_opt, new NLPs", med, times, r1.objective, r1.status == "optimal",
+        "shared NLP cache cleared before each run")
+
     med, times, r2 = _timed(lambda: design(spec, use_seed=False), cheap)
     row("rcc_opt, no seed", med, times, r2.objective, r2.status == "optimal",
         f"{r2.status}; start {r2.solver.get('start')}")
@@ -525,9 +537,12 @@ def targets(design_rows, study_rows, startup_rows) -> list[dict]:
         by.setdefault(r["spec"], {})[r["method"]] = r
     if by:
         t = {s: m["rcc_opt"]["median_s"] for s, m in by.items()}
-        add(f"design median < {T_DESIGN_S} s per spec (after import)",
-            all(v < T_DESIGN_S for v in t.values()),
-            ", ".join(f"{s}: {v:.3g} s" for s, v in t.items()))
+        tc = {s: m["rcc_opt, new NLPs"]["median_s"] for s, m in by.items()
+              if "rcc_opt, new NLPs" in m}
+        add(f"design median < {T_DESIGN_S} s per spec (after import; also with every NLP built "
+            "anew)", all(v < T_DESIGN_S for v in (*t.values(), *tc.values())),
+            ", ".join(f"{s}: {v:.3g} s" + (f" ({tc[s]:.3g} s new NLPs)" if s in tc else "")
+                      for s, v in t.items()))
 
         def faster(method, factor):
             ok, parts = True, []
@@ -643,7 +658,9 @@ def write_results(path: Path, data: dict) -> None:
         md_table(data["targets"], TARGET_COLS),
         "## 1. Design\n",
         "Median wall time of repeated in-process runs (after import; the first run of each method "
-        "also pays its one-off caches, see 'runs s'; rcc_opt's rows and single-start SLSQP at "
+        "also pays its one-off caches, see 'runs s'; 'rcc_opt, new NLPs' clears the shared cache "
+        "of built NLPs before each run, as a CLI run's one design builds them; rcc_opt's rows and "
+        "single-start SLSQP at "
         f"least {CHEAP_REPEAT} runs, brute force and multi-start SLSQP --repeat). Every objective is the certified worst case "
         "(`certify(problem, x, 41)`: 41 x 41 grid over (eps0, theta0) at the friction and "
         "clearance extremes, plus local polish); 'feasible' is the certification's verdict. "

@@ -36,7 +36,7 @@ def test_quick_run_writes_rows_and_results(bench, tmp_path, monkeypatch):
                                                          "n_casadi": 200},
                      startup_design=False, profile=False, say=lambda *a: None)
     methods = [r["method"] for r in data["design"]]
-    assert methods == ["rcc_opt", "rcc_opt, no seed", "brute force", "scipy SLSQP",
+    assert methods == ["rcc_opt", "rcc_opt, new NLPs", "rcc_opt, no seed", "brute force", "scipy SLSQP",
                        "scipy SLSQP, multi-start"]
     assert all(r["spec"] == "design_paper" and r["median_s"] > 0 for r in data["design"])
     assert data["design"][0]["objective_N"] > 0 and data["design"][0]["time_ratio"] == 1

@@ -1,4 +1,5 @@
 """Robust design: optimality against brute force, certification, seed direction, CLI contract."""
+import dataclasses
 import json
 import subprocess
 import sys
@@ -240,18 +241,84 @@ def test_evaluation_memo_is_keyed_by_support_and_scenarios():
 
 
 def test_built_nlps_die_with_their_problem():
-    """The NLP cache lives on the problem: a finished design leaves nothing behind (a study
-    of many designs in one worker must not accumulate old NLPs)."""
+    """A finished design leaves its problem (and the solutions its NLPs found) behind, and the
+    shared cache of built NLPs stays bounded (a study of many designs in one worker must not
+    accumulate old NLPs)."""
     import gc
     import weakref
+
+    from rcc_opt.design import nlp as nlp_mod
 
     spec = load_spec(ROOT / "problems" / "design_paper.toml")
     r = design(spec)
     assert r.problem._nlps, "the design built NLPs"
+    assert nlp_mod._nlps()
     ref = weakref.ref(r.problem)
     del r
     gc.collect()
     assert ref() is None
+    for k in range(nlp_mod.NLP_SHARED_SIZE + 5):  # other structures push the oldest out
+        pb = dataclasses.replace(build_problem(spec), max_insertion_force=100.0 + k)
+        sc = pb.corner_scenarios()
+        x = {"Kx": 7.0, "Kt": 53000.0, "Lg": 45.0}
+        nlp_mod.DesignNLP(pb, sc, nlp_mod.identify_templates(pb, x, sc), 1.0)
+    assert len(nlp_mod._nlps()) == nlp_mod.NLP_SHARED_SIZE
+
+
+def test_shared_nlps_only_between_problems_of_one_structure():
+    """A built NLP is shared by problems whose graph constants agree (here: another lateral
+    error, which enters as scenario data), never by one with another constant in its graph
+    (the machine's force, a support bound); the solutions found stay with their problem."""
+    from rcc_opt.design.nlp import DesignNLP, identify_templates
+
+    pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
+    x = {"Kx": 7.0, "Kt": 53000.0, "Lg": 45.0}
+    sc = pb.corner_scenarios()
+    tpl = identify_templates(pb, x, sc)
+
+    def built(p):  # the same scenarios and templates on another problem
+        return DesignNLP(p, sc, tpl, 1.0)
+
+    a = built(pb)
+    lo, hi = pb.lateral
+    same = built(dataclasses.replace(pb, lateral=(lo, 0.9 * hi)))
+    assert same.gfun is a.gfun and same._solvers is a._solvers
+    assert same._solved is not a._solved  # per problem
+    a.solve(x)
+    assert a._solved and not same._solved
+    for other in (dataclasses.replace(pb, max_insertion_force=pb.max_insertion_force / 2),
+                  dataclasses.replace(pb, bounds={**pb.bounds, "Lg": (0.0, 80.0)})):
+        b = built(other)
+        assert b.gfun is not a.gfun
+        # and the graph holds the new constant: the insertion-force rows scale with 1 / F_max
+        ga, gb = a.g_at(x), b.g_at(x)
+        rows = np.array(a.gname) == "insertion_force"
+        if other.max_insertion_force != pb.max_insertion_force:
+            assert np.allclose(gb[rows], 2 * ga[rows])
+    # another thread has its own cache (a solver's stats are read after its call)
+    import threading
+
+    got = []
+    t = threading.Thread(target=lambda: got.append(built(pb).gfun))
+    t.start()
+    t.join()
+    assert got and got[0] is not a.gfun and built(pb).gfun is a.gfun
+
+
+@pytest.mark.parametrize("name", ["design_paper", "design_uncertain"])
+def test_design_with_shared_nlps_equals_a_fresh_one(name):
+    """A design whose NLPs and IPOPT solvers come from the shared cache (built by an earlier
+    design of the spec) is bitwise the design with every NLP built anew."""
+    from rcc_opt.design.nlp import clear_nlp_cache
+
+    spec = load_spec(ROOT / "problems" / f"{name}.toml")
+    design(spec)  # every other cache (templates, GP seed, units) warm
+    clear_nlp_cache()
+    fresh = design(spec)
+    shared = design(spec)
+    assert shared.support == fresh.support and shared.objective == fresh.objective
+    assert shared.history == fresh.history
+    assert shared.solver["iterations"] == fresh.solver["iterations"]
 
 
 @pytest.mark.parametrize("shortcut", ["join paths", "reuse NLP solutions"])
@@ -399,13 +466,13 @@ def test_fallback_solve_reaches_the_corner_optimum_where_lbfgs_stalls(monkeypatc
     assert r.objective < 1.86915  # the stalled answer
 
 
-def test_fallback_answer_only_taken_when_it_converged(monkeypatch):
+def test_fallback_answer_only_taken_when_it_converged(monkeypatch, request):
     """Cut the quasi-Newton try short (1 iteration) near an optimum: the exact-Hessian try
     converges and its answer is a success, no worse than the reference solve; if both are cut short, the solve
     reports no success."""
     import casadi as ca
 
-    from rcc_opt.design.nlp import DesignNLP, identify_templates
+    from rcc_opt.design.nlp import DesignNLP, clear_nlp_cache, identify_templates
 
     pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
     sc = pb.corner_scenarios()
@@ -422,10 +489,13 @@ def test_fallback_answer_only_taken_when_it_converged(monkeypatch):
         return real(name, solver, nlp, opts)
 
     monkeypatch.setattr(ca, "nlpsol", capped)
+    clear_nlp_cache()  # build the solvers again, with the capped options
+    request.addfinalizer(clear_nlp_cache)  # and leave none of them to later tests
     pb._nlps.clear()
     sol = DesignNLP(pb, sc, tpl, scale=1.0).solve(x0)
     assert sol.success and sol.fallbacks >= 1, sol.status
     assert sol.objective <= ref.objective * (1 + 1e-6)  # no worse (the NLP is not convex)
+    clear_nlp_cache()
     pb._nlps.clear()
     limit["exact"] = 1
     sol = DesignNLP(pb, sc, tpl, scale=1.0).solve(x0)

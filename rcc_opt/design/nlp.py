@@ -148,7 +148,46 @@ def scenario_terms(problem: RobustProblem, data, tpl: Template, Kx, Kt, Lg):
 
 
 _CACHE: dict = {}
-NLP_CACHE_SIZE = 64  # built NLPs kept per problem (RobustProblem._nlps)
+NLP_CACHE_SIZE = 64  # template sets whose solutions are kept per problem (RobustProblem._nlps)
+# (nlp_structure, templates) -> a built DesignNLP's graph, functions and IPOPT solvers, one cache
+# per thread: a solver's stats() are read after its call, and a Dask worker with several threads
+# (an existing cluster, --scheduler) may run two designs of one structure at once
+_SHARED = threading.local()
+
+
+def _nlps() -> dict:
+    """This thread's cache of built NLPs."""
+    d = getattr(_SHARED, "nlps", None)
+    if d is None:
+        d = _SHARED.nlps = {}
+    return d
+
+# a built NLP with its solvers holds about 2 MB: 32 of them (a design builds 3-6) took a worker's
+# memory over 80 random designs from 346 to 409 MB; 128 took it to 643 MB
+NLP_SHARED_SIZE = 32
+
+
+def nlp_structure(problem: RobustProblem) -> tuple:
+    """Every number of ``problem`` that a DesignNLP graph holds as a constant.
+
+    The scenario data (eps0, theta0, mu, r, R of each scenario) and the objective scale are NLP
+    parameters; the rest of the problem is baked into the graph: the hole geometry and the
+    payload (scenario_terms, template_function's key), the support bounds (fixed variables,
+    L_ref, the variable bounds), the objective, the force limits, the friction and clearance
+    extremes (the model-validity row) and the force-direction bound on L_g.  Two problems
+    with equal structure get the same graph for the same templates, so a design shares the
+    built NLPs (and their IPOPT solvers) of an earlier design of that structure, e.g. the
+    neighbouring point of a study sweeping the error box.  Only the lateral and angular error
+    ranges, which enter through the scenario data alone, are left out."""
+    return (problem.w, problem.alpha, problem.depth, problem.payload_force, problem.payload_arm,
+            tuple((v, tuple(problem.bounds[v])) for v in VARIABLES), problem.objective,
+            problem.max_insertion_force, problem.max_contact_force, tuple(problem.mu),
+            tuple(problem.radii), problem.lg_max_force_direction)
+
+
+def clear_nlp_cache() -> None:
+    """Forget this thread's shared built NLPs (tests that change how solvers are built)."""
+    _nlps().clear()
 
 # working set of DesignNLP.solve: objective candidates within this fraction of the largest, and
 # limits with less normalised margin than this, are given to IPOPT at first; a violated row
@@ -245,7 +284,13 @@ class DesignNLP:
 
     The scenario data are NLP parameters, and each template's closed-form graph is one cached
     CasADi Function mapped over the scenarios that share it (MX, no inlining), so building an
-    NLP costs little and an NLP with the same templates is reused from a cache.
+    NLP costs little.  A built NLP (graph, functions, IPOPT solvers) is kept in a process-wide
+    cache keyed by :func:`nlp_structure` and the templates, so a later NLP with the same
+    templates, in this design or another of the same structure, is not built again (4-6 ms for
+    the graph and as much per IPOPT solver; 35-40 ms of a 0.14-0.24 s design on problems/
+    when repeated).  A reused solver gives bitwise the same designs as a new one
+    (tests/test_design.py).  The solutions an NLP found (see :meth:`solve`) stay with the
+    problem: they are this design's.
     """
 
     def __init__(self, problem: RobustProblem, scenarios: Scenarios, templates: list[Template],
@@ -256,10 +301,20 @@ class DesignNLP:
         self.scale = max(scale, 1e-9)
         self.pval = np.stack([getattr(scenarios, f) for f in SCENARIO_FIELDS]).ravel(order="F")
         key = tuple(templates)
-        cached = problem._nlps.get(key)
+        # per problem: the solutions found so far (the multi-start's shortcut, see solve); they
+        # belong to this design's scenario data and must not leak into another design
+        mine = problem._nlps.get(key)
+        if mine is None:
+            mine = problem._nlps[key] = {"_solved": {}}
+            if len(problem._nlps) > NLP_CACHE_SIZE:
+                problem._nlps.pop(next(iter(problem._nlps)))
+        self._solved = mine["_solved"]  # scenario data bytes -> support of a converged solve
+        skey = (nlp_structure(problem), key)
+        shared = _nlps()
+        cached = shared.pop(skey, None)
         if cached is not None:
+            shared[skey] = cached  # most recently used last
             self.__dict__.update(cached)
-            self.scale = max(scale, 1e-9)
             return
         b = problem.bounds
         self.Lref = max(b["Lg"][1], 1.0)
@@ -350,12 +405,12 @@ class DesignNLP:
         self._G, self._zz, self._Pv = G, zz, Pv
         self._dLdp = None
         self._solvers = {}  # working set (row mask bytes) -> IPOPT solver on those rows
-        self._solved = {}  # scenario data bytes -> support of a converged solve without radius
-        # not the problem itself: no reference cycle, the NLPs go when the problem does
-        problem._nlps[key] = {k: v for k, v in self.__dict__.items()
-                              if k not in ("pval", "scale", "problem")}
-        if len(problem._nlps) > NLP_CACHE_SIZE:
-            problem._nlps.pop(next(iter(problem._nlps)))
+        # the graph, its functions and solvers: shared by every problem of the same structure
+        # (not the problem itself, nor the per-design solutions)
+        shared[skey] = {k: v for k, v in self.__dict__.items()
+                        if k not in ("pval", "scale", "problem", "_solved")}
+        if len(shared) > NLP_SHARED_SIZE:
+            shared.pop(next(iter(shared)))
 
     @property
     def p_all(self):

@@ -83,8 +83,9 @@ class RobustProblem:
     # the last few evaluations of one support on a scenario set: the exchange loop asks for the
     # worst value, the margins and the templates of the same point in turn
     _memo: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
-    # built NLPs of this problem (design/nlp.py: DesignNLP), keyed by their templates; they die
-    # with the problem, so a long study holds only the NLPs of the design in progress
+    # per template set of this problem's NLPs (design/nlp.py: DesignNLP), the solutions they
+    # found; these die with the problem.  The built NLPs themselves are shared by problems of
+    # the same structure (nlp.nlp_structure) in a bounded process-wide cache
     _nlps: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
 
     @property
