@@ -98,10 +98,13 @@ def design_specs(quick: bool = False, names=None) -> list[Path]:
 
 # ------------------------------------------------------------------------------ 1. design
 
-def _timed(fn, repeat: int):
-    """(median s, all times, last result) of ``repeat`` calls of fn()."""
+def _timed(fn, repeat: int, setup=None):
+    """(median s, all times, last result) of ``repeat`` calls of fn(); setup() before each call,
+    not timed."""
     times, out = [], None
     for _ in range(max(1, repeat)):
+        if setup is not None:
+            setup()
         t0 = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t0)
@@ -193,14 +196,10 @@ def bench_design(spec_path, *, repeat: int = 3, brute_kw: dict | None = None,
         f"{r.status}; start {r.solver.get('start')}; seed {r.seed.get('status')}")
 
     # every NLP built anew (as the one design of a CLI run builds them): the shared cache of
-    # built NLPs (rcc_opt/design/nlp.py) cleared before each run
+    # built NLPs (rcc_opt/design/nlp.py) cleared before each run, untimed
     from rcc_opt.design.nlp import clear_nlp_cache
 
-    def cold():
-        clear_nlp_cache()
-        return design(spec)
-
-    med, times, r1 = _timed(cold, cheap)
+    med, times, r1 = _timed(lambda: design(spec), cheap, setup=clear_nlp_cache)
     row("rcc_opt, new NLPs", med, times, r1.objective, r1.status == "optimal",
         "shared NLP cache cleared before each run")
 

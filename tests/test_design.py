@@ -1,6 +1,7 @@
 """Robust design: optimality against brute force, certification, seed direction, CLI contract."""
 import dataclasses
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -305,20 +306,109 @@ def test_shared_nlps_only_between_problems_of_one_structure():
     assert got and got[0] is not a.gfun and built(pb).gfun is a.gfun
 
 
+def _perturbed_problems(pb):
+    """(field, problem) pairs: ``pb`` with one field of RobustProblem changed, every field."""
+    lo, hi = pb.mu
+    (r0, R0), *rest = pb.radii
+    b = pb.bounds
+    out = [
+        ("bounds Lg", {"bounds": {**b, "Lg": (b["Lg"][0], 0.8 * b["Lg"][1])}}),
+        ("bounds Kx", {"bounds": {**b, "Kx": (2.0 * b["Kx"][0], b["Kx"][1])}}),
+        ("bounds Kt fixed", {"bounds": {**b, "Kt": (53000.0, 53000.0)}}),
+        ("lateral", {"lateral": (pb.lateral[0], 0.9 * pb.lateral[1])}),
+        ("angular", {"angular": (pb.angular[0], 2.0 * pb.angular[1])}),
+        ("mu both", {"mu": (0.9 * lo, 1.5 * hi)}),
+        ("mu low", {"mu": (0.5 * lo, hi)}),
+        ("radii r", {"radii": ((r0 * (1 + 1e-5), R0), *rest)}),
+        ("radii R", {"radii": ((r0, R0 * (1 + 1e-4)), *rest)}),
+        ("w", {"w": 1.1 * pb.w}), ("alpha", {"alpha": 1.1 * pb.alpha}),
+        ("depth", {"depth": 0.7 * pb.depth}),
+        ("max_insertion_force", {"max_insertion_force": 0.6 * pb.max_insertion_force}),
+        ("max_contact_force", {"max_contact_force": 50.0}),
+        ("force_direction_error", {"force_direction_error": 0.03}),
+        ("objective", {"objective": "peak_insertion_force"}),
+        ("payload_force", {"payload_force": 2.0}),
+        ("payload_arm", {"payload_force": 2.0, "payload_arm": 40.0}),
+        ("notes", {"notes": ("another note",)}),
+    ]
+    fields = {f.name for f in dataclasses.fields(pb) if f.init} - {"spec"}
+    assert fields <= {k for _, kw in out for k in kw}, "a field of RobustProblem is not perturbed"
+    return [(name, dataclasses.replace(pb, **kw)) for name, kw in out]
+
+
+def test_every_problem_field_shares_an_nlp_only_when_it_is_the_same():
+    """Sharing never changes an NLP: for every field of RobustProblem, the NLP that a problem
+    with that field changed gets after the original problem filled the cache is the NLP built
+    for it from scratch (rows, bounds, values at several supports), and the error box, which
+    enters through the scenario data only, does share the built NLP."""
+    from rcc_opt.design.nlp import DesignNLP, clear_nlp_cache, identify_templates
+
+    pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
+    x = {"Kx": 7.0, "Kt": 53000.0, "Lg": 45.0}
+    sc = pb.corner_scenarios()
+    tpl = identify_templates(pb, x, sc)
+    xs = [x, {"Kx": 2.0, "Kt": 53000.0, "Lg": 5.0}, {"Kx": 50.0, "Kt": 53000.0, "Lg": 20.0}]
+
+    def summary(n):
+        return (n.names, n.Lref, n.gname, list(n.lbx), list(n.ubx), list(n.lbg), list(n.ubg),
+                [n.g_at(y).tolist() for y in xs])
+
+    shared_with = {}
+    for name, other in _perturbed_problems(pb):
+        clear_nlp_cache()
+        fresh = summary(DesignNLP(other, sc, tpl, 1.0))
+        clear_nlp_cache()
+        first = DesignNLP(pb, sc, tpl, 1.0)
+        got = DesignNLP(other, sc, tpl, 1.0)
+        assert summary(got) == fresh, name
+        shared_with[name] = got.gfun is first.gfun
+    assert shared_with["lateral"] and shared_with["angular"] and shared_with["notes"]
+    for name in ("w", "alpha", "depth", "max_insertion_force", "max_contact_force", "objective",
+                 "payload_force", "payload_arm", "bounds Lg", "bounds Kx", "bounds Kt fixed",
+                 "mu both", "radii r"):
+        assert not shared_with[name], name  # each of these is a constant of the graph
+
+
 @pytest.mark.parametrize("name", ["design_paper", "design_uncertain"])
-def test_design_with_shared_nlps_equals_a_fresh_one(name):
+def test_design_with_shared_nlps_equals_a_fresh_one(monkeypatch, name, tmp_path):
     """A design whose NLPs and IPOPT solvers come from the shared cache (built by an earlier
-    design of the spec) is bitwise the design with every NLP built anew."""
+    design of the spec, or of a spec with another lateral error: a study's neighbour) is bitwise
+    the design with every NLP built anew, and it builds fewer solvers."""
+    import casadi as ca
+
     from rcc_opt.design.nlp import clear_nlp_cache
 
+    built = []
+    real = ca.nlpsol
+    monkeypatch.setattr(ca, "nlpsol", lambda *a, **k: built.append(1) or real(*a, **k))
+    text = (ROOT / "problems" / f"{name}.toml").read_text()
     spec = load_spec(ROOT / "problems" / f"{name}.toml")
+    other = tmp_path / "other.toml"  # the same structure: only the lateral error differs
+    lateral = re.search(r'(?m)^lateral = "([0-9.]+) mm"$', text)
+    other.write_text(text.replace(lateral.group(0),
+                                  f'lateral = "{0.95 * float(lateral.group(1))} mm"'))
+    neighbour = load_spec(other)
     design(spec)  # every other cache (templates, GP seed, units) warm
+    design(neighbour)
     clear_nlp_cache()
+    built.clear()
     fresh = design(spec)
+    n_fresh = len(built)
+    built.clear()
     shared = design(spec)
+    assert n_fresh > 0 and not built  # every NLP and solver came from the cache
     assert shared.support == fresh.support and shared.objective == fresh.objective
     assert shared.history == fresh.history
     assert shared.solver["iterations"] == fresh.solver["iterations"]
+    clear_nlp_cache()
+    alone = design(neighbour)
+    clear_nlp_cache()
+    design(spec)
+    built.clear()
+    after = design(neighbour)  # NLPs of spec's design in the cache
+    assert len(built) < n_fresh, "the neighbour took none of the spec's NLPs"
+    assert after.support == alone.support and after.objective == alone.objective
+    assert after.history == alone.history
 
 
 @pytest.mark.parametrize("shortcut", ["join paths", "reuse NLP solutions"])

@@ -263,3 +263,31 @@ def test_resolve_is_fast():
         times.append(time.perf_counter() - t0)
     print(f"re-solve times, ms: {[round(t * 1e3, 1) for t in times]}")
     assert res.feasible and float(np.median(times)) < 0.05
+
+
+def test_parametrised_gps_are_one_per_thread():
+    """A cached GP is set, then solved: threads each get their own, so concurrent seeds of one
+    structure (a Dask worker running designs in threads) cannot solve with each other's numbers,
+    and a seed solved in a thread is the one solved here."""
+    import threading
+
+    from rcc_opt.design import seed as seed_mod
+
+    spec = spec_of()
+    here = solve_seed(spec)
+    mine = dict(seed_mod._cache())
+    got = []
+
+    def other():
+        got.append((solve_seed(spec), dict(seed_mod._cache())))
+
+    t = threading.Thread(target=other)
+    t.start()
+    t.join()
+    (there, theirs), = got
+    assert theirs and set(theirs) <= set(mine)  # here: also the GPs of earlier tests
+    assert all(mine[k] is not theirs[k] for k in theirs)
+    # a GP's first solve (compiled) and its re-solves (new parameter values) agree to the
+    # solver's tolerance (here 3e-7 mm on an L_g at its floor), not bitwise
+    assert there.support == pytest.approx(here.support, rel=1e-6, abs=1e-6)  # L_g at 1e-3 mm
+    assert there.objective == pytest.approx(here.objective, rel=1e-6)

@@ -177,12 +177,16 @@ def nlp_structure(problem: RobustProblem) -> tuple:
     extremes (the model-validity row) and the force-direction bound on L_g.  Two problems
     with equal structure get the same graph for the same templates, so a design shares the
     built NLPs (and their IPOPT solvers) of an earlier design of that structure, e.g. the
-    neighbouring point of a study sweeping the error box.  Only the lateral and angular error
-    ranges, which enter through the scenario data alone, are left out."""
+    neighbouring point of a study sweeping the error box.  Left out: the error box, the
+    friction and clearance ranges beyond their largest friction and largest peg radius (they
+    enter through the scenario data; the two largest are the model-validity row's constant),
+    the force-direction error beyond lg_max_force_direction, and the spec itself.
+    tests/test_design.py perturbs every field of RobustProblem and checks that a problem shares
+    an NLP exactly when its graph, bounds and rows are those of the fresh build."""
     return (problem.w, problem.alpha, problem.depth, problem.payload_force, problem.payload_arm,
             tuple((v, tuple(problem.bounds[v])) for v in VARIABLES), problem.objective,
-            problem.max_insertion_force, problem.max_contact_force, tuple(problem.mu),
-            tuple(problem.radii), problem.lg_max_force_direction)
+            problem.max_insertion_force, problem.max_contact_force, max(problem.mu),
+            max(r for r, _ in problem.radii), problem.lg_max_force_direction)
 
 
 def clear_nlp_cache() -> None:
@@ -212,9 +216,12 @@ def template_function(problem: RobustProblem, tpl: Template):
         Fz, fc, wedge, other = scenario_terms(problem, [d[i] for i in range(len(SCENARIO_FIELDS))],
                                               tpl, Kx, Kt, Lg)
         outs = [ca.vertcat(*v) if v else ca.SX(0, 1) for v in (Fz, fc, wedge, [e for _, e in other])]
-        _CACHE[key] = (ca.Function("tpl", [Kx, Kt, Lg, d], outs), [n for n, _ in other])
+        built = _CACHE[key] = (ca.Function("tpl", [Kx, Kt, Lg, d], outs),
+                               [n for n, _ in other])
         if len(_CACHE) > 512:
-            _CACHE.pop(next(iter(_CACHE)))
+            # a pop that another thread got to first is no error
+            _CACHE.pop(next(iter(_CACHE)), None)
+        return built
     return _CACHE[key]
 
 
@@ -284,11 +291,11 @@ class DesignNLP:
 
     The scenario data are NLP parameters, and each template's closed-form graph is one cached
     CasADi Function mapped over the scenarios that share it (MX, no inlining), so building an
-    NLP costs little.  A built NLP (graph, functions, IPOPT solvers) is kept in a process-wide
+    NLP costs little.  A built NLP (graph, functions, IPOPT solvers) is kept in a per-thread
     cache keyed by :func:`nlp_structure` and the templates, so a later NLP with the same
     templates, in this design or another of the same structure, is not built again (4-6 ms for
-    the graph and as much per IPOPT solver; 35-40 ms of a 0.14-0.24 s design on problems/
-    when repeated).  A reused solver gives bitwise the same designs as a new one
+    the graph and 6-8 ms per IPOPT solver: about 40-70 ms of a design on problems/ when
+    repeated, benchmarks/results.md rows "rcc_opt" and "rcc_opt, new NLPs").  A reused solver gives bitwise the same designs as a new one
     (tests/test_design.py).  The solutions an NLP found (see :meth:`solve`) stay with the
     problem: they are this design's.
     """
@@ -403,7 +410,7 @@ class DesignNLP:
         G = ca.vertcat(*g)
         self.gfun = ca.Function("g", [zz, Pv], [G])
         self._G, self._zz, self._Pv = G, zz, Pv
-        self._dLdp = None
+        self._fns = {}  # functions built on first use ("dLdp"), shared with the cache entry
         self._solvers = {}  # working set (row mask bytes) -> IPOPT solver on those rows
         # the graph, its functions and solvers: shared by every problem of the same structure
         # (not the problem itself, nor the per-design solutions)
@@ -420,11 +427,12 @@ class DesignNLP:
         """d(objective)/d(scenario data): d/dp of the Lagrangian t + lam' g at the solution."""
         import casadi as ca
 
-        if self._dLdp is None:
+        fn = self._fns.get("dLdp")
+        if fn is None:
             lam = ca.MX.sym("lam", self._G.shape[0])
-            self._dLdp = ca.Function("dLdp", [self._zz, self._Pv, lam],
-                                     [ca.jacobian(ca.dot(lam, self._G), self._Pv)])
-        return np.array(self._dLdp(z, self.p_all, lam_g)).ravel()[:-1]
+            fn = self._fns["dLdp"] = ca.Function("dLdp", [self._zz, self._Pv, lam],
+                                                 [ca.jacobian(ca.dot(lam, self._G), self._Pv)])
+        return np.array(fn(z, self.p_all, lam_g)).ravel()[:-1]
 
     def distance(self, a: dict, b: dict) -> float:
         """Largest change of a scaled design variable between two supports."""

@@ -85,7 +85,7 @@ class RobustProblem:
     _memo: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
     # per template set of this problem's NLPs (design/nlp.py: DesignNLP), the solutions they
     # found; these die with the problem.  The built NLPs themselves are shared by problems of
-    # the same structure (nlp.nlp_structure) in a bounded process-wide cache
+    # the same structure (nlp.nlp_structure) in a bounded per-thread cache
     _nlps: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
 
     @property

@@ -79,6 +79,7 @@ from __future__ import annotations
 import functools
 import math
 import operator
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -291,8 +292,9 @@ class _GP:
 
     Every spec number is a cvxpy Parameter, so a spec of the same structure re-solves without
     recompiling (cvxpy caches the DPP reduction): the first solve of a structure costs ~0.1-0.2 s,
-    later ones ~10 ms.  The cache (module-level ``_CACHE``) is not thread-safe: parameters are
-    set, then solved.
+    later ones ~10 ms.  Parameters are set, then solved, so the cache (:func:`_gp`) is one per
+    thread: two threads sharing one problem could solve with each other's numbers (a Dask
+    worker of an existing cluster may run several designs in threads).
     """
 
     def __init__(self, wc, ranges, kind, names, drop=None):
@@ -362,7 +364,14 @@ class _GP:
 
 
 _NAMES = ("Kx", "Kt", "Lg")
-_CACHE: dict = {}
+_THREAD = threading.local()  # .gps: this thread's parametrised GPs by structure
+
+
+def _cache() -> dict:
+    d = getattr(_THREAD, "gps", None)
+    if d is None:
+        d = _THREAD.gps = {}
+    return d
 
 
 def _structure(wc, ranges, kind, drop=None):
@@ -374,9 +383,10 @@ def _structure(wc, ranges, kind, drop=None):
 
 def _gp(wc, ranges, kind, drop=None) -> _GP:
     key = _structure(wc, ranges, kind, drop)
-    gp = _CACHE.get(key)
+    cache = _cache()
+    gp = cache.get(key)
     if gp is None:
-        gp = _CACHE[key] = _GP(wc, ranges, kind, _NAMES, drop)
+        gp = cache[key] = _GP(wc, ranges, kind, _NAMES, drop)
     gp.set(wc, ranges, _NAMES)
     return gp
 
