@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..caches import PerThread, remember
 from ..model import configurations as cf
 from ..model.configurations import CHAMFER, FORCE_KEYS, FREE, LIP, TWO, TWO_REV, Frame
 from .problem import RobustProblem, Scenarios, VARIABLES
@@ -152,15 +153,13 @@ NLP_CACHE_SIZE = 64  # template sets whose solutions are kept per problem (Robus
 # (nlp_structure, templates) -> a built DesignNLP's graph, functions and IPOPT solvers, one cache
 # per thread: a solver's stats() are read after its call, and a Dask worker with several threads
 # (an existing cluster, --scheduler) may run two designs of one structure at once
-_SHARED = threading.local()
+_SHARED = PerThread()
 
 
 def _nlps() -> dict:
     """This thread's cache of built NLPs."""
-    d = getattr(_SHARED, "nlps", None)
-    if d is None:
-        d = _SHARED.nlps = {}
-    return d
+    return _SHARED.dict
+
 
 # a built NLP with its solvers holds about 2 MB: 32 of them (a design builds 3-6) took a worker's
 # memory over 80 random designs from 346 to 409 MB; 128 took it to 643 MB
@@ -216,12 +215,8 @@ def template_function(problem: RobustProblem, tpl: Template):
         Fz, fc, wedge, other = scenario_terms(problem, [d[i] for i in range(len(SCENARIO_FIELDS))],
                                               tpl, Kx, Kt, Lg)
         outs = [ca.vertcat(*v) if v else ca.SX(0, 1) for v in (Fz, fc, wedge, [e for _, e in other])]
-        built = _CACHE[key] = (ca.Function("tpl", [Kx, Kt, Lg, d], outs),
-                               [n for n, _ in other])
-        if len(_CACHE) > 512:
-            # a pop that another thread got to first is no error
-            _CACHE.pop(next(iter(_CACHE)), None)
-        return built
+        return remember(_CACHE, key, (ca.Function("tpl", [Kx, Kt, Lg, d], outs),
+                                      [n for n, _ in other]), 512)
     return _CACHE[key]
 
 
@@ -295,8 +290,8 @@ class DesignNLP:
     cache keyed by :func:`nlp_structure` and the templates, so a later NLP with the same
     templates, in this design or another of the same structure, is not built again (4-6 ms for
     the graph and 6-8 ms per IPOPT solver: about 40-70 ms of a design on problems/ when
-    repeated, benchmarks/results.md rows "rcc_opt" and "rcc_opt, new NLPs").  A reused solver gives bitwise the same designs as a new one
-    (tests/test_design.py).  The solutions an NLP found (see :meth:`solve`) stay with the
+    repeated, benchmarks/results.md rows "rcc_opt" and "rcc_opt, new NLPs").  A reused solver
+    gives bitwise the same designs as a new one (tests/test_design.py).  The solutions an NLP found (see :meth:`solve`) stay with the
     problem: they are this design's.
     """
 
@@ -310,12 +305,10 @@ class DesignNLP:
         key = tuple(templates)
         # per problem: the solutions found so far (the multi-start's shortcut, see solve); they
         # belong to this design's scenario data and must not leak into another design
-        mine = problem._nlps.get(key)
-        if mine is None:
-            mine = problem._nlps[key] = {"_solved": {}}
-            if len(problem._nlps) > NLP_CACHE_SIZE:
-                problem._nlps.pop(next(iter(problem._nlps)))
-        self._solved = mine["_solved"]  # scenario data bytes -> support of a converged solve
+        # (scenario data bytes -> support of a converged solve without trust radius)
+        self._solved = problem._nlps.get(key)
+        if self._solved is None:
+            self._solved = remember(problem._nlps, key, {}, NLP_CACHE_SIZE)
         skey = (nlp_structure(problem), key)
         shared = _nlps()
         cached = shared.pop(skey, None)
@@ -414,10 +407,9 @@ class DesignNLP:
         self._solvers = {}  # working set (row mask bytes) -> IPOPT solver on those rows
         # the graph, its functions and solvers: shared by every problem of the same structure
         # (not the problem itself, nor the per-design solutions)
-        shared[skey] = {k: v for k, v in self.__dict__.items()
-                        if k not in ("pval", "scale", "problem", "_solved")}
-        if len(shared) > NLP_SHARED_SIZE:
-            shared.pop(next(iter(shared)))
+        remember(shared, skey, {k: v for k, v in self.__dict__.items()
+                                if k not in ("pval", "scale", "problem", "_solved")},
+                 NLP_SHARED_SIZE)
 
     @property
     def p_all(self):
@@ -511,9 +503,7 @@ class DesignNLP:
                              "ipopt.max_iter": FALLBACK_MAX_ITER})
             idx = np.flatnonzero(rows).tolist()
             nlp = {"x": self._zz, "p": self._Pv, "f": self._zz[-1], "g": self._G[idx]}
-            self._solvers[key] = ca.nlpsol("design", "ipopt", nlp, opts)
-            if len(self._solvers) > 32:
-                self._solvers.pop(next(iter(self._solvers)))
+            return remember(self._solvers, key, ca.nlpsol("design", "ipopt", nlp, opts), 32)
         return self._solvers[key]
 
     def _t_needed(self, g: np.ndarray, t: float) -> float:
@@ -581,13 +571,13 @@ class DesignNLP:
         lbg, ubg = np.array(self.lbg, float), np.array(self.ubg, float)
         rows = self._near(g0 + self.isobj * z0[-1], z0[-1])  # g at z0: t enters objective rows only
         iters, x0, fallbacks = 0, z0, 0
+        def run(s):  # one IPOPT call on the current working set and start
+            with keep_interrupts():
+                return s(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg[rows], ubg=ubg[rows])
+
         for rnd in range(WORKING_ROUNDS + 1):
             if rnd == WORKING_ROUNDS:
                 rows = np.ones_like(rows)  # still growing after WORKING_ROUNDS: take every row
-            def run(s):
-                with keep_interrupts():
-                    return s(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg[rows], ubg=ubg[rows])
-
             solver = self._solver(rows)
             sol = run(solver)
             st = solver.stats()

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..caches import remember
 from ..model.cases import CaseResults, evaluate_cases
 from ..spec import Spec
 
@@ -162,9 +163,7 @@ class RobustProblem:
                 return hit
         res = self._evaluate(Kx, Kt, Lg, sc)
         if key is not None:
-            self._memo[key] = res
-            if len(self._memo) > MEMO_SIZE:
-                self._memo.pop(next(iter(self._memo)))
+            remember(self._memo, key, res, MEMO_SIZE)
         return res
 
     def _evaluate(self, Kx, Kt, Lg, sc: Scenarios) -> CaseResults:

@@ -79,10 +79,11 @@ from __future__ import annotations
 import functools
 import math
 import operator
-import threading
 import time
 from dataclasses import dataclass, field
 from typing import Any
+
+from ..caches import PerThread
 
 __all__ = ["SeedResult", "solve_seed", "WorstCorner", "worst_corner", "payload_force",
            "payload_sag", "bound_terms", "G_MM_S2", "LG_FLOOR_MM"]
@@ -364,14 +365,11 @@ class _GP:
 
 
 _NAMES = ("Kx", "Kt", "Lg")
-_THREAD = threading.local()  # .gps: this thread's parametrised GPs by structure
+_GPS = PerThread()  # this thread's parametrised GPs by structure
 
 
 def _cache() -> dict:
-    d = getattr(_THREAD, "gps", None)
-    if d is None:
-        d = _THREAD.gps = {}
-    return d
+    return _GPS.dict
 
 
 def _structure(wc, ranges, kind, drop=None):
