@@ -482,8 +482,64 @@ def test_optimal_only_on_a_converged_final_solve(monkeypatch, first_failure):
     assert r.status in ("optimal", "failed")
     if r.status == "optimal":
         assert r.solver["status"] != "Maximum_Iterations_Exceeded"
+        # the design is the answer of one of the solves that converged (a later solve that
+        # failed may only have confirmed it), never of a failed one
+        good = calls[:first_failure - 1]
+        assert any(all(c.support[v] == r.support[v] for v in ("Kx", "Kt", "Lg")) for c in good)
     else:
         assert "not converge" in r.message or "violations" in r.message
+
+
+def test_an_acceptable_level_stop_is_not_converged(monkeypatch):
+    """CasADi calls IPOPT's Solved_To_Acceptable_Level a success (a stall within acceptable_tol,
+    with up to 1e-2 of constraint violation by default); rcc_opt does not.  Such a first try
+    gets the exact-Hessian second try in phase 2, and a design whose every solve stopped there
+    is not called optimal."""
+    import rcc_opt.design.nlp as nlp_mod
+
+    assert nlp_mod.converged({"success": True, "return_status": "Solve_Succeeded"})
+    for st in ("Solved_To_Acceptable_Level", "Feasible_Point_Found"):
+        assert not nlp_mod.converged({"success": True, "return_status": st})
+    assert not nlp_mod.converged({"success": False, "return_status": "Solve_Succeeded"})
+
+    real = nlp_mod.DesignNLP._solver
+    spec = load_spec(ROOT / "problems" / "design_paper.toml")
+    ref = design(spec)
+
+    def acceptable(which):
+        def _solver(self, rows, fallback=False):
+            s = real(self, rows, fallback)
+            if not which(fallback):
+                return s
+
+            class Stalled:  # the solve as IPOPT ran it, its stop reported as acceptable
+                def __call__(self, **kw):
+                    return s(**kw)
+
+                def stats(self):
+                    return dict(s.stats(), success=True, return_status="Solved_To_Acceptable_Level")
+            return Stalled()
+        return _solver
+
+    solves = []
+    real_solve = nlp_mod.DesignNLP.solve
+
+    def record(self, start, radius=np.inf, **kw):
+        solves.append(real_solve(self, start, radius, **kw))
+        return solves[-1]
+
+    monkeypatch.setattr(nlp_mod.DesignNLP, "solve", record)
+    monkeypatch.setattr(nlp_mod.DesignNLP, "_solver", acceptable(lambda fb: not fb))
+    r = design(spec)
+    assert solves and not any(s.success for s in solves if s.fallbacks == 0)
+    assert sum(s.fallbacks for s in solves) > 0  # the second tries ran, and converged
+    assert r.status == "optimal" and r.solver["status"] == "Solve_Succeeded"
+    assert r.objective == pytest.approx(ref.objective, rel=1e-6)  # the exact Hessian's answer
+    solves.clear()
+    monkeypatch.setattr(nlp_mod.DesignNLP, "_solver", acceptable(lambda fb: True))
+    r = design(spec)
+    assert r.status == "failed" and "not converge" in r.message
+    assert r.solver["status"] == "Solved_To_Acceptable_Level"
 
 
 def test_sensitivity_words_follow_the_sign(results):

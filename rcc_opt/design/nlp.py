@@ -237,12 +237,26 @@ class _LazySens:
         return np.asarray(self)[k]
 
 
+#: IPOPT return statuses that count as converged.  CasADi's stats()["success"] is also True for
+#: "Solved_To_Acceptable_Level" (IPOPT stalled for acceptable_iter iterations within the looser
+#: acceptable_tol, with up to 1e-2 of constraint violation by default) and for
+#: "Feasible_Point_Found"; neither is the converged optimum at tol, so neither may lead to a
+#: design called optimal.  Such a solve gets the exact-Hessian second try like any other that did
+#: not converge (tests/test_design.py::test_an_acceptable_level_stop_is_not_converged).
+CONVERGED = ("Solve_Succeeded",)
+
+
+def converged(stats: dict) -> bool:
+    """Whether an IPOPT solve (its CasADi ``stats()``) converged to tol: see CONVERGED."""
+    return bool(stats["success"]) and stats["return_status"] in CONVERGED
+
+
 @dataclass(frozen=True)
 class NLPSolution:
     support: dict
     objective: float
     status: str
-    success: bool
+    success: bool  # converged(): IPOPT's Solve_Succeeded, nothing looser
     iterations: int
     time_s: float
     lam: dict  # name -> summed multiplier of the normalised constraints
@@ -582,7 +596,7 @@ class DesignNLP:
             sol = run(solver)
             st = solver.stats()
             iters += int(st["iter_count"])
-            if not st["success"] and second_try:
+            if not converged(st) and second_try:
                 # second try from the same start with the exact Hessian; its answer is taken
                 # only if it converged (else the first try's status stands and the caller
                 # sees a solve that did not converge)
@@ -591,7 +605,7 @@ class DesignNLP:
                 st_fb = fb.stats()
                 iters += int(st_fb["iter_count"])
                 fallbacks += 1
-                if st_fb["success"]:
+                if converged(st_fb):
                     sol, st = sol_fb, st_fb
             z = np.array(sol["x"]).ravel()
             gval = np.array(self.gfun(z, p)).ravel()
@@ -600,7 +614,7 @@ class DesignNLP:
                 break
             rows = rows | bad | self._near(gval, z[-1])
             x0 = list(z[:-1]) + [self._t_needed(gval, z[-1]) * 1.01 + 1e-9]  # warm, t feasible
-        if not np.isfinite(radius) and st["success"]:
+        if not np.isfinite(radius) and converged(st):
             self._solved[self.pval.tobytes()] = self.support_of(z)
         lam_g = np.zeros(len(gval))  # rows outside the working set: inactive, zero multiplier
         lam_g[rows] = np.array(sol["lam_g"]).ravel()
@@ -619,7 +633,7 @@ class DesignNLP:
             if v != "Lg":
                 bound_sens[v] = d / x
         return NLPSolution(support=self.support_of(z), objective=float(z[-1]) * self.scale,
-                           status=st["return_status"], success=bool(st["success"]),
+                           status=st["return_status"], success=converged(st),
                            iterations=iters, time_s=time.perf_counter() - t0,
                            lam=lam, max_violation=viol, scale=self.scale,
                            d_scenarios=_LazySens(self, z, lam_g), bound_sensitivity=bound_sens,
