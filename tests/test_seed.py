@@ -11,6 +11,7 @@ import copy
 import itertools
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +20,8 @@ from rcc_opt.design.seed import (G_MM_S2, LG_FLOOR_MM, SeedResult, _bounds, boun
                                  payload_force, payload_sag, solve_seed, worst_corner)
 from rcc_opt.model.cases import evaluate_cases
 from rcc_opt.spec import parse_spec
+
+ROOT = Path(__file__).resolve().parents[1]
 
 # Whitney (1982) experiment (sec. 6): D = 12.705 mm, d = 12.672 mm, 2 mm x 45 deg chamfer,
 # mu = 0.1, errors 1.35 mm and 0.5 deg; support ranges of the design study.
@@ -287,7 +290,24 @@ def test_parametrised_gps_are_one_per_thread():
     (there, theirs), = got
     assert theirs and set(theirs) <= set(mine)  # here: also the GPs of earlier tests
     assert all(mine[k] is not theirs[k] for k in theirs)
-    # a GP's first solve (compiled) and its re-solves (new parameter values) agree to the
-    # solver's tolerance (here 3e-7 mm on an L_g at its floor), not bitwise
-    assert there.support == pytest.approx(here.support, rel=1e-6, abs=1e-6)  # L_g at 1e-3 mm
-    assert there.objective == pytest.approx(here.objective, rel=1e-6)
+    # a GP's first solve and its re-solves are the same solve (a fresh Clarabel solver each
+    # time, warm_start=False): the seed does not depend on what was solved before
+    assert there.support == here.support and there.objective == here.objective
+
+
+def test_a_seed_does_not_depend_on_what_was_solved_before():
+    """Bitwise the same seed from a fresh GP, after another spec of the same structure set other
+    parameters on it, and when solved again (with cvxpy's default warm start the re-solves went
+    to the previous Clarabel solver updated with new data, and the seed's L_g moved by 2e-6 mm,
+    the design of design_uncertain by one ULP between `design` and `report problems/`)."""
+    from rcc_opt.design import seed as seed_mod
+    from rcc_opt.spec import load_spec
+
+    u = load_spec(ROOT / "problems" / "design_uncertain.toml")
+    seed_mod._cache().clear()
+    first = solve_seed(u)
+    again = solve_seed(u)
+    solve_seed(load_spec(ROOT / "problems" / "design_paper.toml"))
+    after_other = solve_seed(u)
+    for r in (again, after_other):
+        assert r.support == first.support and r.objective == first.objective

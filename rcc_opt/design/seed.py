@@ -358,7 +358,12 @@ class _GP:
             with warnings.catch_warnings():
                 # cvxpy warns "may be inaccurate" and says so in the status, which is recorded
                 warnings.simplefilter("ignore", UserWarning)
-                self.problem.solve(gp=True, solver=cp.CLARABEL)
+                # warm_start=False: cvxpy's default (True) hands a re-solve to the Clarabel
+                # solver of the previous solve, updated with the new data; its answer differed
+                # from a fresh solve's by 2e-6 mm in the seed's L_g on design_uncertain, so the
+                # design depended on what the process had solved before (one ULP in L_g between
+                # `design` and `report problems/`).  A fresh solver costs well under 1 ms here
+                self.problem.solve(gp=True, solver=cp.CLARABEL, warm_start=False)
         except cp.SolverError as exc:  # pragma: no cover - solver failure path
             return f"solver_error ({exc})"
         return self.problem.status
