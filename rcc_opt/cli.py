@@ -343,6 +343,10 @@ def _run_yield(args):
         print(f"error: --samples = {args.samples}: must be at least 1; fix: e.g. --samples 100000",
               file=sys.stderr)
         return EXIT_SPEC
+    if args.seed < 0:
+        print(f"error: --seed = {args.seed}: must be a non-negative integer; fix: e.g. --seed 0",
+              file=sys.stderr)
+        return EXIT_SPEC
     spec = _load(args.spec, "design")
     out = _out_dir(args, spec, "yield")
     try:
@@ -366,6 +370,12 @@ def _run_yield(args):
     if f["n"]:
         print(f"  peak contact force (N), {f['n']} insertions crossing the chamfer: p50 "
               f"{_fmt(f['p50'])}, p95 {_fmt(f['p95'])}, p99 {_fmt(f['p99'])}, max {_fmt(f['max'])}")
+    box = doc["inside_box"]
+    if box["peak_contact_force_max_N"] is not None:
+        print(f"  inside the spec's box and ranges: {_fmt(box['fraction'])} of the samples, peak "
+              f"contact force max {_fmt(box['peak_contact_force_max_N'])} N"
+              + (f" (certified worst case {_fmt(doc['design']['objective'])} N)"
+                 if doc.get("design") and spec.objective == "peak_contact_force" else ""))
     for n in doc["notes"]:
         print("note:", n)
     print(f"wrote {out / 'yield.json'}" + (f" and the report ({', '.join(args.format)})"

@@ -437,3 +437,35 @@ def test_log_axis_labels_plain_numbers_and_minor_ticks_only_when_decades_are_few
     f = ax_kt.yaxis.get_minor_formatter()
     assert [f(v, 0) for v in (5000.0, 20000.0, 30000.0, 50000.0)] == ["5000", "20000", "", "50000"]
     assert ax_kt.yaxis.get_major_formatter()(10000.0, 0) == "10000"
+
+
+def test_points_without_a_design_are_marked_on_the_x_axis_not_at_a_value():
+    """An infeasible point has no K_x ... objective: its marker sits on the x axis (axes
+    coordinates), not at a y that reads as a design (it was drawn at the lowest optimal value);
+    the objective axis names the objective; the Pareto figure draws each design once."""
+    from rcc_opt.study.plan import Axis
+    from rcc_opt.study.report import pareto_figure, sweep_figure
+
+    nan = float("nan")
+    df = pd.DataFrame({"errors.lateral": [0.4, 0.8, 1.2], "status": ["optimal", "optimal", "infeasible"],
+                       "Kx": [1.0, 2.0, nan], "Ktheta": [5000.0, 5400.0, nan],
+                       "Lg": [10.0, 20.0, nan], "objective": [1.0, 2.0, nan],
+                       "sweep": ["errors.lateral"] * 3, "chain": [0, 0, 0],
+                       "pareto": [True, False, False]})
+    axis = Axis("errors.lateral", "length", (), (), "study.sweep[0]")
+    fig = sweep_figure(df, axis, "peak_contact_force")
+    for ax in fig.axes:
+        marks = [ln for ln in ax.get_lines() if ln.get_label() == "infeasible (no design)"]
+        assert len(marks) == 1
+        m = marks[0]
+        assert list(m.get_xdata()) == [1.2] and list(m.get_ydata()) == [0.0]
+        # y in axes coordinates: the bottom edge whatever the data or the log scale
+        assert m.get_transform() == ax.get_xaxis_transform()
+        assert ax.get_ylim()[0] > 0 or ax.get_yscale() == "linear"
+    assert fig.axes[3].get_ylabel() == "worst-case peak contact force (N)"
+    ax = pareto_figure(df, axis, "minimize", "peak_insertion_force").axes[0]
+    labels = {ln.get_label(): ln for ln in ax.get_lines()}
+    assert list(labels["dominated designs"].get_xdata()) == [0.8]  # the front's point not twice
+    assert list(labels["Pareto front (non-dominated)"].get_xdata()) == [0.4]
+    assert "infeasible (no design)" in labels
+    assert ax.get_ylabel() == "certified worst-case peak insertion force (N)"

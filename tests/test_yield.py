@@ -7,7 +7,7 @@ import pytest
 
 from rcc_opt.cli import main
 from rcc_opt.design.solve import design
-from rcc_opt.spec import parse_spec
+from rcc_opt.spec import SpecError, parse_spec
 from rcc_opt.study.mc import estimate_yield, wilson
 from specs import FREE_SUPPORT, WHITNEY_PARTS, errors
 
@@ -47,6 +47,30 @@ def test_yield_is_one_inside_the_certified_box(designed):
     assert y["ci95"][1] == 1.0 and y["ci95"][0] > 0.999
     pk = res.doc["peak_contact_force_N"]
     assert pk["n"] == 20000 and pk["p50"] <= pk["p95"] <= pk["p99"] <= pk["max"]
+
+
+def test_samples_inside_the_box_stay_under_the_certified_worst_case():
+    """Normal draws leave the box; those inside it (the certified region) never exceed the
+    certified worst-case peak contact force, those outside may.  Uniform draws are all inside."""
+    s = spec_with({"kind": "normal", "lateral_sigma": "0.8 mm", "angular_sigma": "0.2 deg"})
+    r = design(s)
+    assert r.status == "optimal" and s.objective == "peak_contact_force"
+    doc = estimate_yield(s, samples=20000, seed=5, designed=r, figure=False).doc
+    box = doc["inside_box"]
+    le, ae = s.lateral_error, s.angular_error
+    # independent count: both errors inside their intervals (friction and diameters fixed here)
+    assert s.friction.fixed and s.peg_diameter.fixed and s.hole_diameter.fixed
+    from rcc_opt.study.mc import sample
+
+    sc = sample(s, 20000, 5)[0]
+    expect = np.mean((sc.eps0 >= le.lo) & (sc.eps0 <= le.hi) & (sc.theta0 >= ae.lo)
+                     & (sc.theta0 <= ae.hi))
+    assert box["fraction"] == pytest.approx(expect, abs=1e-12) and 0.3 < box["fraction"] < 0.95
+    assert box["peak_contact_force_max_N"] <= r.objective * (1 + 1e-6)
+    assert doc["peak_contact_force_N"]["max"] >= box["peak_contact_force_max_N"]
+    u = estimate_yield(spec_with({"kind": "uniform"}), samples=2000, seed=1, designed=None,
+                       support=r.support, figure=False).doc["inside_box"]
+    assert u["fraction"] == 1.0
 
 
 def test_yield_falls_as_sigma_grows(designed):
@@ -89,6 +113,17 @@ def test_cli_yield_fixed_support(tmp_path, capsys):
 
 def test_cli_yield_bad_samples(tmp_path):
     assert main(["yield", "--samples", "0", "--out", str(tmp_path)]) == 2
+
+
+def test_negative_seed_is_a_clear_error_not_a_traceback(tmp_path, capsys):
+    """numpy's generators refuse negative seeds; the CLI and the API say so by name."""
+    out = tmp_path / "out"
+    assert main(["yield", "--seed", "-1", "--samples", "10", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--seed = -1" in err and "non-negative" in err and "fix" in err
+    assert not out.exists()
+    with pytest.raises(SpecError, match="--seed"):
+        estimate_yield(spec_with(), samples=10, seed=-3)
 
 
 def test_report_command_adds_the_yield_of_a_spec_with_a_distribution(tmp_path):

@@ -115,6 +115,11 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise SpecError("--samples", samples, "must be a positive integer", "e.g. --samples 100000",
                         show_value=True)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        # numpy's generators take non-negative integers only (a negative one raised a bare
+        # numpy ValueError from the CLI)
+        raise SpecError("--seed", seed, "must be a non-negative integer", "e.g. --seed 0",
+                        show_value=True)
     problem = build_problem(spec)
     source = "given"
     design_info = None
@@ -148,6 +153,15 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
     pct["max"] = float(f.max()) if f.size else None
     pct["mean"] = float(f.mean()) if f.size else None
     pct["n"] = int(f.size)
+    # the samples inside the [errors] box and the spec's friction and diameter ranges: the
+    # region the design is certified on.  Normal draws are not truncated, so samples outside it
+    # may exceed the certified worst case; inside it they should not (a check on the certificate)
+    inside = _inside_box(spec, sc)
+    f_in = res.peak_contact_force[crossed & inside]
+    f_in = f_in[np.isfinite(f_in)]
+    box = {"fraction": float(np.mean(inside)),
+           "peak_contact_force_max_N": float(f_in.max()) if f_in.size else None,
+           "n_crossed": int(f_in.size)}
     if f.size:
         counts, edges = np.histogram(f, bins=50)
     else:
@@ -165,6 +179,7 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
                      "jamming": float(np.mean(crossed & res.jamming)),
                      "model_invalid": float(np.mean(crossed & ~res.model_valid))},
         "peak_contact_force_N": pct,
+        "inside_box": box,
         "histogram": {"edges_N": edges.tolist(), "counts": counts.astype(int).tolist()},
         "notes": notes,
     }
@@ -174,6 +189,19 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
 
         fig = histogram_figure(f, edges, counts, pct)
     return YieldResult(doc=doc, figure=fig, support=support)
+
+
+def _inside_box(spec, sc) -> np.ndarray:
+    """Samples whose eps0, theta0, friction and peg and hole radii all lie in the spec's ranges
+    (a relative 1e-12 of slack for the fixed values, drawn as the value itself)."""
+    def within(x, iv, f=1.0):
+        lo, hi = iv.lo * f, iv.hi * f
+        tol = 1e-12 * max(abs(lo), abs(hi), 1.0)
+        return (x >= lo - tol) & (x <= hi + tol)
+
+    return (within(sc.eps0, spec.lateral_error) & within(sc.theta0, spec.angular_error)
+            & within(sc.mu, spec.friction) & within(sc.r, spec.peg_diameter, 0.5)
+            & within(sc.R, spec.hole_diameter, 0.5))
 
 
 class DesignUnavailable(RuntimeError):

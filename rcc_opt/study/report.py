@@ -26,6 +26,22 @@ OUT = (("Kx", "K_x (N/mm)", True), ("Ktheta", "K_theta (N mm/rad)", True),
 STATUS_STYLE = {"infeasible": ("x", "#d62728"), "failed": ("s", "#ff7f0e")}
 
 
+def objective_label(objective: str | None) -> str:
+    """'worst-case peak contact force (N)' for objective.minimize = peak_contact_force."""
+    return f"worst-case {objective.replace('_', ' ')} (N)" if objective else "objective (N)"
+
+
+def _mark_without_design(ax, x, status):
+    """Infeasible and failed points have no K_x, K_theta, L_g or objective: they are marked on
+    the x axis itself (x in data, y in axes coordinates), below every value, never at a y that
+    reads as a result (they were drawn at the lowest optimal value, which looked like a design)."""
+    for st, (m, c) in STATUS_STYLE.items():
+        bad = (status == st)
+        if bad.any():
+            ax.plot(x[bad], np.zeros(int(bad.sum())), m, color=c, ms=7, clip_on=False,
+                    transform=ax.get_xaxis_transform(), label=f"{st} (no design)", zorder=5)
+
+
 def _label(axis) -> str:
     u = axis.shown[0]
     return f"{axis.key} ({u})" if u else axis.key
@@ -57,8 +73,9 @@ def _plain_log_labels(axis):
     axis.set_minor_formatter(FuncFormatter(minor))
 
 
-def sweep_figure(df, axis):
-    """K_x, K_theta, L_g and the objective against one swept key; infeasible/failed marked."""
+def sweep_figure(df, axis, objective: str | None = None):
+    """K_x, K_theta, L_g and the objective against one swept key; infeasible/failed marked on
+    the x axis.  objective: the spec's objective.minimize, named on the objective's axis."""
     sub = df[df["sweep"].isin([axis.key, "factorial"])] if "sweep" in df else df
     fig = new_figure((7.2, 5.4), left=0.11, right=0.98, top=0.93, bottom=0.11, hspace=0.35,
                      wspace=0.3)
@@ -76,11 +93,7 @@ def sweep_figure(df, axis):
                 ax.plot(g[axis.key] * axis.shown[1], g[col], "o-", ms=4, lw=1)
         else:
             ax.plot(x[ok], y[ok], "o-", ms=4, lw=1.2, color="#1f77b4", label="optimal")
-        for st, (m, c) in STATUS_STYLE.items():
-            bad = (sub["status"] == st).to_numpy()
-            if bad.any():
-                ax.plot(x[bad], np.full(bad.sum(), np.nanmin(y[ok]) if ok.any() else 0.0), m,
-                        color=c, ms=7, label=st, clip_on=False)
+        _mark_without_design(ax, x, sub["status"].to_numpy())
         if logy and ok.any() and np.all(y[ok] > 0):
             ax.set_yscale("log")
             _plain_log_labels(ax.yaxis)
@@ -88,7 +101,7 @@ def sweep_figure(df, axis):
             ax.set_xscale("log")
             _plain_log_labels(ax.xaxis)
         ax.set_xlabel(_label(axis), fontsize=8)
-        ax.set_ylabel(lab, fontsize=8)
+        ax.set_ylabel(objective_label(objective) if col == "objective" else lab, fontsize=8)
         ax.tick_params(which="both", labelsize=7)
         ax.grid(alpha=0.3)
     if any((sub["status"] == st).any() for st in STATUS_STYLE):
@@ -97,26 +110,26 @@ def sweep_figure(df, axis):
     return fig
 
 
-def pareto_figure(df, axis, sense):
+def pareto_figure(df, axis, sense, objective: str | None = None):
     fig = new_figure((6.0, 4.0), left=0.12, right=0.97, top=0.9, bottom=0.14)
     ax = fig.subplots()
     ok = (df["status"] == "optimal").to_numpy()
     x = df[axis.key].to_numpy(float) * axis.shown[1]
     y = df["objective"].to_numpy(float)
     front = df["pareto"].to_numpy(bool)
-    ax.plot(x[ok], y[ok], "o", color="#9ecae1", ms=6, label="optimal designs")
+    # the front's designs are drawn once, in red; the light markers are the other optimal
+    # designs (dominated), which were hidden under the front when every design was drawn light
+    dom = ok & ~front
+    if dom.any():
+        ax.plot(x[dom], y[dom], "o", color="#9ecae1", ms=6, label="dominated designs")
     o = np.argsort(x[front])
     ax.plot(x[front][o], y[front][o], "o-", color="#d62728", ms=5, lw=1.2,
             label="Pareto front (non-dominated)")
-    for st, (m, c) in STATUS_STYLE.items():
-        bad = (df["status"] == st).to_numpy()
-        if bad.any():
-            ax.plot(x[bad], np.full(bad.sum(), np.nanmin(y[ok]) if ok.any() else 0.0), m, color=c,
-                    ms=7, label=st, clip_on=False)
+    _mark_without_design(ax, x, df["status"].to_numpy())
     if axis.from_range and np.all(x > 0) and len(x) > 2 and x.max() / x.min() > 5:
         ax.set_xscale("log")
     ax.set_xlabel(f"{_label(axis)}, {sense}d", fontsize=8)
-    ax.set_ylabel("certified worst-case objective (N)", fontsize=8)
+    ax.set_ylabel("certified " + objective_label(objective), fontsize=8)
     ax.tick_params(labelsize=7)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
@@ -179,11 +192,13 @@ def study_document(spec, plan, df, info: dict) -> list:
     for k, a in enumerate(plan.axes):
         b.append(Figure(f"fig_sweep_{k}", f"Optimal K_x, K_theta, L_g and the certified worst-case "
                                           f"objective against {a.key}; infeasible points are marked "
-                                          f"x, failed points squares.", sweep_figure(df, a)))
+                                          f"x and failed points squares on the x axis (they have "
+                                          f"no design).", sweep_figure(df, a, spec.objective)))
     if plan.mode == "pareto":
         b.append(Figure("fig_pareto", f"Pareto front: certified worst-case objective against "
-                                      f"{plan.keys[0]}; red: non-dominated designs.",
-                        pareto_figure(df, plan.axes[0], plan.sense)))
+                                      f"{plan.keys[0]}; red: non-dominated designs, light blue: "
+                                      f"dominated ones.",
+                        pareto_figure(df, plan.axes[0], plan.sense, spec.objective)))
     b.append(Heading("Run"))
     t = df["solve_time_s"]
     b.append(Bullets([f"executor: {info.get('executor', '-')}; points solved in this run: "
@@ -237,6 +252,22 @@ def yield_document(spec, doc: dict, fig) -> list:
     rows = [[k, fmt(v, "N")] for k, v in doc["peak_contact_force_N"].items() if k != "n"]
     b.append(Table(["peak contact force percentile", "value"], rows,
                    f"over the {doc['peak_contact_force_N']['n']} insertions that cross the chamfer"))
+    box = doc.get("inside_box")
+    if box is not None:
+        text = (f"{num(100 * box['fraction'], 4)} % of the samples fall inside the spec's error "
+                f"box and its friction and diameter ranges, the region the support is "
+                f"{'certified' if doc.get('design') else 'meant'} for")
+        if box["peak_contact_force_max_N"] is not None:
+            text += (f"; the largest peak contact force among them is "
+                     f"{fmt(box['peak_contact_force_max_N'], 'N')}")
+        des = doc.get("design") or {}
+        if des.get("objective") is not None and spec.objective == "peak_contact_force":
+            text += f", against the certified worst case of {fmt(des['objective'], 'N')}"
+        mx = doc["peak_contact_force_N"].get("max")
+        if d["kind"] == "normal" and mx is not None:
+            text += (f". The normal draws are not truncated: samples outside the box account for "
+                     f"the rest, up to the maximum of {fmt(mx, 'N')}")
+        b.append(Para(text + "."))
     b.append(Table(["sampled quantity", "how"], [[k, v] for k, v in d["description"].items()]))
     if fig is not None:
         b.append(Figure("fig_yield_histogram", "Distribution of the peak normal contact force.",
