@@ -116,6 +116,15 @@ def test_frictionless_limit():
     assert res.peak_insertion_force[0] == pytest.approx(Fz_chamfer, rel=1e-6)
     h = history(res, 0, np.array([1.0, 10.0, 30.0]))
     assert np.allclose(h["F_z"], 0.0, atol=1e-9)
+    # and F_z vanishes because it is friction alone: on the walls F_z = mu (sum of the normal
+    # forces) [75], [25'], with normal forces of newtons that do not vanish with mu (a wrong
+    # factor on F_z, or f1 - f2 for f1 + f2, vanishes at mu = 1e-12 all the same)
+    for mu in (1e-6, 0.2):
+        hw = history(case(mu=mu, depth=40.0), 0)
+        hw = hw[hw["configuration"].isin(["one_point_lip", "two_point"])]
+        walls = hw[["f_near_lip", "f_near_tip", "f_far_lip", "f_far_tip"]].sum(axis=1)
+        assert set(hw["configuration"]) == {"one_point_lip", "two_point"} and walls.min() > 1.0
+        assert np.allclose(hw["F_z"], mu * walls, rtol=1e-9, atol=0)
     assert float(ins.jamming_angle(Lg, r, 1e-12)) == pytest.approx(np.arctan(r / Lg), rel=1e-9)
 
 

@@ -143,14 +143,68 @@ def test_pdf_text_holds_the_design(designed, report_dir):
     assert "(1)" in flat and "Figure 1" in flat  # numbered equations and figure captions
 
 
+def test_no_unit_of_several_words_carries_an_exponent(designed, evaluation):
+    """typst sets `179.3 "N mm"^2` as "179.3N mm²" (the attachment drops the space before the
+    text, and reads as (N mm)²): a unit with an exponent is written `"N" "mm"^2`."""
+    from rcc_opt.report.doc import Equations
+
+    result, doc = designed
+    maths = [e.math for blocks in (design_document(result, doc), evaluate_document(evaluation))
+             for b in blocks if isinstance(b, Equations) for e in b.items]
+    assert any('"mm"^2' in m for m in maths)  # the [22] coefficients are among them
+    bad = [m for m in maths if re.search(r'"[^"]* [^"]*"\^', m)]
+    assert not bad, bad
+
+
+def test_seed_notes_explain_an_inaccurate_status_and_the_lg_floor(designed):
+    """The seed table's cvxpy status optimal_inaccurate and an L_g of 0.001 mm against a bound
+    of 0 are explained beside it, and only when they occur."""
+    import copy
+
+    result, doc = designed
+
+    def notes(status, lg):
+        d = copy.deepcopy(doc)
+        d["seed"]["status"] = status
+        d["seed"]["support"]["Lg_mm"] = lg
+        return [b.text for b in design_document(result, d)
+                if isinstance(b, Para) and b.text.startswith("Note: ") and "GP" in b.text]
+
+    both = notes("optimal_inaccurate", 0.0010000000711369657)
+    assert len(both) == 1 and "AlmostSolved" in both[0] and "floor" in both[0]
+    assert notes("optimal", 12.5) == []
+    only = notes("optimal", 0.001)
+    assert len(only) == 1 and "floor" in only[0] and "AlmostSolved" not in only[0]
+
+
 def test_reference_supports_compared(designed, report_dir):
     md = (report_dir[0] / "report.md").read_text()
     table = md.split("## Reference supports on the same box")[1].split("## ")[0]
     for name in ("chosen", "GP seed", "bound midpoint", "no RCC", "Draper 4B"):
         assert name in table
-    # the chosen support is no worse on the grid than its certified value
+    # every row's worst values are the maxima over the 41 x 41 grid, computed here from the
+    # problem's evaluation (a min, a mean or another grid in the report would differ); the
+    # chosen support's is no worse than its certified value (grid plus polish)
     result, doc = designed
-    chosen = [r for r in table.splitlines() if r.startswith("| chosen")][0].split("|")
+    pb = result.problem
+    grid = pb.grid_scenarios(41)
+    rows = {r.split("|")[1].strip().replace("\\_", "_"): r.split("|")
+            for r in table.splitlines() if r.startswith("| ")}
+    from rcc_opt.report.physics import reference_supports
+
+    checked = 0
+    for name, sup, _ in reference_supports(result):
+        if sup is None:
+            continue
+        res = pb.evaluate(sup, grid)
+        obj = pb.objective_values(res)
+        row = rows[name]
+        assert float(row[5].split()[0]) == pytest.approx(float(np.nanmax(obj)), rel=6e-4), name
+        assert float(row[6].split()[0]) == pytest.approx(
+            float(np.nanmax(res.peak_insertion_force)), rel=6e-4), name
+        checked += 1
+    assert checked >= 4
+    chosen = rows["chosen (certified design)"]
     assert float(chosen[5].split()[0]) <= doc["objective"]["value"] * (1 + 1e-9)
 
 

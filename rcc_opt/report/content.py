@@ -13,6 +13,7 @@ import numpy as np
 
 from .. import __version__
 from ..design.record import status_detail
+from ..design.seed import LG_FLOOR_MM
 from ..design.solve import cost_verb
 from . import figures as F
 from . import physics as P
@@ -138,7 +139,7 @@ def equations(res, i: int, title: str) -> list:
     if tp is not None and tp["kind"] == "two_point":
         eqs.append(Equation(
             "[22], coefficients of a l^2 - b l + g = 0",
-            f'a = {v(tp["a"])} "N", quad b = {v(tp["b"])} "N mm", quad g = {v(tp["g"])} "N mm"^2'))
+            f'a = {v(tp["a"])} "N", quad b = {v(tp["b"])} "N mm", quad g = {v(tp["g"])} "N" "mm"^2'))
         eqs.append(Equation(
             "[23], onset of two-point contact",
             f'l_2 = (b - sqrt(b^2 - 4 a g)) / (2 a) = ({v(tp["b"])} - sqrt({v(tp["b"])}^2 - 4 dot '
@@ -343,6 +344,8 @@ def design_document(result, doc: dict) -> list:
         f"uses the closed forms (Whitney's small-angle model), whose error is of order "
         f"theta/mu." + (f" Warning: here {xc['warning']}." if xc["warning"] else "")))
     box = P.box_map(pb, x, gres, N_GRID, result.worst)
+    box_fig = F.error_box_figure(box)
+    zoomed = len(box_fig.axes) > 2  # the limits view and the box zoomed, and the colour bar
     b.append(Figure("fig_error_box",
                     f"The error box (black outline) in the (eps0, theta0) plane over the peak contact force "
                     f"({N_GRID} x {N_GRID} grid, worst of the friction and clearance extremes), the "
@@ -350,8 +353,9 @@ def design_document(result, doc: dict) -> list:
                     f"c = {num(box['c'])}, mu = {num(box['mu'])}), the chamfer limits "
                     f"|eps0| = w + cR [51] and the certified worst case (star)"
                     + (f"; the limits are shifted by the payload sag (tip {fmt(box['sag'][0], 'mm')}, "
-                       f"tilt {angle(box['sag'][1])})." if any(box["sag"]) else "."),
-                    F.error_box_figure(box), "72%"))
+                       f"tilt {angle(box['sag'][1])})" if any(box["sag"]) else "")
+                    + ("; right: the box alone, zoomed." if zoomed else "."),
+                    box_fig, "100%" if zoomed else "72%"))
 
     b.append(Heading("Reference supports on the same box"))
     rows = []
@@ -402,6 +406,18 @@ def _seed_vs_nlp(b, sd, sv, s, o, status):
                   + (f" ({num(100 * gap / o['value'], 3)} % of the certified value)"
                      if gap is not None and o["value"] else "")
                   + f"; the NLP used {sv.get('scenarios')} scenarios. Seed: {sd.get('bound') or '-'}."))
+    notes = []
+    if str(sd.get("status", "")).endswith("_inaccurate"):
+        notes.append(f"the GP status {sd['status']} is cvxpy's word for Clarabel's AlmostSolved: "
+                     "it stopped at its reduced tolerances (as it can at a seed on a corner of "
+                     "the bounds). The seed is only the NLP's first start; the design is the "
+                     "NLP's and is certified on the grid above")
+    sup = sd.get("support") or {}
+    if sup.get("Lg_mm") is not None and abs(sup["Lg_mm"] - LG_FLOOR_MM) <= 1e-6 * LG_FLOOR_MM:
+        notes.append(f"the seed's L_g = {num(LG_FLOOR_MM)} mm is the GP's floor (a GP variable "
+                     "must be positive); a lower bound of 0 is left to the NLP")
+    if notes:
+        b.append(Para("Note: " + "; ".join(notes) + "."))
 
 
 def _support_cells(s: dict | None) -> list[str]:

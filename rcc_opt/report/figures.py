@@ -193,7 +193,7 @@ def jamming_figure(res, idx, labels, histories, n_lambda=4):
             x = np.array([1 / mu, 1 / mu, -1 / mu, -1 / mu, 1 / mu])
             y = np.array([lam, -lam, -lam, lam, lam]) - mu * (1 + lam) * x
             ax.plot(x, y, color=cmap(k / max(len(ds) - 1, 1)), lw=1.0,
-                    label=f"l = {l:.3g} mm (lambda = {lam:.3g})")
+                    label=f"l = {l:.3g} mm (\u03bb = {lam:.3g})")
         if len(d):
             X = d["F_x"].to_numpy() / d["F_z"].to_numpy()
             Y = d["M"].to_numpy() / (r * d["F_z"].to_numpy())
@@ -204,7 +204,8 @@ def jamming_figure(res, idx, labels, histories, n_lambda=4):
         ax.set_ylabel("M / (r F_z) (-)")
         ax.set_title(lab, fontsize=8)
         ax.grid(alpha=0.3, lw=0.5)
-        ax.legend(fontsize=6, loc="upper right")
+        # 7.5 pt: the PDF scales the figure to the text width (two panels: to about 70 %)
+        ax.legend(fontsize=7.5, loc="upper right", handlelength=1.5, borderaxespad=0.3)
     return fig
 
 
@@ -213,17 +214,36 @@ def error_box_figure(box):
     over friction and clearance extremes, from the problem's 41 x 41 grid evaluation), the
     wedging limit |theta0 + s eps0| < c/mu [53], [54] and the chamfer limits |eps0| < w + cR
     [51] of the design (shifted by the payload sag, if any), the certified worst case marked.
+    When the box fills less than a quarter of that view in either direction (it is usually far
+    inside the limits), a second panel shows the box alone, zoomed, with the same colours.
     ``box``: the dict of :func:`rcc_opt.report.physics.box_map`."""
-    fig = new_figure((6.4, 5.2), left=0.12, right=0.98, top=0.97, bottom=0.21)
-    ax = fig.subplots()
     e, t, F = box["eps0"], np.degrees(box["theta0"]), box["peak_contact_force"]
-    m = ax.pcolormesh(e, t, F.T, shading="nearest", cmap="viridis", rasterized=True)
-    cb = fig.colorbar(m, ax=ax)
-    cb.set_label("peak contact force, worst of friction and clearance (N)")
-    ax.plot([e[0], e[-1], e[-1], e[0], e[0]], [t[0], t[0], t[-1], t[-1], t[0]], color="k", lw=1.2,
-            label="error box")
     xl = box["chamfer_limit"]
     x_span = max(abs(e[0]), abs(e[-1]), abs(xl[0]), abs(xl[1])) * 1.12
+    t_span = max(abs(t[0]), abs(t[-1]), np.degrees(box["theta_w"])) * 1.25
+    zoom = (t[-1] - t[0]) < 0.5 * t_span or (e[-1] - e[0]) < 0.5 * x_span
+    if zoom:
+        fig = new_figure((9.6, 4.6), left=0.08, right=0.92, top=0.93, bottom=0.24, wspace=0.3)
+        ax, az = fig.subplots(1, 2)
+    else:
+        fig = new_figure((6.4, 5.2), left=0.12, right=0.98, top=0.97, bottom=0.21)
+        ax, az = fig.subplots(), None
+    norm = None
+    for a in (ax, az):
+        if a is None:
+            continue
+        m = a.pcolormesh(e, t, F.T, shading="nearest", cmap="viridis", rasterized=True, norm=norm)
+        norm = m.norm
+        a.plot([e[0], e[-1], e[-1], e[0], e[0]], [t[0], t[0], t[-1], t[-1], t[0]], color="k",
+               lw=1.2, label="error box" if a is ax else None)
+        w = box["worst"]
+        if w is not None:
+            a.plot([w[0]], [np.degrees(w[1])], marker="*", color="#d62728", ms=14, mec="w",
+                   label="certified worst case" if a is ax else None, ls="none", clip_on=False)
+        a.set_xlabel("initial lateral error eps0 (mm)")
+        a.set_ylabel("initial angular error theta0 (deg)")
+    cb = fig.colorbar(m, ax=[a for a in (ax, az) if a is not None], fraction=0.05, pad=0.03)
+    cb.set_label("worst of friction and clearance:\npeak contact force (N)")
     x = np.linspace(-x_span, x_span, 50)
     for sgn in (1, -1):
         ax.plot(x, np.degrees(sgn * box["theta_w"] - box["s"] * (x + box["sag"][0]) - box["sag"][1]),
@@ -232,14 +252,14 @@ def error_box_figure(box):
     for k, xv in enumerate(xl):
         ax.axvline(xv, color="#ff7f0e", lw=1.3, ls="-.",
                    label="chamfer limit |eps0| = w + cR [51]" if k == 0 else None)
-    w = box["worst"]
-    if w is not None:
-        ax.plot([w[0]], [np.degrees(w[1])], marker="*", color="#d62728", ms=14, mec="w",
-                label="certified worst case", ls="none")
-    t_span = max(abs(t[0]), abs(t[-1]), np.degrees(box["theta_w"])) * 1.25
     ax.set_xlim(-x_span, x_span)
     ax.set_ylim(-t_span, t_span)
-    ax.set_xlabel("initial lateral error eps0 (mm)")
-    ax.set_ylabel("initial angular error theta0 (deg)")
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2)
+    if az is not None:
+        ax.set_title("the box and the limits of the design", fontsize=8)
+        az.set_title("the box, zoomed", fontsize=8)
+        pe, pt = 0.04 * (e[-1] - e[0]) or 0.05, 0.04 * (t[-1] - t[0]) or 0.005
+        az.set_xlim(e[0] - pe, e[-1] + pe)
+        az.set_ylim(t[0] - pt, t[-1] + pt)
+    fig.legend(*ax.get_legend_handles_labels(), fontsize=7, loc="lower center", ncol=2,
+               bbox_to_anchor=(0.5, 0.0))
     return fig
