@@ -390,76 +390,91 @@ def study_spec_text(n_points: int) -> str:
             f"lateral error\n" + base + STUDY_TABLE.format(n=n_points))
 
 
-def bench_study(*, n_points: int = 200, workers: int = 2, timeout: float = 3600) -> list[dict]:
+def bench_study(*, n_points: int = 200, workers: int = 2, timeout: float = 3600,
+                rounds: int = 1) -> list[dict]:
     """Points per second of an n-point sweep (each point a full robust design): serially,
     with `workers` local processes, and on a Dask LocalCluster of `workers` workers started
     beforehand (its start-up not timed).  Via ``python -m rcc_opt trade`` when that command
-    exists (wall time of the subprocess, import included); else via run_study in-process."""
+    exists (wall time of the subprocess, import included); else via run_study in-process.
+
+    rounds: the three modes run one after the other, ``rounds`` times over (interleaved, so a
+    slow spell of the VM slows every mode of a round alike); each row gives the median wall time
+    and every run.  One round of the 200-point sweep gave 1.60x one day and 1.50x the next on
+    the same code, while a hand A/B minutes later gave 1.65x."""
     how, why = study_available()
     modes = ("serial", f"{workers} local processes", f"Dask LocalCluster, {workers} workers")
     if how is None:
         return [{"mode": m, "points": n_points, "wall_s": None, "points_per_s": None,
                  "status": f"not available: {why}"} for m in modes]
-    rows = []
+    rows, runs = [], {}
     tmp = Path(tempfile.mkdtemp(prefix="rcc_bench_study_"))
     try:
         spec = tmp / "bench_study.toml"
         spec.write_text(study_spec_text(n_points))
-        for mode in modes:
-            out = tmp / re.sub(r"\W+", "_", mode)
-            cluster = None
-            nw = 1 if mode == "serial" else workers
-            sched = None
-            if mode.startswith("Dask"):
-                try:
-                    import logging
-
-                    import dask
-                    from distributed import LocalCluster
-
-                    from rcc_opt.study.run import WORKER_CONFIG
-
-                    # configured as rcc_opt configures its own local processes (a user's
-                    # cluster is theirs to configure; the README recommends the same)
-                    with dask.config.set(WORKER_CONFIG):
-                        cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                               processes=True, host="127.0.0.1",
-                                               dashboard_address=None, memory_limit=0,
-                                               silence_logs=logging.ERROR)
-                    sched = cluster.scheduler_address
-                except Exception as exc:  # noqa: BLE001
-                    rows.append({"mode": mode, "points": n_points, "wall_s": None,
-                                 "points_per_s": None, "status": f"no LocalCluster: {exc}"})
-                    continue
-            try:
-                t0 = time.perf_counter()
-                if how == "cli":
-                    args = [sys.executable, "-m", "rcc_opt", "trade", str(spec), "--workers",
-                            str(nw), "--out", str(out), "--format", "none"]
-                    if sched:
-                        args += ["--scheduler", sched]
-                    p = subprocess.run(args, capture_output=True, text=True, timeout=timeout,
-                                       cwd=tmp)
-                    ok = p.returncode == 0
-                    status = "ok (trade CLI)" if ok else (
-                        f"exit {p.returncode}: "
-                        + ((p.stderr.strip() or p.stdout.strip()).splitlines() or ["?"])[-1][:200])
-                else:
-                    from rcc_opt.study.run import run_study
-
+        for _ in range(max(1, rounds)):
+            for mode in modes:
+                out = tmp / re.sub(r"\W+", "_", mode)
+                cluster = None
+                nw = 1 if mode == "serial" else workers
+                sched = None
+                if mode.startswith("Dask"):
                     try:
-                        r = run_study(spec, out, workers=nw, scheduler=sched, progress=False,
-                                      formats=())
-                        ok, status = True, f"ok ({r.executor}; {why})"
+                        import logging
+
+                        import dask
+                        from distributed import LocalCluster
+
+                        from rcc_opt.study.run import WORKER_CONFIG
+
+                        # configured as rcc_opt configures its own local processes (a user's
+                        # cluster is theirs to configure; the README recommends the same)
+                        with dask.config.set(WORKER_CONFIG):
+                            cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
+                                                   processes=True, host="127.0.0.1",
+                                                   dashboard_address=None, memory_limit=0,
+                                                   silence_logs=logging.ERROR)
+                        sched = cluster.scheduler_address
                     except Exception as exc:  # noqa: BLE001
-                        ok, status = False, f"error: {type(exc).__name__}: {exc}"[:200]
-                wall = time.perf_counter() - t0
-            finally:
-                if cluster is not None:
-                    with contextlib.suppress(Exception):
-                        cluster.close()
+                        runs.setdefault(mode, []).append((None, False, f"no LocalCluster: {exc}"))
+                        continue
+                try:
+                    t0 = time.perf_counter()
+                    if how == "cli":
+                        args = [sys.executable, "-m", "rcc_opt", "trade", str(spec), "--workers",
+                                str(nw), "--out", str(out), "--format", "none"]
+                        if sched:
+                            args += ["--scheduler", sched]
+                        p = subprocess.run(args, capture_output=True, text=True, timeout=timeout,
+                                           cwd=tmp)
+                        ok = p.returncode == 0
+                        status = "ok (trade CLI)" if ok else (
+                            f"exit {p.returncode}: "
+                            + ((p.stderr.strip() or p.stdout.strip()).splitlines() or ["?"])[-1][:200])
+                    else:
+                        from rcc_opt.study.run import run_study
+
+                        try:
+                            r = run_study(spec, out, workers=nw, scheduler=sched, progress=False,
+                                          formats=())
+                            ok, status = True, f"ok ({r.executor}; {why})"
+                        except Exception as exc:  # noqa: BLE001
+                            ok, status = False, f"error: {type(exc).__name__}: {exc}"[:200]
+                    wall = time.perf_counter() - t0
+                finally:
+                    if cluster is not None:
+                        with contextlib.suppress(Exception):
+                            cluster.close()
+                runs.setdefault(mode, []).append((wall, ok, status))
+        for mode in modes:
+            got = runs.get(mode, [])
+            walls = [w for w, ok, _ in got if ok and w is not None]
+            wall = statistics.median(walls) if walls else None
+            bad = [st for w, ok, st in got if not ok]
+            status = bad[0] if bad else got[-1][2] if got else "not run"
             rows.append({"mode": mode, "points": n_points, "wall_s": wall,
-                         "points_per_s": n_points / wall if ok else None, "status": status})
+                         "points_per_s": n_points / wall if wall else None,
+                         "runs_s": " ".join(f"{w:.3g}" for w, ok, _ in got if w is not None),
+                         "status": status})
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     serial = rows[0]["points_per_s"] if rows and rows[0]["mode"] == "serial" else None
@@ -630,7 +645,7 @@ DESIGN_COLS = [("spec", "spec"), ("method", "method"), ("median_s", "median s"),
                ("objective_ratio", "objective / rcc_opt"), ("note", "note")]
 MODEL_COLS = [("path", "path"), ("points", "points"), ("median_s", "median s"),
               ("points_per_s", "points/s"), ("note", "note")]
-STUDY_COLS = [("mode", "mode"), ("points", "points"), ("wall_s", "wall s"),
+STUDY_COLS = [("mode", "mode"), ("points", "points"), ("wall_s", "wall s"), ("runs_s", "runs s"),
               ("points_per_s", "points/s"), ("speedup_vs_serial", "x serial"), ("status", "status")]
 STARTUP_COLS = [("command", "command"), ("median_s", "median s"), ("times_s", "runs s"),
                 ("exit", "exit"), ("imports_s", "import time s"),
@@ -692,7 +707,8 @@ def write_results(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
-def run(*, quick=False, repeat=3, specs=None, out=RESULTS, study_points=None, brute_kw=None,
+def run(*, quick=False, repeat=3, specs=None, out=RESULTS, study_points=None, study_rounds=None,
+        brute_kw=None,
         slsqp_kw=None, model_kw=None, startup_design=True, profile=True, argv="",
         say=print) -> dict:
     t0 = time.perf_counter()
@@ -711,8 +727,9 @@ def run(*, quick=False, repeat=3, specs=None, out=RESULTS, study_points=None, br
     data["model"] = bench_model(repeat=repeat, **(model_kw or {}))
     say(text_table(data["model"], MODEL_COLS[:-1]))
     n = study_points or (20 if quick else 200)
-    say(f"study ({n} points) ...")
-    data["study"] = bench_study(n_points=n)
+    rounds = study_rounds or (1 if quick else 3)
+    say(f"study ({n} points, {rounds} round{'s' if rounds > 1 else ''}) ...")
+    data["study"] = bench_study(n_points=n, rounds=rounds)
     say(text_table(data["study"], STUDY_COLS))
     say("start-up ...")
     data["startup"], data["imports"] = bench_startup(repeat=1 if quick else 3,
@@ -741,11 +758,14 @@ def main(argv=None) -> int:
     ap.add_argument("--spec", action="append", metavar="NAME",
                     help="only this problems/ design spec (stem; repeatable)")
     ap.add_argument("--study-points", type=int, help="study size (default 200, --quick 20)")
+    ap.add_argument("--study-rounds", type=int,
+                    help="runs of each study mode, interleaved, median (default 3, --quick 1)")
     ap.add_argument("--out", default=str(RESULTS), help="results file (default benchmarks/results.md)")
     ap.add_argument("--no-profile", action="store_true", help="skip the cProfile of design")
     args = ap.parse_args(argv)
     run(quick=args.quick, repeat=args.repeat, specs=args.spec, out=Path(args.out),
-        study_points=args.study_points, profile=not args.no_profile,
+        study_points=args.study_points, study_rounds=args.study_rounds,
+        profile=not args.no_profile,
         argv=" ".join(sys.argv[1:] if argv is None else argv))
     return 0
 
