@@ -250,6 +250,14 @@ def _too_complex(text: str) -> bool:
     return False
 
 
+# successful conversions of quantity strings, by (text, kind): pint's parser costs about 0.6 ms a
+# string, and a study converts the same strings again at every point (a 200-point study spent
+# 0.8 s planning and another 2 s in its points' specs on them).  Failures are not kept (their
+# error names the key).  Cleared when full; a value is a float, safe to share between threads.
+_CONVERTED: dict = {}
+_CONVERTED_SIZE = 4096
+
+
 def to_base(value: Any, kind: str, key: str) -> float:
     """Convert ``value`` (number or pint string) of quantity ``kind`` to a float in base units.
 
@@ -277,6 +285,9 @@ def to_base(value: Any, kind: str, key: str) -> float:
         return out
 
     text = value.strip()
+    hit = _CONVERTED.get((text, kind))
+    if hit is not None:
+        return hit
     if not text:
         raise SpecError(key, value, "empty quantity string", fix, show_value=True)
     if _too_complex(text):
@@ -332,6 +343,9 @@ def to_base(value: Any, kind: str, key: str) -> float:
                         show_value=True) from None
     if not math.isfinite(out):
         raise SpecError(key, value, "must be a finite number", fix, show_value=True)
+    if len(_CONVERTED) >= _CONVERTED_SIZE:
+        _CONVERTED.clear()
+    _CONVERTED[(text, kind)] = out
     return out
 
 

@@ -293,6 +293,27 @@ def test_to_base_direct():
     assert registry() is registry()
 
 
+def test_converted_strings_are_kept_per_kind_and_failures_are_not(monkeypatch):
+    """A study converts the same strings at every point: a converted string is kept by (text,
+    kind) and not parsed again; the same text of another kind is judged afresh, and a failure
+    raises again with the key of each call."""
+    import rcc_opt.units as U
+
+    U._CONVERTED.clear()
+    assert to_base(" 7 N/mm ", "lateral_stiffness", "a") == 7.0
+    monkeypatch.setattr(U, "registry", lambda: pytest.fail("parsed again"))
+    assert to_base("7 N/mm", "lateral_stiffness", "b") == 7.0
+    monkeypatch.undo()
+    for key in ("x.y", "z.w"):
+        with pytest.raises(SpecError, match=rf"^{re.escape(key)} = \"7 N/mm\": wrong dimension"):
+            to_base("7 N/mm", "length", key)
+    assert ("7 N/mm", "length") not in U._CONVERTED
+    monkeypatch.setattr(U, "_CONVERTED_SIZE", 2)
+    to_base("1 mm", "length", "k")
+    to_base("2 mm", "length", "k")
+    assert len(U._CONVERTED) <= 2 and to_base("3 mm", "length", "k") == 3.0
+
+
 UNIT_SAMPLES = ["12.672 mm", "0.5002 in", "30 arcmin", "3 lbf", "7000 N/m", "53 N*m/rad",
                 "925 N*mm/deg", "500 g", "9.81 m/s**2", "10 percent"]
 
