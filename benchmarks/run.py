@@ -466,14 +466,17 @@ def bench_study(*, n_points: int = 200, workers: int = 2, timeout: float = 3600,
                             cluster.close()
                 runs.setdefault(mode, []).append((wall, ok, status))
         for mode in modes:
+            # a mode with any failed run gets no rate (its status says why): a median over
+            # the runs that happened to succeed would hide the failure
             got = runs.get(mode, [])
-            walls = [w for w, ok, _ in got if ok and w is not None]
-            wall = statistics.median(walls) if walls else None
             bad = [st for w, ok, st in got if not ok]
+            walls = [w for w, ok, _ in got if ok and w is not None]
+            wall = statistics.median(walls) if walls and not bad else None
             status = bad[0] if bad else got[-1][2] if got else "not run"
             rows.append({"mode": mode, "points": n_points, "wall_s": wall,
                          "points_per_s": n_points / wall if wall else None,
-                         "runs_s": " ".join(f"{w:.3g}" for w, ok, _ in got if w is not None),
+                         "runs_s": " ".join(f"{w:.3g}" + ("" if ok else " (failed)")
+                                            for w, ok, _ in got if w is not None),
                          "status": status})
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -595,12 +598,14 @@ def targets(design_rows, study_rows, startup_rows) -> list[dict]:
         add(f"study < {T_STUDY_S:g} s with 2 workers and >= {T_STUDY_SPEEDUP}x the serial rate",
             None, why)
     else:
-        best = [r for r in par if r["points_per_s"]]
-        ok = all(r["wall_s"] < T_STUDY_S and r["speedup_vs_serial"] >= T_STUDY_SPEEDUP
-                 for r in best)
+        # judged on every 2-worker row: one that failed fails the target
+        ok = all(r["points_per_s"] and r["wall_s"] < T_STUDY_S
+                 and r["speedup_vs_serial"] >= T_STUDY_SPEEDUP for r in par)
         add(f"{ser['points']}-point study < {T_STUDY_S:g} s with 2 workers and >= "
             f"{T_STUDY_SPEEDUP}x the serial rate", ok,
-            "; ".join(f"{r['mode']}: {r['wall_s']:.3g} s, {r['speedup_vs_serial']:.3g}x" for r in best))
+            "; ".join(f"{r['mode']}: {r['wall_s']:.3g} s, {r['speedup_vs_serial']:.3g}x"
+                      if r["points_per_s"] else f"{r['mode']}: failed ({r['status']})"
+                      for r in par))
     for r in startup_rows:
         add(f"`{r['command']}` < {r['target_s']:g} s", r["median_s"] < r["target_s"],
             f"median {r['median_s']:.3g} s")

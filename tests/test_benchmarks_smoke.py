@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import importlib.util
 import sys
+import time
+import types
 from pathlib import Path
 
 import pytest
@@ -60,6 +62,46 @@ def test_study_rows_without_study(bench, monkeypatch):
     assert len(rows) == 3 and all("not available" in r["status"] for r in rows)
     t = bench.targets([], rows, [])
     assert t[0]["status"] == "not measured"
+
+
+def test_a_study_mode_with_a_failed_run_has_no_rate_and_fails_the_target(bench, monkeypatch):
+    """Three interleaved rounds; the 2-process mode fails in two of them: its row gets no rate
+    (a median over the run that succeeded would hide the failure), its runs say which failed,
+    and the study target is not met although the other 2-worker row is fast."""
+    import distributed
+
+    import rcc_opt.study.run as study_run
+
+    class FakeCluster:  # the pre-started cluster of the Dask mode, without processes
+        scheduler_address = "tcp://127.0.0.1:1"
+
+        def __init__(self, *a, **k):
+            pass
+
+        def close(self):
+            pass
+
+    calls = []
+
+    def fake_run_study(spec, out, *, workers, scheduler, progress, formats):
+        calls.append((workers, scheduler))
+        if workers == 2 and scheduler is None and len(calls) > 3:
+            raise RuntimeError("worker died")
+        time.sleep(0.02 if workers == 1 else 0.005)
+        return types.SimpleNamespace(executor="fake")
+
+    monkeypatch.setattr(bench, "study_available", lambda: ("function", "fake"))
+    monkeypatch.setattr(study_run, "run_study", fake_run_study)
+    monkeypatch.setattr(distributed, "LocalCluster", FakeCluster)
+    rows = bench.bench_study(n_points=10, rounds=3)
+    assert len(calls) == 9
+    by = {r["mode"]: r for r in rows}
+    two = by["2 local processes"]
+    assert two["points_per_s"] is None and two["wall_s"] is None and two["speedup_vs_serial"] is None
+    assert "worker died" in two["status"] and two["runs_s"].count("(failed)") == 2
+    assert by["serial"]["points_per_s"] and by["Dask LocalCluster, 2 workers"]["speedup_vs_serial"] > 1.6
+    (t,) = bench.targets([], rows, [])
+    assert t["status"] == "NOT met" and "2 local processes: failed (error: RuntimeError: worker died" in t["detail"]
 
 
 def test_fuzz_design_reports_statuses_and_exact_checks():

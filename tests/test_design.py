@@ -589,6 +589,47 @@ angular = "0.04701085645955264 deg"
 """ + PAPER_BOUNDS
 
 
+def test_an_acceptable_second_try_is_not_taken_nor_kept():
+    """At the NLP: a first try stopped at its iteration limit and a second try stopped at the
+    acceptable level.  The second try's answer is not taken (the first try's status stands),
+    the solve is no success and its answer is not stored for later re-solves."""
+    from rcc_opt.design.nlp import DesignNLP, identify_templates
+
+    pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
+    sc = pb.corner_scenarios()
+    x = {"Kx": 10.0, "Kt": 2e4, "Lg": 30.0}
+    nlp = DesignNLP(pb, sc, identify_templates(pb, x, sc), scale=1.0)
+    real = DesignNLP._solver
+
+    class Reported:  # the solve as IPOPT ran it, its stop reported as `status`
+        def __init__(self, s, status):
+            self.s, self.status = s, status
+
+        def __call__(self, **kw):
+            return self.s(**kw)
+
+        def stats(self):
+            return dict(self.s.stats(), success=self.status != "Maximum_Iterations_Exceeded",
+                        return_status=self.status)
+
+    nlp._solver = lambda rows, fallback=False: Reported(
+        real(nlp, rows, fallback),
+        "Solved_To_Acceptable_Level" if fallback else "Maximum_Iterations_Exceeded")
+    nlp._solved.clear()
+    sol = nlp.solve(x)
+    assert sol.fallbacks >= 1 and not sol.success
+    assert sol.status == "Maximum_Iterations_Exceeded"  # the first try's, not the second's
+    assert not nlp._solved  # nothing kept as a converged solution
+    # both tries at the acceptable level (CasADi's success flag set on both): not kept either
+    nlp._solver = lambda rows, fallback=False: Reported(real(nlp, rows, fallback),
+                                                         "Solved_To_Acceptable_Level")
+    sol = nlp.solve(x)
+    assert sol.fallbacks >= 1 and not sol.success and not nlp._solved
+    del nlp._solver
+    good = nlp.solve(x)
+    assert good.success and good.fallbacks == 0 and len(nlp._solved) == 1
+
+
 def test_fallback_solve_reaches_the_corner_optimum_where_lbfgs_stalls(monkeypatch):
     import rcc_opt.design.nlp as nlp_mod
 

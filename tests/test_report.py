@@ -175,6 +175,15 @@ def test_seed_notes_explain_an_inaccurate_status_and_the_lg_floor(designed):
     assert notes("optimal", 12.5) == []
     only = notes("optimal", 0.001)
     assert len(only) == 1 and "floor" in only[0] and "AlmostSolved" not in only[0]
+    assert "lower bound of 0 mm" in only[0]
+    # an L_g bound at or above the floor: the seed's 0.001 mm is then no floor to explain
+    pb = result.problem
+    lo, hi = pb.bounds["Lg"]
+    try:
+        pb.bounds["Lg"] = (0.001, hi)
+        assert notes("optimal", 0.001) == []
+    finally:
+        pb.bounds["Lg"] = (lo, hi)
 
 
 def test_reference_supports_compared(designed, report_dir):

@@ -73,6 +73,34 @@ def test_samples_inside_the_box_stay_under_the_certified_worst_case():
     assert u["fraction"] == 1.0
 
 
+def test_inside_box_counts_friction_and_diameter_bands(designed):
+    """With a friction interval and diameter bands, inside means all five draws in their ranges
+    (a count that checked the errors alone would call 0.886 of yield_paper-like draws inside)."""
+    from rcc_opt.study.mc import sample
+
+    raw = tomllib.loads(BASE)
+    raw["contact"]["friction"] = {"min": 0.08, "max": 0.12}
+    raw["peg"]["diameter"] = {"min": "12.668 mm", "max": "12.676 mm"}
+    raw["hole"]["diameter"] = {"min": "12.701 mm", "max": "12.709 mm"}
+    raw["errors"]["distribution"] = {"kind": "normal", "lateral_sigma": "0.6 mm",
+                                     "angular_sigma": "0.06 deg", "friction_sigma": 0.02}
+    s = parse_spec(raw)
+    doc = estimate_yield(s, samples=20000, seed=7, support=designed, figure=False).doc
+    sc = sample(s, 20000, 7)[0]
+
+    def inside(x, iv, f=1.0):
+        return (x >= iv.lo * f) & (x <= iv.hi * f)
+
+    errors_only = inside(sc.eps0, s.lateral_error) & inside(sc.theta0, s.angular_error)
+    all5 = (errors_only & inside(sc.mu, s.friction) & inside(sc.r, s.peg_diameter, 0.5)
+            & inside(sc.R, s.hole_diameter, 0.5))
+    assert doc["inside_box"]["fraction"] == pytest.approx(all5.mean(), abs=1e-12)
+    assert all5.mean() < errors_only.mean() - 0.05  # the friction draws leave the interval
+    u = dict(raw, errors=dict(raw["errors"], distribution={"kind": "uniform"}))
+    assert estimate_yield(parse_spec(u), samples=5000, seed=1, support=designed,
+                          figure=False).doc["inside_box"]["fraction"] == 1.0
+
+
 def test_yield_falls_as_sigma_grows(designed):
     ys = []
     for lat, ang in [("0.2 mm", "0.05 deg"), ("0.8 mm", "0.3 deg"), ("1.6 mm", "0.8 deg"),

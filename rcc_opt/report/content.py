@@ -289,7 +289,7 @@ def design_document(result, doc: dict) -> list:
     if sd.get("status") == "not run" and sv.get("status") == "not run":
         b.append(Para("Neither the seed nor the NLP ran: the prechecks found the spec infeasible."))
     else:
-        _seed_vs_nlp(b, sd, sv, s, o, status)
+        _seed_vs_nlp(b, sd, sv, s, o, status, pb.bounds["Lg"][0])
     cert = doc.get("certification")
     b.append(Heading("Certification"))
     if cert is None:
@@ -388,8 +388,8 @@ def design_document(result, doc: dict) -> list:
     return b
 
 
-def _seed_vs_nlp(b, sd, sv, s, o, status):
-    """The seed-versus-NLP table and the gap."""
+def _seed_vs_nlp(b, sd, sv, s, o, status, lg_min: float):
+    """The seed-versus-NLP table and the gap; lg_min: the lower bound of L_g (mm)."""
     b.append(Table(["stage", "objective", "K_x", "K_theta", "L_g", "status", "iterations",
                     "time"], [
         ["GP seed (closed-form bound)", fmt(sd["objective"], "N")]
@@ -413,9 +413,11 @@ def _seed_vs_nlp(b, sd, sv, s, o, status):
                      "the bounds). The seed is only the NLP's first start; the design is the "
                      "NLP's and is certified on the grid above")
     sup = sd.get("support") or {}
-    if sup.get("Lg_mm") is not None and abs(sup["Lg_mm"] - LG_FLOOR_MM) <= 1e-6 * LG_FLOOR_MM:
+    if (sup.get("Lg_mm") is not None and lg_min < LG_FLOOR_MM
+            and abs(sup["Lg_mm"] - LG_FLOOR_MM) <= 1e-6 * LG_FLOOR_MM):
         notes.append(f"the seed's L_g = {num(LG_FLOOR_MM)} mm is the GP's floor (a GP variable "
-                     "must be positive); a lower bound of 0 is left to the NLP")
+                     f"must be positive); the L_g range below it, down to the lower bound of "
+                     f"{num(lg_min)} mm, is left to the NLP")
     if notes:
         b.append(Para("Note: " + "; ".join(notes) + "."))
 

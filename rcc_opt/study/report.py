@@ -257,16 +257,25 @@ def yield_document(spec, doc: dict, fig) -> list:
         text = (f"{num(100 * box['fraction'], 4)} % of the samples fall inside the spec's error "
                 f"box and its friction and diameter ranges, the region the support is "
                 f"{'certified' if doc.get('design') else 'meant'} for")
+        des = doc.get("design") or {}
         if box["peak_contact_force_max_N"] is not None:
             text += (f"; the largest peak contact force among them is "
                      f"{fmt(box['peak_contact_force_max_N'], 'N')}")
-        des = doc.get("design") or {}
-        if des.get("objective") is not None and spec.objective == "peak_contact_force":
-            text += f", against the certified worst case of {fmt(des['objective'], 'N')}"
+            if des.get("objective") is not None and spec.objective == "peak_contact_force":
+                text += f", against the certified worst case of {fmt(des['objective'], 'N')}"
         mx = doc["peak_contact_force_N"].get("max")
-        if d["kind"] == "normal" and mx is not None:
-            text += (f". The normal draws are not truncated: samples outside the box account for "
-                     f"the rest, up to the maximum of {fmt(mx, 'N')}")
+        if box["fraction"] < 1 and mx is not None:
+            why = []
+            if d["kind"] == "normal":
+                why.append("the normal error draws are not truncated")
+            dist = spec.distribution or {}
+            if dist.get("friction_sigma") is not None:
+                why.append("the friction is drawn with friction_sigma")
+            if dist.get("clearance_sigma") is not None:
+                why.append("the clearance is drawn with clearance_sigma (peg at its mean diameter, "
+                           "the hole checked against its own band)")
+            text += (f". Samples fall outside because {' and '.join(why) or 'of the draws'}; "
+                     f"they account for the rest, up to the maximum of {fmt(mx, 'N')}")
         b.append(Para(text + "."))
     b.append(Table(["sampled quantity", "how"], [[k, v] for k, v in d["description"].items()]))
     if fig is not None:
