@@ -411,7 +411,7 @@ def _seed_vs_nlp(b, sd, sv, s, o, status, lg_min: float):
         notes.append(f"the GP status {sd['status']} is cvxpy's word for Clarabel's AlmostSolved: "
                      "it stopped at its reduced tolerances (as it can at a seed on a corner of "
                      "the bounds). The seed is only the NLP's first start; the design is the "
-                     "NLP's and is certified on the grid above")
+                     "NLP's and is certified on the grid (next section)")
     sup = sd.get("support") or {}
     if (sup.get("Lg_mm") is not None and lg_min < LG_FLOOR_MM
             and abs(sup["Lg_mm"] - LG_FLOOR_MM) <= 1e-6 * LG_FLOOR_MM):
