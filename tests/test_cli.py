@@ -1,6 +1,7 @@
 """The command line as a user scripts it: subcommands, JSON contract, exit codes, files."""
 import csv
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -50,6 +51,10 @@ def test_evaluate_history_csv(tmp_path):
     rows = list(csv.DictReader(files[0].open()))
     assert {"depth", "configuration", "theta", "U", "F_z", "F_x", "M", "f_near_lip",
             "jamming_margin"} <= set(rows[0])
+    # no negative zeros (a zero force in the mirrored frame): "-0.0" reads as a sign error
+    text = "\n".join(f.read_text() for f in files)
+    assert not re.search(r"(^|,)-0\.0(,|$)", text, re.M)
+    assert re.search(r"(^|,)0\.0(,|$)", text, re.M)  # the zeros are there, unsigned
 
 
 @pytest.mark.parametrize("path", PROBLEMS, ids=lambda p: p.stem)

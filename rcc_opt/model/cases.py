@@ -204,6 +204,9 @@ def history(res: CaseResults, i: int, depths=None):
     })
     df["contact_force"] = df[list(FORCE_KEYS)].max(axis=1)
     df["jamming_margin"] = res.max_insertion_force[i] - df["F_z"]
+    # a zero force times the mirror sign -1 is -0.0, printed "-0.0" in the history CSV
+    floats = df.select_dtypes("float").columns
+    df[floats] = df[floats] + 0.0
     return df
 
 
