@@ -399,8 +399,8 @@ def bench_study(*, n_points: int = 200, workers: int = 2, timeout: float = 3600,
 
     rounds: the three modes run one after the other, ``rounds`` times over (interleaved, so a
     slow spell of the VM slows every mode of a round alike); each row gives the median wall time
-    and every run.  One round of the 200-point sweep gave 1.60x one day and 1.50x the next on
-    the same code, while a hand A/B minutes later gave 1.65x."""
+    and every run.  Single rounds of the 200-point sweep gave 1.60x one day and 1.50x the next,
+    while a hand A/B minutes later showed no slowdown from the code changed in between."""
     how, why = study_available()
     modes = ("serial", f"{workers} local processes", f"Dask LocalCluster, {workers} workers")
     if how is None:
