@@ -390,6 +390,55 @@ def study_spec_text(n_points: int) -> str:
             f"lateral error\n" + base + STUDY_TABLE.format(n=n_points))
 
 
+def _study_once(mode, how, why, spec, out, nw, timeout) -> tuple:
+    """(wall s or None, ok, status) of one run of the study in ``mode`` (bench_study)."""
+    cluster, sched = None, None
+    if mode.startswith("Dask"):
+        try:
+            import logging
+
+            import dask
+            from distributed import LocalCluster
+
+            from rcc_opt.study.run import WORKER_CONFIG
+
+            # configured as rcc_opt configures its own local processes (a user's cluster is
+            # theirs to configure; the README recommends the same)
+            with dask.config.set(WORKER_CONFIG):
+                cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1", dashboard_address=None, memory_limit=0,
+                                       silence_logs=logging.ERROR)
+            sched = cluster.scheduler_address
+        except Exception as exc:  # noqa: BLE001
+            return None, False, f"no LocalCluster: {exc}"
+    try:
+        t0 = time.perf_counter()
+        if how == "cli":
+            args = [sys.executable, "-m", "rcc_opt", "trade", str(spec), "--workers", str(nw),
+                    "--out", str(out), "--format", "none"]
+            if sched:
+                args += ["--scheduler", sched]
+            p = subprocess.run(args, capture_output=True, text=True, timeout=timeout,
+                               cwd=spec.parent)
+            ok = p.returncode == 0
+            status = "ok (trade CLI)" if ok else (
+                f"exit {p.returncode}: "
+                + ((p.stderr.strip() or p.stdout.strip()).splitlines() or ["?"])[-1][:200])
+        else:
+            from rcc_opt.study.run import run_study
+
+            try:
+                r = run_study(spec, out, workers=nw, scheduler=sched, progress=False, formats=())
+                ok, status = True, f"ok ({r.executor}; {why})"
+            except Exception as exc:  # noqa: BLE001
+                ok, status = False, f"error: {type(exc).__name__}: {exc}"[:200]
+        return time.perf_counter() - t0, ok, status
+    finally:
+        if cluster is not None:
+            with contextlib.suppress(Exception):
+                cluster.close()
+
+
 def bench_study(*, n_points: int = 200, workers: int = 2, timeout: float = 3600,
                 rounds: int = 1) -> list[dict]:
     """Points per second of an n-point sweep (each point a full robust design): serially,
@@ -413,58 +462,9 @@ def bench_study(*, n_points: int = 200, workers: int = 2, timeout: float = 3600,
         spec.write_text(study_spec_text(n_points))
         for _ in range(max(1, rounds)):
             for mode in modes:
-                out = tmp / re.sub(r"\W+", "_", mode)
-                cluster = None
-                nw = 1 if mode == "serial" else workers
-                sched = None
-                if mode.startswith("Dask"):
-                    try:
-                        import logging
-
-                        import dask
-                        from distributed import LocalCluster
-
-                        from rcc_opt.study.run import WORKER_CONFIG
-
-                        # configured as rcc_opt configures its own local processes (a user's
-                        # cluster is theirs to configure; the README recommends the same)
-                        with dask.config.set(WORKER_CONFIG):
-                            cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
-                                                   processes=True, host="127.0.0.1",
-                                                   dashboard_address=None, memory_limit=0,
-                                                   silence_logs=logging.ERROR)
-                        sched = cluster.scheduler_address
-                    except Exception as exc:  # noqa: BLE001
-                        runs.setdefault(mode, []).append((None, False, f"no LocalCluster: {exc}"))
-                        continue
-                try:
-                    t0 = time.perf_counter()
-                    if how == "cli":
-                        args = [sys.executable, "-m", "rcc_opt", "trade", str(spec), "--workers",
-                                str(nw), "--out", str(out), "--format", "none"]
-                        if sched:
-                            args += ["--scheduler", sched]
-                        p = subprocess.run(args, capture_output=True, text=True, timeout=timeout,
-                                           cwd=tmp)
-                        ok = p.returncode == 0
-                        status = "ok (trade CLI)" if ok else (
-                            f"exit {p.returncode}: "
-                            + ((p.stderr.strip() or p.stdout.strip()).splitlines() or ["?"])[-1][:200])
-                    else:
-                        from rcc_opt.study.run import run_study
-
-                        try:
-                            r = run_study(spec, out, workers=nw, scheduler=sched, progress=False,
-                                          formats=())
-                            ok, status = True, f"ok ({r.executor}; {why})"
-                        except Exception as exc:  # noqa: BLE001
-                            ok, status = False, f"error: {type(exc).__name__}: {exc}"[:200]
-                    wall = time.perf_counter() - t0
-                finally:
-                    if cluster is not None:
-                        with contextlib.suppress(Exception):
-                            cluster.close()
-                runs.setdefault(mode, []).append((wall, ok, status))
+                runs.setdefault(mode, []).append(
+                    _study_once(mode, how, why, spec, tmp / re.sub(r"\W+", "_", mode),
+                                1 if mode == "serial" else workers, timeout))
         for mode in modes:
             # a mode with any failed run gets no rate (its status says why): a median over
             # the runs that happened to succeed would hide the failure

@@ -13,6 +13,12 @@ from pathlib import Path
 EXIT_OK, EXIT_ERROR, EXIT_SPEC, EXIT_INFEASIBLE, EXIT_FAILED = 0, 1, 2, 3, 4
 
 
+def _arg_error(option: str, value, rule: str, fix: str) -> int:
+    """Print ``error: --option = value: rule; fix: fix`` on stderr; the exit status of bad input."""
+    print(f"error: {option} = {value}: {rule}; fix: {fix}", file=sys.stderr)
+    return EXIT_SPEC
+
+
 def _load(path, which):
     """The spec of a command (its file, or the built-in problem); what parsing assumed (an
     angle without a unit) is printed as a note on stderr."""
@@ -179,9 +185,9 @@ def _run_design(args):
 
     spec = _load(args.spec, "design")
     if args.grid < 41:
-        print(f"error: --grid = {args.grid}: the certification grid must be at least 41 per axis; "
-              f"fix: omit --grid or give 41 or more", file=sys.stderr)
-        return EXIT_SPEC
+        return _arg_error("--grid", args.grid,
+                          "the certification grid must be at least 41 per axis",
+                          "omit --grid or give 41 or more")
     out = _out_dir(args, spec)
     if not spec.design_variables:
         print("note: every support value (K_x, K_theta, L_g) is fixed in the spec: nothing to "
@@ -292,13 +298,11 @@ def _run_trade(args):
     from .study import run_study
 
     if args.grid < 41:
-        print(f"error: --grid = {args.grid}: the certification grid must be at least 41 per axis; "
-              f"fix: omit --grid or give 41 or more", file=sys.stderr)
-        return EXIT_SPEC
+        return _arg_error("--grid", args.grid,
+                          "the certification grid must be at least 41 per axis",
+                          "omit --grid or give 41 or more")
     if args.workers is not None and args.workers < 1:
-        print(f"error: --workers = {args.workers}: must be at least 1; fix: e.g. --workers 2",
-              file=sys.stderr)
-        return EXIT_SPEC
+        return _arg_error("--workers", args.workers, "must be at least 1", "e.g. --workers 2")
     spec = _load(args.spec, "design")
     res = run_study(spec, _out_dir(args, spec), workers=args.workers, scheduler=args.scheduler,
                     resume=args.resume, n_grid=args.grid, formats=args.format)
@@ -340,13 +344,9 @@ def _run_yield(args):
     from .study.mc import DesignUnavailable, estimate_yield
 
     if args.samples < 1:
-        print(f"error: --samples = {args.samples}: must be at least 1; fix: e.g. --samples 100000",
-              file=sys.stderr)
-        return EXIT_SPEC
+        return _arg_error("--samples", args.samples, "must be at least 1", "e.g. --samples 100000")
     if args.seed < 0:
-        print(f"error: --seed = {args.seed}: must be a non-negative integer; fix: e.g. --seed 0",
-              file=sys.stderr)
-        return EXIT_SPEC
+        return _arg_error("--seed", args.seed, "must be a non-negative integer", "e.g. --seed 0")
     spec = _load(args.spec, "design")
     out = _out_dir(args, spec, "yield")
     try:

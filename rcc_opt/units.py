@@ -35,6 +35,8 @@ import os
 import re
 from typing import Any
 
+from .caches import remember
+
 __all__ = [
     "SpecError",
     "KINDS",
@@ -253,7 +255,8 @@ def _too_complex(text: str) -> bool:
 # successful conversions of quantity strings, by (text, kind): pint's parser costs about 0.6 ms a
 # string, and a study converts the same strings again at every point (a 200-point study spent
 # 0.8 s planning and another 2 s in its points' specs on them).  Failures are not kept (their
-# error names the key).  Cleared when full; a value is a float, safe to share between threads.
+# error names the key).  Bounded (caches.remember); a value is a float, safe to share between
+# threads.
 _CONVERTED: dict = {}
 _CONVERTED_SIZE = 4096
 
@@ -343,10 +346,7 @@ def to_base(value: Any, kind: str, key: str) -> float:
                         show_value=True) from None
     if not math.isfinite(out):
         raise SpecError(key, value, "must be a finite number", fix, show_value=True)
-    if len(_CONVERTED) >= _CONVERTED_SIZE:
-        _CONVERTED.clear()
-    _CONVERTED[(text, kind)] = out
-    return out
+    return remember(_CONVERTED, (text, kind), out, _CONVERTED_SIZE)
 
 
 def _describe_units(q) -> str:

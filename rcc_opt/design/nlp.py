@@ -305,8 +305,8 @@ class DesignNLP:
     templates, in this design or another of the same structure, is not built again (4-6 ms for
     the graph and 6-8 ms per IPOPT solver: about 40-70 ms of a design on problems/ when
     repeated, benchmarks/results.md rows "rcc_opt" and "rcc_opt, new NLPs").  A reused solver
-    gives bitwise the same designs as a new one (tests/test_design.py).  The solutions an NLP found (see :meth:`solve`) stay with the
-    problem: they are this design's.
+    gives bitwise the same designs as a new one (tests/test_design.py).  The solutions an NLP
+    found (see :meth:`solve`) stay with the problem: they are this design's.
     """
 
     def __init__(self, problem: RobustProblem, scenarios: Scenarios, templates: list[Template],
@@ -585,6 +585,7 @@ class DesignNLP:
         lbg, ubg = np.array(self.lbg, float), np.array(self.ubg, float)
         rows = self._near(g0 + self.isobj * z0[-1], z0[-1])  # g at z0: t enters objective rows only
         iters, x0, fallbacks = 0, z0, 0
+
         def run(s):  # one IPOPT call on the current working set and start
             with keep_interrupts():
                 return s(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg[rows], ubg=ubg[rows])

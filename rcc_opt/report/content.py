@@ -344,8 +344,7 @@ def design_document(result, doc: dict) -> list:
         f"uses the closed forms (Whitney's small-angle model), whose error is of order "
         f"theta/mu." + (f" Warning: here {xc['warning']}." if xc["warning"] else "")))
     box = P.box_map(pb, x, gres, N_GRID, result.worst)
-    box_fig = F.error_box_figure(box)
-    zoomed = len(box_fig.axes) > 2  # the limits view and the box zoomed, and the colour bar
+    zoomed = F.box_zoomed(box)
     b.append(Figure("fig_error_box",
                     f"The error box (black outline) in the (eps0, theta0) plane over the peak contact force "
                     f"({N_GRID} x {N_GRID} grid, worst of the friction and clearance extremes), the "
@@ -355,7 +354,7 @@ def design_document(result, doc: dict) -> list:
                     + (f"; the limits are shifted by the payload sag (tip {fmt(box['sag'][0], 'mm')}, "
                        f"tilt {angle(box['sag'][1])})" if any(box["sag"]) else "")
                     + ("; right: the box alone, zoomed." if zoomed else "."),
-                    box_fig, "100%" if zoomed else "72%"))
+                    F.error_box_figure(box), "100%" if zoomed else "72%"))
 
     b.append(Heading("Reference supports on the same box"))
     rows = []

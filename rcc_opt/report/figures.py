@@ -209,6 +209,22 @@ def jamming_figure(res, idx, labels, histories, n_lambda=4):
     return fig
 
 
+def _box_views(box):
+    """(x_span, t_span, zoom) of the error-box figure: half-widths of the limits view (mm, deg)
+    and whether the box fills less than a quarter of it in either direction, so that a second
+    panel shows the box alone (``box``: :func:`rcc_opt.report.physics.box_map`)."""
+    e, t = box["eps0"], np.degrees(box["theta0"])
+    xl = box["chamfer_limit"]
+    x_span = max(abs(e[0]), abs(e[-1]), abs(xl[0]), abs(xl[1])) * 1.12
+    t_span = max(abs(t[0]), abs(t[-1]), np.degrees(box["theta_w"])) * 1.25
+    return x_span, t_span, bool((t[-1] - t[0]) < 0.5 * t_span or (e[-1] - e[0]) < 0.5 * x_span)
+
+
+def box_zoomed(box) -> bool:
+    """Whether :func:`error_box_figure` draws the zoomed second panel for ``box``."""
+    return _box_views(box)[2]
+
+
 def error_box_figure(box):
     """The error box in the (eps0, theta0) plane: heat map of the peak contact force (largest
     over friction and clearance extremes, from the problem's 41 x 41 grid evaluation), the
@@ -219,9 +235,7 @@ def error_box_figure(box):
     ``box``: the dict of :func:`rcc_opt.report.physics.box_map`."""
     e, t, F = box["eps0"], np.degrees(box["theta0"]), box["peak_contact_force"]
     xl = box["chamfer_limit"]
-    x_span = max(abs(e[0]), abs(e[-1]), abs(xl[0]), abs(xl[1])) * 1.12
-    t_span = max(abs(t[0]), abs(t[-1]), np.degrees(box["theta_w"])) * 1.25
-    zoom = (t[-1] - t[0]) < 0.5 * t_span or (e[-1] - e[0]) < 0.5 * x_span
+    x_span, t_span, zoom = _box_views(box)
     if zoom:
         fig = new_figure((9.6, 4.6), left=0.08, right=0.92, top=0.93, bottom=0.24, wspace=0.3)
         ax, az = fig.subplots(1, 2)

@@ -28,7 +28,7 @@ STATUS_STYLE = {"infeasible": ("x", "#d62728"), "failed": ("s", "#ff7f0e")}
 
 def objective_label(objective: str | None) -> str:
     """'worst-case peak contact force (N)' for objective.minimize = peak_contact_force."""
-    return f"worst-case {objective.replace('_', ' ')} (N)" if objective else "objective (N)"
+    return f"worst-case {words(objective)} (N)" if objective else "objective (N)"
 
 
 def _mark_without_design(ax, x, status):
