@@ -67,7 +67,21 @@ def machine_info() -> dict:
                 mem = f"{int(line.split()[1]) / 1024 ** 2:.1f} GiB"
                 break
     return {"nproc": os.cpu_count(), "cpu": cpu, "memory": mem,
-            "platform": platform.platform(), "load_average": load_average()}
+            "platform": platform.platform(), "load_average": load_average(),
+            "reference_ms": reference_speed()}
+
+
+def reference_speed() -> str:
+    """Single-core speed of this machine in two fixed loops, so that runs on different machines
+    of one class can be compared (rcc_opt's designs took 2.7-2.9x longer on a 2 GHz AMD EPYC
+    than on the Intel Xeon of earlier runs, benchmarks/README.md).  Best of 5, ms."""
+    import timeit
+
+    py = min(timeit.repeat("sum(range(10**6))", number=1, repeat=5)) * 1e3
+    x = np.linspace(0.0, 1.0, 8)
+    small = min(timeit.repeat("np.sqrt(x) + x * x", globals={"np": np, "x": x}, number=10_000,
+                              repeat=5)) * 1e3
+    return f"Python sum(range(10**6)): {py:.1f}; 10,000 small numpy expressions: {small:.1f}"
 
 
 def load_average() -> str:
@@ -671,6 +685,7 @@ def write_results(path: Path, data: dict) -> None:
         "## Machine and versions\n",
         md_table([{"k": "nproc", "v": m["nproc"]}, {"k": "CPU", "v": m["cpu"]},
                   {"k": "memory", "v": m["memory"]}, {"k": "platform", "v": m["platform"]},
+                  {"k": "single-core reference (ms, best of 5)", "v": m.get("reference_ms", "?")},
                   {"k": "load average (start / end)", "v": f"{data['load_start']} / {data['load_end']}"}]
                  + [{"k": k, "v": x} for k, x in v.items()], [("k", "item"), ("v", "value")]),
         "## Targets\n",

@@ -24,7 +24,8 @@ rejected where no angle is expected (e.g. friction ``"5 deg"`` or a length
 ``"3 mm*rad"``).  Only the angular stiffness may carry ``1/rad`` (or omit it).
 
 pint is imported inside :func:`registry`, the first time a string has to be
-parsed, because importing it is slow.
+parsed, because importing it is slow; the plain "<number> <unit>" strings of the
+common units (``_FAST_UNITS``) are converted without it, to the same values.
 """
 
 from __future__ import annotations
@@ -261,6 +262,36 @@ _CONVERTED: dict = {}
 _CONVERTED_SIZE = 4096
 
 
+# The plain "<number> <unit>" strings specs are mostly written in, converted without pint: its
+# import is 0.6 s of every command on a 2 GHz core (rcc_opt design: 0.47 s of 5.4 s reading the
+# built-in spec).  Each factor gives bitwise pint's value (value * factor, tested over a sweep of
+# values per entry); any other string, and every error, goes through pint as before.
+_FAST_UNITS: dict[str, dict[str, float]] = {
+    "length": {"mm": 1.0, "m": 1000.0, "cm": 10.0, "um": 1e-3, "in": 25.4},
+    "angle": {"rad": 1.0, "deg": math.pi / 180},
+    "force": {"N": 1.0, "kN": 1000.0},
+    "lateral_stiffness": {"N/mm": 1.0, "N/m": 1e-3},
+    "angular_stiffness": {"N*mm/rad": 1.0, "N*m/rad": 1000.0, "N*mm/deg": 180 / math.pi,
+                          "N*mm": 1.0},
+    "mass": {"kg": 1.0, "g": 1e-3},
+    "acceleration": {"mm/s^2": 1.0, "m/s^2": 1000.0},
+}
+_FAST = re.compile(r"(-?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-z][A-Za-z*/^0-9]*)")
+
+
+def _fast_to_base(text: str, kind: str) -> float | None:
+    """``text`` in base units if it is a number and a unit of _FAST_UNITS[kind], else None (a
+    non-finite value too: pint's path reports it)."""
+    m = _FAST.fullmatch(text)
+    if m is None:
+        return None
+    factor = _FAST_UNITS.get(kind, {}).get(m.group(2))
+    if factor is None:
+        return None
+    out = float(m.group(1)) * factor
+    return out if math.isfinite(out) else None
+
+
 def to_base(value: Any, kind: str, key: str) -> float:
     """Convert ``value`` (number or pint string) of quantity ``kind`` to a float in base units.
 
@@ -301,6 +332,9 @@ def to_base(value: Any, kind: str, key: str) -> float:
         raise SpecError(key, value, "a comma between digits is neither a decimal point nor a "
                         "thousands separator here", f'write "{text.replace(",", ".")}" for a '
                         "decimal comma, or the number without separators", show_value=True)
+    fast = _fast_to_base(text, kind)
+    if fast is not None:
+        return remember(_CONVERTED, (text, kind), fast, _CONVERTED_SIZE)
     ureg = registry()
     try:
         q = ureg.Quantity(text)

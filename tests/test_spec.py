@@ -352,8 +352,49 @@ def test_pint_is_imported_lazily():
     code = ("import sys, rcc_opt.spec, rcc_opt.units; "
             "assert 'pint' not in sys.modules, 'pint imported eagerly'; "
             "rcc_opt.units.to_base(3, 'length', 'k'); assert 'pint' not in sys.modules; "
-            "rcc_opt.units.to_base('3 mm', 'length', 'k'); assert 'pint' in sys.modules")
+            "rcc_opt.units.to_base('3 mm', 'length', 'k'); assert 'pint' not in sys.modules; "
+            "rcc_opt.units.to_base('3 ft', 'length', 'k'); assert 'pint' in sys.modules")
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_the_fast_units_give_pints_values_bitwise():
+    """Every (kind, unit) converted without pint (units._FAST_UNITS) equals pint's conversion
+    exactly, over the values of problems/ and a sweep; number forms pint reads the same way."""
+    import random
+
+    from rcc_opt import units
+
+    ureg = units.registry()
+    rng = random.Random(7)
+    values = ["0.4985", "0.5002", "45", "1.35", "0", "-2.5", "1e-3", "2.5E+2", ".5", "5.",
+              "500000", "1.1016108330885384"] + [repr(rng.uniform(0, 1e3)) for _ in range(60)]
+    for kind, table in units._FAST_UNITS.items():
+        base = units.KINDS[kind][0]
+        for unit in table:
+            for v in values:
+                for text in (f"{v} {unit}", f"{v}{unit}"):
+                    want = float(ureg.Quantity(text).to(base).magnitude)
+                    assert units._fast_to_base(text, kind) == want, (text, kind)
+    assert units._FAST_UNITS["angle"]["deg"] == math.pi / 180
+
+
+@pytest.mark.parametrize("text, kind", [
+    ("3 ft", "length"), ("3 mm", "angle"), ("5 deg", "dimensionless"), ("3 N mm/rad", "angular_stiffness"),
+    ("1e400 mm", "length"), ("3 mm mm", "length"), ("+3 mm", "length"), ("3 MM", "length")])
+def test_other_strings_are_left_to_pint(text, kind):
+    from rcc_opt import units
+
+    assert units._fast_to_base(text, kind) is None
+
+
+def test_every_problem_spec_loads_without_pint():
+    code = ("import sys, glob, rcc_opt.spec as s; "
+            "[s.load_spec(f) for f in sorted(glob.glob('problems/*.toml'))]; "
+            "s.builtin_spec('design'); "
+            "assert 'pint' not in sys.modules, 'a spec string went through pint'")
+    from pathlib import Path
+
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[1])
 
 
 # ---------------------------------------------------------------------------
