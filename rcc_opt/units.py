@@ -233,6 +233,7 @@ def _new_registry():
 # to evaluate with Python integers.
 _MAX_STRING = 200
 _DIGIT_COMMA = re.compile(r"\d\s*,\s*\d")
+_LEADING_ZERO = re.compile(r"(?<![\w.])0+[1-9]\d*(?![\d.eEjJ])", re.ASCII)
 _POWER = re.compile(r"\*\*|\^")
 _SMALL_EXPONENT = re.compile(r"\s*\(?\s*[+-]?\s*(\d+(?:\.\d*)?(?:[eE][+-]?\d+)?)\s*\)?\s*")
 
@@ -276,7 +277,10 @@ _FAST_UNITS: dict[str, dict[str, float]] = {
     "mass": {"kg": 1.0, "g": 1e-3},
     "acceleration": {"mm/s^2": 1.0, "m/s^2": 1000.0},
 }
-_FAST = re.compile(r"(-?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-z][A-Za-z*/^0-9]*)")
+# ASCII digits and plain spaces only (str patterns match any Unicode digit, and float() reads
+# them: "\u0663 mm" would be 3 mm here and an error from pint)
+_FAST = re.compile(r"(-?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?) *([A-Za-z][A-Za-z*/^0-9]*)",
+                   re.ASCII)
 
 
 def _fast_to_base(text: str, kind: str) -> float | None:
@@ -288,7 +292,10 @@ def _fast_to_base(text: str, kind: str) -> float | None:
     factor = _FAST_UNITS.get(kind, {}).get(m.group(2))
     if factor is None:
         return None
-    out = float(m.group(1)) * factor
+    num = m.group(1)
+    # an integer is an int for pint ("-0 mm" is 0, not -0.0), a decimal a float
+    value = float(int(num)) if num.lstrip("-").isdigit() else float(num)
+    out = value * factor
     return out if math.isfinite(out) else None
 
 
@@ -327,6 +334,12 @@ def to_base(value: Any, kind: str, key: str) -> float:
     if _too_complex(text):
         raise SpecError(key, value, "cannot parse quantity (expression too long or complex)", fix,
                         show_value=True)
+    lead = _LEADING_ZERO.search(text)
+    if lead:
+        # Python's tokenizer, which pint uses, splits "007" into "00" and "7": 0 * 7 = 0
+        n = lead.group(0).lstrip("0")
+        raise SpecError(key, value, f"an integer with leading zeros ({lead.group(0)!r}) is read by "
+                        f"pint as 0", f"write {n} without the leading zeros", show_value=True)
     if _DIGIT_COMMA.search(text):
         # pint drops the comma: "1,4 mm" would read as 14 mm, "0,1 deg" as 0 deg
         raise SpecError(key, value, "a comma between digits is neither a decimal point nor a "

@@ -380,11 +380,50 @@ def test_the_fast_units_give_pints_values_bitwise():
 
 @pytest.mark.parametrize("text, kind", [
     ("3 ft", "length"), ("3 mm", "angle"), ("5 deg", "dimensionless"), ("3 N mm/rad", "angular_stiffness"),
-    ("1e400 mm", "length"), ("3 mm mm", "length"), ("+3 mm", "length"), ("3 MM", "length")])
+    ("1e400 mm", "length"), ("3 mm mm", "length"), ("+3 mm", "length"), ("3 MM", "length"),
+    ("\u0663 mm", "length"), ("3\tmm", "length"), ("3\nmm", "length")])
 def test_other_strings_are_left_to_pint(text, kind):
     from rcc_opt import units
 
     assert units._fast_to_base(text, kind) is None
+
+
+def _to_base_outcome(text, kind):
+    from rcc_opt import units
+
+    units._CONVERTED.clear()
+    try:
+        out = units.to_base(text, kind, "k")
+        return ("value", out, math.copysign(1.0, out))
+    except units.SpecError as exc:
+        return ("error", str(exc))
+
+
+def test_to_base_is_the_same_with_and_without_the_fast_path(monkeypatch):
+    """Every unit of _FAST_UNITS, under every kind, in several number forms: the same value
+    (sign of zero included) or the same error with the fast path as through pint alone; so a
+    table entry that breaks the dimension or angle rules fails here."""
+    from rcc_opt import units
+
+    units_any = sorted({u for t in units._FAST_UNITS.values() for u in t} | {"percent", "mm*rad"})
+    numbers = ["2.5", "-0", "-0.0", "0", "007", "0007.5", "1e05", "3", "1e400"]
+    texts = [f"{n} {u}" for n in numbers for u in units_any]
+    with_fast = {(t, k): _to_base_outcome(t, k) for t in texts for k in units.KINDS}
+    monkeypatch.setattr(units, "_fast_to_base", lambda text, kind: None)
+    for (t, k), got in with_fast.items():
+        assert got == _to_base_outcome(t, k), (t, k)
+    units._CONVERTED.clear()
+
+
+def test_an_integer_with_leading_zeros_is_refused():
+    from rcc_opt import units
+
+    with pytest.raises(units.SpecError, match="leading zeros .'007'. is read by pint as 0; fix: "
+                                              "write 7"):
+        units.to_base("007 mm", "length", "hole.depth")
+    assert units.to_base("0007.5 mm", "length", "k") == 7.5  # a decimal: pint reads 7.5
+    assert units.to_base("00 mm", "length", "k") == 0.0
+    assert units.to_base("1e05 mm", "length", "k") == 1e5
 
 
 def test_every_problem_spec_loads_without_pint():
