@@ -73,7 +73,7 @@ def machine_info() -> dict:
 
 def reference_speed() -> str:
     """Single-core speed of this machine in two fixed loops, so that runs on different machines
-    of one class can be compared (rcc_opt's designs took 2.7-2.9x longer on a 2 GHz AMD EPYC
+    of one class can be compared (rcc_opt's designs took 2.5-2.9x longer on a 2 GHz AMD EPYC
     than on the Intel Xeon of earlier runs, benchmarks/README.md).  Best of 5, ms."""
     import timeit
 
