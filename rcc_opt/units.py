@@ -334,17 +334,17 @@ def to_base(value: Any, kind: str, key: str) -> float:
     if _too_complex(text):
         raise SpecError(key, value, "cannot parse quantity (expression too long or complex)", fix,
                         show_value=True)
+    if _DIGIT_COMMA.search(text):
+        # pint drops the comma: "1,4 mm" would read as 14 mm, "0,1 deg" as 0 deg
+        raise SpecError(key, value, "a comma between digits is neither a decimal point nor a "
+                        "thousands separator here", f'write "{text.replace(",", ".")}" for a '
+                        "decimal comma, or the number without separators", show_value=True)
     lead = _LEADING_ZERO.search(text)
     if lead:
         # Python's tokenizer, which pint uses, splits "007" into "00" and "7": 0 * 7 = 0
         n = lead.group(0).lstrip("0")
         raise SpecError(key, value, f"an integer with leading zeros ({lead.group(0)!r}) is read by "
                         f"pint as 0", f"write {n} without the leading zeros", show_value=True)
-    if _DIGIT_COMMA.search(text):
-        # pint drops the comma: "1,4 mm" would read as 14 mm, "0,1 deg" as 0 deg
-        raise SpecError(key, value, "a comma between digits is neither a decimal point nor a "
-                        "thousands separator here", f'write "{text.replace(",", ".")}" for a '
-                        "decimal comma, or the number without separators", show_value=True)
     fast = _fast_to_base(text, kind)
     if fast is not None:
         return remember(_CONVERTED, (text, kind), fast, _CONVERTED_SIZE)

@@ -921,7 +921,8 @@ def test_an_accepted_angle_without_unit_is_noted_with_its_degrees():
     assert not parse_spec(edit(MINIMAL, "errors.angular", "0.1 deg")).notes
 
 
-@pytest.mark.parametrize("text, read_by_pint", [("1,4 mm", 14.0), ("0,1 deg", 0.0)])
+@pytest.mark.parametrize("text, read_by_pint", [("1,4 mm", 14.0), ("0,1 deg", 0.0),
+                                                  ("1,007 mm", 1007.0)])
 def test_a_decimal_comma_is_refused_not_misread(text, read_by_pint):
     ureg = registry()
     assert ureg.Quantity(text).magnitude == read_by_pint  # why: pint drops the comma
