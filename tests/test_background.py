@@ -70,20 +70,24 @@ SCRIPT = textwrap.dedent("""
     j = Background(slow_in_child, 3, timeout=0.5)
     out["timeout"] = [j.result(), j.forked, time.perf_counter() - t < 5]
 
-    real_read = os.read
+    import select
+    real_select = select.select
 
-    def interrupted(fd, n):  # Ctrl-C while waiting for the child
+    def interrupted(*a):  # Ctrl-C while waiting for the child (the wait is in select)
         raise KeyboardInterrupt
 
     j = Background(sleep_long, 1)
-    os.read = interrupted
-    try:
-        j.result()
-        out["interrupt"] = "no interrupt"
-    except KeyboardInterrupt:
-        out["interrupt"] = "raised"
-    finally:
-        os.read = real_read
+    if j.pid is None:  # RCC_OPT_SERIAL=1: no child to wait for (sleep_long would run here)
+        out["interrupt"] = "no child"
+    else:
+        select.select = interrupted
+        try:
+            j.result()
+            out["interrupt"] = "no interrupt"
+        except KeyboardInterrupt:
+            out["interrupt"] = "raised"
+        finally:
+            select.select = real_select
     j.cancel()  # after the interrupted wait: no error, the child is reaped
     try:
         os.waitpid(-1, os.WNOHANG)
@@ -128,6 +132,7 @@ def test_rcc_opt_serial_turns_the_child_off():
     out = _run({"RCC_OPT_SERIAL": "1"})
     assert out["forked"][:2] == [False, 49] and out["forked"][2] is False
     assert out["crash"] == [2, False]
+    assert out["interrupt"] == "no child"
 
 
 def test_design_cli_gives_the_same_record_with_and_without_child_processes(tmp_path):

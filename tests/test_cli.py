@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from rcc_opt.units import format_value
+
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = sorted((ROOT / "problems").glob("*.toml"))
 
@@ -133,7 +135,9 @@ def test_unusable_out_is_refused_before_any_work(tmp_path, cmd, spec):
     for out in (afile, afile / "sub"):
         p = cli(cmd, str(ROOT / "problems" / f"{spec}.toml"), "--out", str(out), cwd=tmp_path)
         assert p.returncode == 2, (cmd, p.stdout, p.stderr)
-        assert p.stderr.startswith(f'error: --out = "{out}": cannot be an output folder')
+        # a long path is shortened in the message as every shown value is (format_value)
+        assert p.stderr.startswith(f"error: --out = {format_value(str(out))}: cannot be an "
+                                   "output folder")
         assert "fix:" in p.stderr and "Traceback" not in p.stderr
     assert sorted(f.name for f in tmp_path.iterdir()) == ["afile"]
 
