@@ -401,12 +401,14 @@ def test_design_with_shared_nlps_equals_a_fresh_one(monkeypatch, name, tmp_path)
     assert shared.history == fresh.history
     assert shared.solver["iterations"] == fresh.solver["iterations"]
     clear_nlp_cache()
+    built.clear()
     alone = design(neighbour)
+    n_alone = len(built)
     clear_nlp_cache()
     design(spec)
     built.clear()
     after = design(neighbour)  # NLPs of spec's design in the cache
-    assert len(built) < n_fresh, "the neighbour took none of the spec's NLPs"
+    assert len(built) < n_alone, "the neighbour took none of the spec's NLPs"
     assert after.support == alone.support and after.objective == alone.objective
     assert after.history == alone.history
 
@@ -507,8 +509,8 @@ def test_an_acceptable_level_stop_is_not_converged(monkeypatch):
     ref = design(spec)
 
     def acceptable(which):
-        def _solver(self, rows, fallback=False):
-            s = real(self, rows, fallback)
+        def _solver(self, rows, fallback=False, **kw):
+            s = real(self, rows, fallback, **kw)
             if not which(fallback):
                 return s
 
@@ -612,8 +614,8 @@ def test_an_acceptable_second_try_is_not_taken_nor_kept():
             return dict(self.s.stats(), success=self.status != "Maximum_Iterations_Exceeded",
                         return_status=self.status)
 
-    nlp._solver = lambda rows, fallback=False: Reported(
-        real(nlp, rows, fallback),
+    nlp._solver = lambda rows, fallback=False, **kw: Reported(
+        real(nlp, rows, fallback, **kw),
         "Solved_To_Acceptable_Level" if fallback else "Maximum_Iterations_Exceeded")
     nlp._solved.clear()
     sol = nlp.solve(x)
@@ -621,7 +623,7 @@ def test_an_acceptable_second_try_is_not_taken_nor_kept():
     assert sol.status == "Maximum_Iterations_Exceeded"  # the first try's, not the second's
     assert not nlp._solved  # nothing kept as a converged solution
     # both tries at the acceptable level (CasADi's success flag set on both): not kept either
-    nlp._solver = lambda rows, fallback=False: Reported(real(nlp, rows, fallback),
+    nlp._solver = lambda rows, fallback=False, **kw: Reported(real(nlp, rows, fallback, **kw),
                                                          "Solved_To_Acceptable_Level")
     sol = nlp.solve(x)
     assert sol.fallbacks >= 1 and not sol.success and not nlp._solved
@@ -974,3 +976,38 @@ def test_a_ctrl_c_during_ipopt_stops_the_design():
     line = [x for x in p.stdout.splitlines() if x.startswith("RESULT")]
     assert line, p.stderr
     assert line[0] == "RESULT ['raised', True, 'raised']", line[0]
+
+
+def test_phase1_solves_stop_at_their_own_iteration_cap(monkeypatch):
+    """Phase 1 (ranking the starts) caps IPOPT at PHASE1_MAX_ITER, phase 2 at MAX_ITER, and
+    the cap reaches IPOPT: a solve capped at 2 iterations stops there, not converged."""
+    from rcc_opt.design import nlp as nlp_mod
+
+    assert nlp_mod.PHASE1_MAX_ITER < nlp_mod.MAX_ITER
+    calls = []
+    real = nlp_mod.DesignNLP.solve
+
+    def record(self, start, radius=np.inf, second_try=True, **kw):
+        calls.append((second_try, kw.get("max_iter")))
+        return real(self, start, radius, second_try, **kw)
+
+    monkeypatch.setattr(nlp_mod.DesignNLP, "solve", record)
+    spec = load_spec(ROOT / "problems" / "design_paper.toml")
+    assert design(spec).status == "optimal"
+    assert {c for c in calls if not c[0]} == {(False, nlp_mod.PHASE1_MAX_ITER)}
+    # the problems/ designs reuse their phase-1 solve in phase 2; a phase-2 run from elsewhere
+    from rcc_opt.design.solve import _exchange
+
+    pb = build_problem(spec)
+    calls.clear()
+    _exchange(pb, {"Kx": 10.0, "Kt": 2e4, "Lg": 30.0}, pb.corner_scenarios(), [], 41)
+    assert calls and set(calls) == {(True, nlp_mod.MAX_ITER)}
+    monkeypatch.undo()
+    sc = pb.corner_scenarios()
+    x = {"Kx": 10.0, "Kt": 2e4, "Lg": 30.0}
+    nlp = nlp_mod.DesignNLP(pb, sc, nlp_mod.identify_templates(pb, x, sc), scale=1.0)
+    nlp._solved.clear()
+    sol = nlp.solve(x, second_try=False, max_iter=2)
+    assert sol.status == "Maximum_Iterations_Exceeded" and not sol.success
+    assert sol.iterations <= 2 * (nlp_mod.WORKING_ROUNDS + 1)
+    assert nlp.solve(x, second_try=False).success

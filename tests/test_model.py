@@ -459,3 +459,63 @@ def test_codes_in_gives_the_distinct_codes_np_unique_gives():
     assert ins.codes_in(np.full((3, 4), -1)) == [-1]
     assert ins.codes_in(np.array([127, 3], dtype=np.int8)) == [3, 127]  # no int8 overflow
     assert ins.codes_in(np.array([1.5, 2.5])) == [1.5, 2.5]  # not integers: np.unique's values
+
+
+# --- the fast symbolic scalars of the NLP's graph building (rcc_opt/model/backend.py) -------
+
+def test_sym_builds_the_graph_casadis_operators_build():
+    """Every operation Sym provides gives the expression CasADi's own operators give (reflected
+    operands, numpy scalars, comparisons written as CasADi writes them, the xp functions)."""
+    import casadi as ca
+
+    from rcc_opt.model.backend import Sym, sym, unwrap, xp
+
+    a, b = ca.SX.sym("a"), ca.SX.sym("b")
+    fa, fb = sym(a), sym(b)
+    X, C = xp(fa), xp(a)
+    assert X is not C and xp(1.0) is not X
+
+    def build(x, y, M):
+        return [x + y, 2.0 + x, x + 2, x - y, 3.0 - x, x - np.float64(0.5), x * y, 0.0 * x,
+                np.float64(4.0) * x, x / y, 1.0 / x, x / 2, x**2, x**0.5, y**3, -x,
+                x < y, x <= 1.0, x > y, x >= 0.5, 2.0 > x, M.sqrt(x), M.sin(x), M.cos(x),
+                M.tan(x), M.arctan(x), M.abs(x), M.sign(x), M.fmin(x, y), M.fmax(x, 1e-12),
+                M.fmin(0.3, x), M.where(M.abs(x) > 1e-300, x, 1e-300), M.where(x < y, 1.0, y),
+                M.cos(0.3) * y + M.sqrt(2.0)]
+
+    fast = [unwrap(e) for e in build(fa, fb, X)]
+    slow = build(a, b, C)
+    assert all(type(e) is ca.SX for e in fast)
+    for e, ref in zip(fast, slow):
+        f = ca.Function("f", [a, b], [e])
+        g = ca.Function("f", [a, b], [ref])
+        assert f.serialize() == g.serialize(), (e, ref)
+    with pytest.raises(TypeError, match="truth value"):
+        bool(fa > fb)
+    assert isinstance(np.float64(2.0) * fa, Sym)  # numpy defers (__array_ufunc__ = None)
+
+
+def test_template_graphs_built_fast_equal_the_operator_built_ones():
+    """The NLP's template functions (rcc_opt.design.nlp.build_template) are the same with Sym
+    scalars as with CasADi's operators, serialised byte for byte, for the templates of every
+    problems/ design spec at the corners of its support bounds and the bound midpoint."""
+    from pathlib import Path
+
+    from rcc_opt.design import nlp
+    from rcc_opt.design.problem import build_problem
+    from rcc_opt.design.solve import midpoint, support_grid
+    from rcc_opt.spec import load_spec
+
+    n = 0
+    for path in sorted((Path(__file__).resolve().parents[1] / "problems").glob("design_*.toml")):
+        pb = build_problem(load_spec(path))
+        grid = support_grid(pb, 2)
+        supports = [midpoint(pb)] + [{v: float(grid[v][i]) for v in grid}
+                                     for i in range(len(grid["Kx"]))]
+        tpls = {t for x in supports for t in nlp.identify_templates(pb, x, pb.corner_scenarios())}
+        for t in tpls:
+            fast, names = nlp.build_template(pb, t, fast=True)
+            slow, names_slow = nlp.build_template(pb, t, fast=False)
+            assert fast.serialize() == slow.serialize() and names == names_slow, (path.stem, t)
+            n += 1
+    assert n >= 40

@@ -200,24 +200,43 @@ WORKING_MARGIN = 0.5
 WORKING_TOL = 1e-8
 WORKING_ROUNDS = 8
 FALLBACK_MAX_ITER = 200  # iterations of the exact-Hessian second try
+MAX_ITER = 100  # iterations of a quasi-Newton solve (see DesignNLP._solver)
+# the same in phase 1 of the multi-start (design/solve.py), which only ranks the starts: on the
+# built-in problem the bound-midpoint start's first solve ran 100 iterations (0.33 s of a 0.86 s
+# design) wandering where its templates no longer held, and then joined the seed's path.  Over
+# 127 designs (problems/ and 120 random specs of benchmarks/fuzz_design.py, 60 of them --rich)
+# a cap of 40 gave the same status and objective on every one, in 108 s instead of 117 s
+PHASE1_MAX_ITER = 40
 
 
 def template_function(problem: RobustProblem, tpl: Template):
     """CasADi Function (Kx, Kt, Lg, scenario data) -> (F_z candidates, contact-force candidates,
     wedging margins, other margins) of one template, built once and cached: the symbolic model
     graph of a configuration sequence does not depend on the scenario's numbers."""
-    import casadi as ca
-
     key = (tpl, problem.w, problem.alpha, problem.depth, problem.payload_force, problem.payload_arm)
     if key not in _CACHE:
-        Kx, Kt, Lg = ca.SX.sym("Kx"), ca.SX.sym("Kt"), ca.SX.sym("Lg")
-        d = ca.SX.sym("d", len(SCENARIO_FIELDS))
-        Fz, fc, wedge, other = scenario_terms(problem, [d[i] for i in range(len(SCENARIO_FIELDS))],
-                                              tpl, Kx, Kt, Lg)
-        outs = [ca.vertcat(*v) if v else ca.SX(0, 1) for v in (Fz, fc, wedge, [e for _, e in other])]
-        return remember(_CACHE, key, (ca.Function("tpl", [Kx, Kt, Lg, d], outs),
-                                      [n for n, _ in other]), 512)
+        return remember(_CACHE, key, build_template(problem, tpl), 512)
     return _CACHE[key]
+
+
+def build_template(problem: RobustProblem, tpl: Template, fast: bool = True):
+    """(Function, names of the other margins) of :func:`template_function`, built anew.
+
+    fast: build the graph with :class:`rcc_opt.model.backend.Sym` scalars (direct SX
+    operations, about 7x faster from Python than CasADi's operators); False: with CasADi's
+    operators.  Both give the same graph (tests/test_model.py)."""
+    import casadi as ca
+
+    from ..model.backend import sym, unwrap
+
+    wrap = sym if fast else (lambda v: v)
+    Kx, Kt, Lg = ca.SX.sym("Kx"), ca.SX.sym("Kt"), ca.SX.sym("Lg")
+    d = ca.SX.sym("d", len(SCENARIO_FIELDS))
+    Fz, fc, wedge, other = scenario_terms(problem, [wrap(d[i]) for i in range(len(SCENARIO_FIELDS))],
+                                          tpl, wrap(Kx), wrap(Kt), wrap(Lg))
+    outs = [ca.vertcat(*[unwrap(e) for e in v]) if v else ca.SX(0, 1)
+            for v in (Fz, fc, wedge, [e for _, e in other])]
+    return ca.Function("tpl", [Kx, Kt, Lg, d], outs), [n for n, _ in other]
 
 
 class _LazySens:
@@ -479,21 +498,22 @@ class DesignNLP:
             return 1.0
         return self._t_needed(self.g_at(support) if g is None else g, 0.0)
 
-    def _solver(self, rows: np.ndarray, fallback: bool = False):
-        """IPOPT on the rows ``rows`` of g (cached by the row set).
+    def _solver(self, rows: np.ndarray, fallback: bool = False, max_iter: int = MAX_ITER):
+        """IPOPT on the rows ``rows`` of g (cached by the row set and the options).
 
         fallback: the second try after a solve that did not converge (see :meth:`solve`):
-        exact Hessian instead of the quasi-Newton one, and more iterations."""
+        exact Hessian instead of the quasi-Newton one, and more iterations (max_iter is that of
+        the first try)."""
         import casadi as ca
 
-        key = (rows.tobytes(), fallback)
+        key = (rows.tobytes(), fallback, max_iter)
         if key not in self._solvers:
             opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                     "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-6,
                     # these 3-variable NLPs converge in 5-40 iterations; one that runs on is
                     # wandering where the fixed templates no longer hold (the outer loop
-                    # rejects such a step anyway), so stop it early
-                    "ipopt.max_iter": 100,
+                    # rejects such a step anyway), so stop it early (MAX_ITER, PHASE1_MAX_ITER)
+                    "ipopt.max_iter": max_iter,
                     "ipopt.mu_strategy": "adaptive",
                     # starts often sit on a bound (the GP seed, a grid corner, the last design);
                     # IPOPT's default push of 1e-2 into the interior costs tens of iterations
@@ -543,7 +563,8 @@ class DesignNLP:
         keep |= ~isobj & (margin < WORKING_MARGIN)
         return keep | (name == "model_validity")
 
-    def solve(self, start: dict, radius: float = np.inf, second_try: bool = True) -> NLPSolution:
+    def solve(self, start: dict, radius: float = np.inf, second_try: bool = True,
+              max_iter: int = MAX_ITER) -> NLPSolution:
         """Solve from ``start``; ``radius`` is a trust region on the scaled design variables
         (log K, L_g / L_ref) around the start.  second_try: after an unconverged IPOPT run,
         run again from the same start with the exact Hessian (:meth:`_solver`) and keep that
@@ -593,7 +614,7 @@ class DesignNLP:
         for rnd in range(WORKING_ROUNDS + 1):
             if rnd == WORKING_ROUNDS:
                 rows = np.ones_like(rows)  # still growing after WORKING_ROUNDS: take every row
-            solver = self._solver(rows)
+            solver = self._solver(rows, max_iter=max_iter)
             sol = run(solver)
             st = solver.stats()
             iters += int(st["iter_count"])

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .nlp import DesignNLP, identify_templates
+from .nlp import MAX_ITER, PHASE1_MAX_ITER, DesignNLP, identify_templates
 from .problem import SPEC_KEY, UNIT_OF, UNITS, VARIABLES, RobustProblem, Scenarios, build_problem
 
 SCREEN_GRID = 7  # per axis: the coarse support grid screened for starts
@@ -325,7 +325,8 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
                 and _same_support(problem, known[0].support, x, tol=0.0)):
             sol = known[0]  # this NLP converged at x already (phase 1): no second solve
         else:
-            sol = nlp.solve(x, radius, second_try=n_grid is not None)
+            sol = nlp.solve(x, radius, second_try=n_grid is not None,
+                            max_iter=MAX_ITER if n_grid is not None else PHASE1_MAX_ITER)
         total_iter += sol.iterations  # a reused solve: the iterations that found this point
         if not sol.success and sol.max_violation > 1e-6:
             log.append({"outer": outer, "status": sol.status, "iterations": sol.iterations,
