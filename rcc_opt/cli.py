@@ -179,7 +179,7 @@ def _setup_design(p):
 
 
 def _run_design(args):
-    from .design.record import design_record
+    from .design.record import design_record, exact_check_record
     from .design.solve import design
     from .io import write_json_atomic
 
@@ -203,12 +203,20 @@ def _run_design(args):
     with Background(spec_seed, spec) as seed_job:  # leaving it kills an unused child (precheck)
         _preload(report=bool(args.format))
         result = design(spec, n_grid=args.grid, progress=say, seed_source=seed_job.result)
-    doc = design_record(result)
+    # the exact check of the worst case (0.25 s) in a child while this process builds the
+    # report's figures (0.3-0.5 s), which need nothing of design.json; same record either way
+    figures = None
+    with Background(exact_check_record, result) as exact_job:
+        if args.format:
+            from .report.content import design_figures
+
+            figures = design_figures(result)
+        doc = design_record(result, exact=lambda r: exact_job.result())
     write_json_atomic(out / "design.json", doc)
     if args.format:
         from .report import write_design_report
 
-        write_design_report(result, doc, out, formats=args.format)
+        write_design_report(result, doc, out, formats=args.format, figures=figures)
     print_design_summary(doc, spec)
     print(f"wrote {out / 'design.json'}" + (f" and the report ({', '.join(args.format)})"
                                            if args.format else ""))
@@ -477,3 +485,31 @@ def main(argv=None) -> int:
     finally:
         sys.stdout.flush()
         sys.stdout = stdout
+
+
+def run(argv=None) -> None:
+    """The ``python -m rcc_opt`` and ``rcc_opt`` entry point: :func:`main`, then :func:`finish`."""
+    finish(main(argv))
+
+
+def finish(code: int) -> None:
+    """End the process with exit status ``code``, skipping the interpreter's teardown.
+
+    Freeing every module and cached CasADi/IPOPT object at exit took 0.3 s of a 4 s `design`
+    on a 2.0 GHz core.  By now every file is written and closed and every child process reaped,
+    so the standard streams are flushed and the process ends (os._exit).  Where another thread
+    still runs (a Dask client's, say) its library may rely on atexit handlers: the interpreter
+    then exits normally."""
+    import os
+    import threading
+
+    if threading.active_count() > 1:
+        raise SystemExit(code)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            if stream is not None:
+                stream.flush()
+        except (OSError, ValueError):  # a reader that went away: its output is dropped
+            pass
+    os._exit(code)
+

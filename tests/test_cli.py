@@ -4,6 +4,7 @@ import json
 import re
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -251,3 +252,24 @@ def test_invalid_study_value_names_the_spec_file(tmp_path):
     assert bad.read_text() != text
     p = cli("trade", str(bad), "--format", "none", "--out", str(tmp_path / "o"), cwd=tmp_path)
     assert p.returncode == 2 and p.stderr.startswith(f"error: {bad}: "), p.stderr
+
+
+def test_finish_ends_without_teardown_unless_other_threads_run(tmp_path):
+    """cli.finish (the end of `python -m rcc_opt`): the streams are flushed and the status
+    kept; atexit handlers are skipped, except while another thread runs (a Dask client's)."""
+    script = textwrap.dedent("""
+        import atexit, sys, threading, time
+        from rcc_opt.cli import finish
+        atexit.register(lambda: print("atexit ran"))
+        if sys.argv[1] == "thread":
+            threading.Thread(target=time.sleep, args=(0.3,)).start()
+        print("x" * 100000)  # more than a pipe buffer, still buffered in sys.stdout
+        print("to stderr", file=sys.stderr)
+        finish(3)
+    """)
+    for mode, ran in (("alone", False), ("thread", True)):
+        p = subprocess.run([sys.executable, "-c", script, mode], capture_output=True, text=True,
+                           cwd=tmp_path, timeout=60)
+        assert p.returncode == 3 and p.stderr == "to stderr\n", (mode, p.stderr)
+        assert p.stdout.startswith("x" * 100000 + "\n")
+        assert ("atexit ran" in p.stdout) is ran, mode

@@ -417,3 +417,24 @@ def test_exact_check_warns_on_large_force_differences(designed, monkeypatch, cha
         assert said == warned, said
     if "sequence" in change:
         assert "configuration sequences differ: chamfer > one_point_lip | " in text
+
+
+def test_prebuilt_figures_give_the_same_report(designed):
+    """design_document with figures built beforehand (the command line builds them while the
+    exact check runs in a child) is the report built in one go: the same blocks, and figures
+    that draw to the same bytes."""
+    from rcc_opt.report.content import design_document, design_figures
+    from rcc_opt.report.doc import Figure
+    from rcc_opt.report.write import _render
+
+    result, doc = designed
+    a = design_document(result, doc)
+    b = design_document(result, doc, design_figures(result))
+
+    def plain(blocks):
+        return [(type(x).__name__, {k: v for k, v in vars(x).items() if k != "fig"}) for x in blocks]
+
+    assert plain(a) == plain(b) and len(a) > 10
+    fa, fb = ([x for x in blocks if isinstance(x, Figure)] for blocks in (a, b))
+    assert sorted(f.stem for f in fa) == sorted(FIGURES)
+    assert _render(fa, ["png"]) == _render(fb, ["png"])

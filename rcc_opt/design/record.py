@@ -41,7 +41,21 @@ def worst_case_record(result: DesignResult) -> dict | None:
             "configurations": res.configurations(0)}
 
 
-def design_record(result: DesignResult) -> dict:
+def exact_check_record(result: DesignResult) -> dict | None:
+    """design.json's ``exact_check``: the exact-geometry re-run of the certified worst case
+    (rcc_opt.verify.exact_record), None without a design."""
+    if result.support is None or result.worst is None or not result.worst.scenario:
+        return None
+    from .. import verify
+
+    return {k: (_f(v) if isinstance(v, float) else v)
+            for k, v in verify.exact_record(result.problem, result.support,
+                                            result.worst.scenario).items()}
+
+
+def design_record(result: DesignResult, exact=exact_check_record) -> dict:
+    """The design.json document of ``result``.  exact: a callable giving its ``exact_check``
+    from ``result`` (the command line passes one that takes it from a child process)."""
     pb = result.problem
     obj_unit = "N"
     cert = None
@@ -64,12 +78,6 @@ def design_record(result: DesignResult) -> dict:
             res = pb.evaluate(result.support, pb.grid_scenarios(41))
             cert["worst_peak_contact_force_N"] = _f(float(np.nanmax(res.peak_contact_force)))
     seed = result.seed
-    exact = None
-    if result.support is not None and result.worst is not None and result.worst.scenario:
-        from .. import verify  # the exact-geometry re-run of the certified worst case
-
-        exact = {k: (_f(v) if isinstance(v, float) else v)
-                 for k, v in verify.exact_record(pb, result.support, result.worst.scenario).items()}
     return {
         "status": result.status,
         "message": result.message,
@@ -86,7 +94,7 @@ def design_record(result: DesignResult) -> dict:
                          else _f(seed["objective"] - result.objective))},
         "solver": {k: (_f(v) if isinstance(v, float) else v) for k, v in result.solver.items()},
         "certification": cert,
-        "exact_check": exact,
+        "exact_check": exact(result),
         "spec_sha256": pb.spec.sha256,
         "version": __version__,
     }

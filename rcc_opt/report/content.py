@@ -231,8 +231,29 @@ def _bound_text(c: dict) -> str:
             f"the objective")
 
 
-def design_document(result, doc: dict) -> list:
-    """The blocks of a design report (``doc`` = design_record(result))."""
+def design_figures(result) -> dict | None:
+    """The figures of a design report with the grid evaluations they rest on (None without a
+    design): one 41 x 41 grid evaluation of the chosen support (box map, reference comparison,
+    worst cases), the error-box figure and the figures of the worst cases.  They need nothing of
+    design.json, so the command line builds them while the exact check runs in a child process
+    (rcc_opt/cli.py)."""
+    if result.support is None:
+        return None
+    pb, x = result.problem, result.support
+    grid = pb.grid_scenarios(N_GRID)
+    gres = pb.evaluate(x, grid)
+    box = P.box_map(pb, x, gres, N_GRID, result.worst)
+    sc, labels = P.worst_scenarios(pb, result, grid, gres)
+    wres = pb.evaluate(x, sc)
+    return {"grid": grid, "gres": gres, "box": box, "error_box": F.error_box_figure(box),
+            "wres": wres,
+            "cases": figure_blocks(wres, list(range(len(sc))), labels,
+                                   "the worst cases of the chosen support")}
+
+
+def design_document(result, doc: dict, figures: dict | None = None) -> list:
+    """The blocks of a design report (``doc`` = design_record(result); ``figures`` =
+    design_figures(result), built here if not given)."""
     pb = result.problem
     spec = pb.spec
     b: list = [title_block("design", spec)]
@@ -310,9 +331,9 @@ def design_document(result, doc: dict) -> list:
         return b
 
     # --- one 41 x 41 grid evaluation of the chosen support: box map, comparison, worst cases
+    figs = design_figures(result) if figures is None else figures
     x = result.support
-    grid = pb.grid_scenarios(N_GRID)
-    gres = pb.evaluate(x, grid)
+    grid, gres = figs["grid"], figs["gres"]
     wc = doc["worst_case"]
     b.append(Heading("Certified worst case"))
     def within(v, lo, hi, what):
@@ -343,7 +364,7 @@ def design_document(result, doc: dict) -> list:
         f"{'agree' if xc['same_sequence'] else 'differ: ' + xc['sequence']}. The certification "
         f"uses the closed forms (Whitney's small-angle model), whose error is of order "
         f"theta/mu." + (f" Warning: here {xc['warning']}." if xc["warning"] else "")))
-    box = P.box_map(pb, x, gres, N_GRID, result.worst)
+    box = figs["box"]
     zoomed = F.box_zoomed(box)
     b.append(Figure("fig_error_box",
                     f"The error box (black outline) in the (eps0, theta0) plane over the peak contact force "
@@ -354,7 +375,7 @@ def design_document(result, doc: dict) -> list:
                     + (f"; the limits are shifted by the payload sag (tip {fmt(box['sag'][0], 'mm')}, "
                        f"tilt {angle(box['sag'][1])})" if any(box["sag"]) else "")
                     + ("; right: the box alone, zoomed." if zoomed else "."),
-                    F.error_box_figure(box), "100%" if zoomed else "72%"))
+                    figs["error_box"], "100%" if zoomed else "72%"))
 
     b.append(Heading("Reference supports on the same box"))
     rows = []
@@ -374,16 +395,14 @@ def design_document(result, doc: dict) -> list:
                    f"and clearance extremes (no local polish, so the chosen support's value may sit "
                    f"slightly below its certified {fmt(o['value'], 'N')})"))
 
-    sc, labels = P.worst_scenarios(pb, result, grid, gres)
-    wres = pb.evaluate(x, sc)
-    idx = list(range(len(sc)))
+    wres = figs["wres"]
     b.extend(equations(wres, 0, "Equations at the certified worst case"))
     b.append(Heading("Insertion at the worst cases"))
     b.append(Para("Case A is the certified worst case; case B is the worst point of the "
                   f"{N_GRID} x {N_GRID} grid in the other sign family (aligned: eps0 theta0 >= 0, "
                   "opposed: eps0 theta0 < 0; the mirror image (eps0, theta0) -> (-eps0, -theta0) "
                   "of a case behaves the same without payload)."))
-    b.extend(figure_blocks(wres, idx, labels, "the worst cases of the chosen support"))
+    b.extend(figs["cases"])
     return b
 
 

@@ -102,14 +102,15 @@ def write_blocks(blocks: list, out_dir, formats=FORMATS) -> list[Path]:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def write_design_report(result, doc: dict, out_dir, formats=FORMATS) -> list[Path]:
+def write_design_report(result, doc: dict, out_dir, formats=FORMATS, figures=None) -> list[Path]:
     """Design report of a :class:`~rcc_opt.design.solve.DesignResult` into ``out_dir``.
 
     ``doc`` is ``design_record(result)`` (the design.json document); the report prints its
-    numbers.  Returns the paths written (report.md, fig_*.png, report.pdf)."""
+    numbers.  ``figures``: ``content.design_figures(result)`` if already built.  Returns the
+    paths written (report.md, fig_*.png, report.pdf)."""
     from .content import design_document
 
-    return write_blocks(design_document(result, doc), out_dir, formats)
+    return write_blocks(design_document(result, doc, figures), out_dir, formats)
 
 
 def write_evaluate_report(evaluation, out_dir, formats=FORMATS) -> list[Path]:
