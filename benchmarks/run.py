@@ -685,7 +685,9 @@ def write_results(path: Path, data: dict) -> None:
         "## Machine and versions\n",
         md_table([{"k": "nproc", "v": m["nproc"]}, {"k": "CPU", "v": m["cpu"]},
                   {"k": "memory", "v": m["memory"]}, {"k": "platform", "v": m["platform"]},
-                  {"k": "single-core reference (ms, best of 5)", "v": m.get("reference_ms", "?")},
+                  {"k": "single-core reference (ms, best of 5), at the start",
+                   "v": m.get("reference_ms", "?")},
+                  {"k": "the same at the end", "v": data.get("reference_end", "?")},
                   {"k": "load average (start / end)", "v": f"{data['load_start']} / {data['load_end']}"}]
                  + [{"k": k, "v": x} for k, x in v.items()], [("k", "item"), ("v", "value")]),
         "## Targets\n",
@@ -764,6 +766,7 @@ def run(*, quick=False, repeat=3, specs=None, out=RESULTS, study_points=None, st
     data["targets"] = targets(data["design"], data["study"], data["startup"])
     say(text_table(data["targets"], TARGET_COLS))
     data["load_end"] = load_average()
+    data["reference_end"] = reference_speed()  # the host's speed drifts (benchmarks/README.md)
     data["wall_s"] = time.perf_counter() - t0
     write_results(Path(out), data)
     say(f"wrote {out}")

@@ -66,11 +66,12 @@ def identify_templates(problem: RobustProblem, support: dict, sc: Scenarios) -> 
         used = np.flatnonzero(seg.code[i] >= 0)
         codes = tuple(int(c) for c in seg.code[i, used])
         roots = []
-        q = _row_frame(res.frame, i)
+        q = None  # this scenario's frame, gathered only where a boundary needs it
         for k in range(1, len(codes)):
             c0, c1 = codes[k - 1], codes[k]
             kind = "default"
             if {c0 % 10, c1 % 10} == {LIP, TWO}:
+                q = _row_frame(res.frame, i) if q is None else q
                 qq = q.mirrored() if c0 >= 10 or c1 >= 10 else q
                 a, b, g = cf.two_point_quadratic(qq)
                 small, large = (cf.smaller_root(np, a, b, g), cf.larger_root(np, a, b, g))
