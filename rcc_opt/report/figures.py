@@ -99,10 +99,15 @@ def history_figure(histories, labels):
         axes[-1, j].set_xlabel("depth l (mm)")
     # one legend below the panels (none over the curves): the configurations, then the dashed
     # largest normal force of the top row
+    ncol = min(len(seen) + 1, 3)
     fig.legend([seen[k] for k in seen] + [normal],
                [k.replace("_", " ") for k in seen] + ["largest normal force (N), top row"],
-               loc="lower center", ncol=min(len(seen) + 1, 3), fontsize=8,
+               loc="lower center", ncol=ncol, fontsize=8,
                title="configuration (shading)", title_fontsize=8)
+    # room below the panels for the depth labels and the legend's title and rows (with 3 rows
+    # the fixed bottom of 0.15 let the legend cover the lower half of "depth l (mm)")
+    rows = -(-(len(seen) + 1) // ncol)
+    fig.subplots_adjust(bottom=0.075 + 0.026 * (rows + 1))
     return fig
 
 
