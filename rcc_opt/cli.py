@@ -204,15 +204,19 @@ def _run_design(args):
         _preload(report=bool(args.format))
         result = design(spec, n_grid=args.grid, progress=say, seed_source=seed_job.result)
     # the exact check of the worst case (0.25 s) in a child while this process builds the
-    # report's figures (0.3-0.5 s), which need nothing of design.json; same record either way
+    # report's figures (0.3-0.5 s), which need nothing of design.json; same record either way.
+    # design.json is written even if building the figures fails or is interrupted: the design
+    # is finished by then (a review found it lost on a Ctrl-C there)
     figures = None
     with Background(exact_check_record, result) as exact_job:
-        if args.format:
-            from .report.content import design_figures
+        try:
+            if args.format:
+                from .report.content import design_figures
 
-            figures = design_figures(result)
-        doc = design_record(result, exact=lambda r: exact_job.result())
-    write_json_atomic(out / "design.json", doc)
+                figures = design_figures(result)
+        finally:
+            doc = design_record(result, exact=lambda r: exact_job.result())
+            write_json_atomic(out / "design.json", doc)
     if args.format:
         from .report import write_design_report
 

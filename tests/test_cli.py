@@ -258,11 +258,11 @@ def test_finish_ends_without_teardown_unless_other_threads_run(tmp_path):
     """cli.finish (the end of `python -m rcc_opt`): the streams are flushed and the status
     kept; atexit handlers are skipped, except while another thread runs (a Dask client's)."""
     script = textwrap.dedent("""
-        import atexit, sys, threading, time
+        import atexit, sys, threading
         from rcc_opt.cli import finish
         atexit.register(lambda: print("atexit ran"))
-        if sys.argv[1] == "thread":
-            threading.Thread(target=time.sleep, args=(0.3,)).start()
+        if sys.argv[1] == "thread":  # alive until the process ends (a daemon never joined)
+            threading.Thread(target=threading.Event().wait, daemon=True).start()
         print("x" * 100000)  # more than a pipe buffer, still buffered in sys.stdout
         print("to stderr", file=sys.stderr)
         finish(3)
@@ -273,3 +273,20 @@ def test_finish_ends_without_teardown_unless_other_threads_run(tmp_path):
         assert p.returncode == 3 and p.stderr == "to stderr\n", (mode, p.stderr)
         assert p.stdout.startswith("x" * 100000 + "\n")
         assert ("atexit ran" in p.stdout) is ran, mode
+
+
+def test_design_json_survives_a_failure_while_the_figures_are_built(tmp_path, monkeypatch):
+    """The report's figures are built after the design (while the exact check runs in a
+    child); an interrupt there still leaves the finished design's design.json."""
+    from rcc_opt import cli as cli_mod
+    from rcc_opt.report import physics
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(physics, "box_map", interrupted)
+    out = tmp_path / "o"
+    assert cli_mod.main(["design", "--format", "md", "--out", str(out), "--quiet"]) == 1
+    doc = json.loads((out / "design.json").read_text())
+    assert doc["status"] == "optimal" and doc["exact_check"] is not None
+    assert not (out / "report.md").exists()

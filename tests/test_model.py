@@ -492,6 +492,10 @@ def test_sym_builds_the_graph_casadis_operators_build():
         assert f.serialize() == g.serialize(), (e, ref)
     with pytest.raises(TypeError, match="truth value"):
         bool(fa > fb)
+    with pytest.raises(TypeError, match="no == or !="):
+        fa == fb  # noqa: B015
+    with pytest.raises(TypeError, match="no == or !="):
+        fa != 1.0  # noqa: B015
     assert isinstance(np.float64(2.0) * fa, Sym)  # numpy defers (__array_ufunc__ = None)
 
 

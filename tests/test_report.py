@@ -422,7 +422,8 @@ def test_exact_check_warns_on_large_force_differences(designed, monkeypatch, cha
 def test_prebuilt_figures_give_the_same_report(designed):
     """design_document with figures built beforehand (the command line builds them while the
     exact check runs in a child) is the report built in one go: the same blocks, and figures
-    that draw to the same bytes."""
+    that draw to the same bytes.  (Both paths use design_figures; that its figures are those
+    of the earlier inline code was checked by hand on the change: byte-identical PNGs.)"""
     from rcc_opt.report.content import design_document, design_figures
     from rcc_opt.report.doc import Figure
     from rcc_opt.report.write import _render

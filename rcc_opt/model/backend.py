@@ -105,6 +105,12 @@ class Sym:
     def __bool__(self):
         raise TypeError("a symbolic expression has no truth value (use X.where)")
 
+    def __eq__(self, o):  # SX == SX is a symbolic test; an identity test here would be quiet
+        raise TypeError("Sym supports no == or != (the model does not compare symbols)")
+
+    __ne__ = __eq__
+    __hash__ = None
+
     def __neg__(self):
         return Sym(_SX.unary(_OP["neg"], self.x))
 
