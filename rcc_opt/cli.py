@@ -516,4 +516,3 @@ def finish(code: int) -> None:
         except (OSError, ValueError):  # a reader that went away: its output is dropped
             pass
     os._exit(code)
-

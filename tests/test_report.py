@@ -433,7 +433,8 @@ def test_prebuilt_figures_give_the_same_report(designed):
     b = design_document(result, doc, design_figures(result))
 
     def plain(blocks):
-        return [(type(x).__name__, {k: v for k, v in vars(x).items() if k != "fig"}) for x in blocks]
+        return [(type(x).__name__, {k: v for k, v in vars(x).items() if k != "fig"})
+                for x in blocks]
 
     assert plain(a) == plain(b) and len(a) > 10
     fa, fb = ([x for x in blocks if isinstance(x, Figure)] for blocks in (a, b))

@@ -233,8 +233,8 @@ def build_template(problem: RobustProblem, tpl: Template, fast: bool = True):
     wrap = sym if fast else (lambda v: v)
     Kx, Kt, Lg = ca.SX.sym("Kx"), ca.SX.sym("Kt"), ca.SX.sym("Lg")
     d = ca.SX.sym("d", len(SCENARIO_FIELDS))
-    Fz, fc, wedge, other = scenario_terms(problem, [wrap(d[i]) for i in range(len(SCENARIO_FIELDS))],
-                                          tpl, wrap(Kx), wrap(Kt), wrap(Lg))
+    data = [wrap(d[i]) for i in range(len(SCENARIO_FIELDS))]
+    Fz, fc, wedge, other = scenario_terms(problem, data, tpl, wrap(Kx), wrap(Kt), wrap(Lg))
     outs = [ca.vertcat(*[unwrap(e) for e in v]) if v else ca.SX(0, 1)
             for v in (Fz, fc, wedge, [e for _, e in other])]
     return ca.Function("tpl", [Kx, Kt, Lg, d], outs), [n for n, _ in other]

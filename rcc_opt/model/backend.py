@@ -3,8 +3,8 @@
 The closed forms in :mod:`rcc_opt.model.configurations` call ``xp(...)`` on their inputs and use
 only the functions below.  With floats or numpy arrays they run as vectorised numpy; with CasADi
 symbols (SX/MX/DM) they build the symbolic graph that the design NLP differentiates; with
-:class:`Sym` scalars (the NLP's template graphs) the same graph, by direct SX operations.  This is the
-AeroSandbox habit: one model, two uses, so the NLP and the report can never disagree.
+:class:`Sym` scalars (the NLP's template graphs) the same graph, by direct SX operations.  This
+is the AeroSandbox habit: one model, two uses, so the NLP and the report can never disagree.
 """
 from __future__ import annotations
 
@@ -154,25 +154,24 @@ def _init_sym():
         import casadi as ca
 
         _OP.update(add=ca.OP_ADD, sub=ca.OP_SUB, mul=ca.OP_MUL, div=ca.OP_DIV, pow=ca.OP_POW,
-                   neg=ca.OP_NEG, lt=ca.OP_LT, le=ca.OP_LE, sqrt=ca.OP_SQRT, sin=ca.OP_SIN,
-                   cos=ca.OP_COS, tan=ca.OP_TAN, atan=ca.OP_ATAN, fabs=ca.OP_FABS,
-                   sign=ca.OP_SIGN, fmin=ca.OP_FMIN, fmax=ca.OP_FMAX)
+                   neg=ca.OP_NEG, lt=ca.OP_LT, le=ca.OP_LE,
+                   # the functions, by their names in _Casadi
+                   sqrt=ca.OP_SQRT, sin=ca.OP_SIN, cos=ca.OP_COS, tan=ca.OP_TAN,
+                   arctan=ca.OP_ATAN, abs=ca.OP_FABS, sign=ca.OP_SIGN, fmin=ca.OP_FMIN,
+                   fmax=ca.OP_FMAX)
         _SX = ca.SX
 
 
 class _FastCasadi(_Casadi):
     """_Casadi for Sym operands (numbers still go through CasADi's own functions)."""
 
-    name = "casadi"
-
     def __init__(self):
         super().__init__()
         _init_sym()
-        for name, op in (("sqrt", "sqrt"), ("sin", "sin"), ("cos", "cos"), ("tan", "tan"),
-                         ("arctan", "atan"), ("abs", "fabs"), ("sign", "sign")):
-            setattr(self, name, self._unary(op, getattr(self, name)))
-        for name, op in (("fmin", "fmin"), ("fmax", "fmax")):
-            setattr(self, name, self._binary(op, getattr(self, name)))
+        for name in ("sqrt", "sin", "cos", "tan", "arctan", "abs", "sign"):
+            setattr(self, name, self._unary(name, getattr(self, name)))
+        for name in ("fmin", "fmax"):
+            setattr(self, name, self._binary(name, getattr(self, name)))
 
     @staticmethod
     def _unary(op, slow):

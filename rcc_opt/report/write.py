@@ -41,8 +41,8 @@ def _render(figs: list, kinds: list) -> list:
 def _render_figures(figs: list, kinds: list) -> list:
     """The bytes of every figure in every kind ("png", "svg"), in order.  Drawing is most of a
     report's time (0.55 s of the 4 figures of a design report), so a forked child draws about
-    half of them (by estimated drawing time) while this process draws the rest (rcc_opt/background.py:
-    the same bytes where the child cannot)."""
+    half of them (by estimated drawing time) while this process draws the rest
+    (rcc_opt/background.py: the same bytes where the child cannot)."""
     from ..background import Background
 
     if len(figs) < 2:
