@@ -417,7 +417,8 @@ def test_design_with_shared_nlps_equals_a_fresh_one(monkeypatch, name, tmp_path)
 def test_multistart_shortcuts_give_the_same_design(monkeypatch, results, shortcut):
     """Two shortcuts of the multi-start: a start that reaches a point of an earlier start's path
     returns that path's result, and an NLP already solved (same templates and scenarios, no
-    trust radius) starts from its solution.  Without either, the design is the same."""
+    trust radius) returns its solution when that is no worse than the start.  Without either,
+    the design is the same."""
     import rcc_opt.design.nlp as nlp_mod
     import rcc_opt.design.solve as solve
 
@@ -440,6 +441,51 @@ def test_multistart_shortcuts_give_the_same_design(monkeypatch, results, shortcu
     assert r2.objective == pytest.approx(r.objective, rel=1e-6)
     for v in ("Kx", "Kt", "Lg"):
         assert r2.support[v] == pytest.approx(r.support[v], rel=1e-4, abs=1e-6)
+
+
+def test_a_solved_nlp_returns_its_solution_without_ipopt(monkeypatch):
+    """An NLP that converged once (no trust radius) answers a later solve from a start no better
+    than its solution with that solution, without an IPOPT call; from a better start, or inside
+    a trust region, IPOPT runs."""
+    from rcc_opt.design.nlp import DesignNLP, identify_templates
+    from rcc_opt.design.solve import evaluate_worst, midpoint
+
+    pb = build_problem(load_spec(ROOT / "problems" / "design_uncertain.toml"))
+    sc = pb.corner_scenarios()
+    x = midpoint(pb)
+    tpl = identify_templates(pb, x, sc)
+    nlp = DesignNLP(pb, sc, tpl, scale=evaluate_worst(pb, x, sc).value)
+    first = nlp.solve(x)
+    assert first.success and first.iterations > 0
+    calls = []
+    real = nlp._solver
+
+    def counting(*a, **kw):
+        calls.append(a)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(nlp, "_solver", counting)
+    # another NLP object on the same templates, scenarios and problem, with another scale
+    again = DesignNLP(pb, sc, tpl, scale=2.0 * nlp.scale)
+    monkeypatch.setattr(again, "_solver", counting)
+    worse = {**x, "Kx": x["Kx"] * 1.3}
+    assert again.start_t(worse) * again.scale > first.objective
+    second = again.solve(worse)
+    assert not calls and second.iterations == 0 and second.success
+    assert second.objective == first.objective and second.support == first.support
+    assert second.lam == first.lam
+    assert np.array_equal(np.asarray(second.d_scenarios), np.asarray(first.d_scenarios))
+    again.solve(worse, radius=0.1)  # a trust region: IPOPT runs
+    assert calls
+    calls.clear()
+    # a start better than the stored solution (the NLP need not be convex): IPOPT runs
+    pb2 = build_problem(load_spec(ROOT / "problems" / "design_uncertain.toml"))
+    nlp2 = DesignNLP(pb2, sc, tpl, scale=nlp.scale)
+    nlp2._solved[nlp2.pval.tobytes()] = dataclasses.replace(first, support=x)  # a worse one
+    assert nlp2.start_t(x) > nlp2.start_t(first.support)
+    monkeypatch.setattr(nlp2, "_solver", counting)
+    third = nlp2.solve(first.support)
+    assert calls and third.objective == pytest.approx(first.objective, rel=1e-6)
 
 
 def test_never_optimal_when_ipopt_did_not_converge(monkeypatch):

@@ -64,7 +64,10 @@ def test_binding_force_direction_limit_is_met_exactly():
 
 def test_exchange_loop_stops_when_a_solve_returns_its_own_start(monkeypatch):
     """A violation no scenario can fix (here: the NLP's force-direction bound moved 1e-6 above
-    the true one) makes every solve return its start; the loop stops instead of repeating it."""
+    the true one) makes every solve return its start; the loop stops instead of repeating it:
+    no run solves the same NLP (start, scenarios, trust radius) to the same answer three times
+    in a row.  (The answer alone may repeat: an NLP solved before returns its stored solution
+    from a start a line-search step moved, DesignNLP.solve.)"""
     true = RobustProblem.lg_max_force_direction.fget
     monkeypatch.setattr(RobustProblem, "lg_max_force_direction",
                         property(lambda self: true(self) * (1 + 1e-6)))
@@ -80,7 +83,8 @@ def test_exchange_loop_stops_when_a_solve_returns_its_own_start(monkeypatch):
     runs.append(run)
     for run in runs:
         same = [a.get("support") is not None and a.get("support") == b.get("support")
-                and a["scenarios"] == b["scenarios"] for a, b in zip(run, run[1:])]
+                and a.get("start") == b.get("start") and a["scenarios"] == b["scenarios"]
+                and a["trust_radius"] == b["trust_radius"] for a, b in zip(run, run[1:])]
         assert not any(x and y for x, y in zip(same, same[1:])), run  # never 3 alike in a row
 
 

@@ -31,7 +31,7 @@ import signal
 import threading
 import time
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -339,7 +339,7 @@ class DesignNLP:
         key = tuple(templates)
         # per problem: the solutions found so far (the multi-start's shortcut, see solve); they
         # belong to this design's scenario data and must not leak into another design
-        # (scenario data bytes -> support of a converged solve without trust radius)
+        # (scenario data bytes -> NLPSolution of a converged solve without trust radius)
         self._solved = problem._nlps.get(key)
         if self._solved is None:
             self._solved = remember(problem._nlps, key, {}, NLP_CACHE_SIZE)
@@ -582,14 +582,19 @@ class DesignNLP:
         125 ms.
 
         Re-solves: without a trust radius an NLP (same templates, same scenario data) that has
-        already converged from another start is started from that solution when its objective
-        there is no higher than at the given start (it converges again in a few iterations
-        instead of tens).  The NLP on fixed templates is smooth but not always convex, so a
-        better given start is kept.
+        already converged from another start returns that solution, without calling IPOPT,
+        when its objective there is no higher than at the given start: it is a KKT point of
+        this same NLP (the working set ended with every row met), and IPOPT started on it
+        took about 10 iterations to return it (the barrier parameter starts again from
+        mu_init), 28 ms each on design_uncertain, where three of six solves were such
+        re-solves.  The solution's values are in physical units (objective, sensitivities),
+        so a different objective scale of this NLP does not change them.  The NLP on fixed
+        templates is smooth but not always convex, so a better given start is solved from.
         """
         t0 = time.perf_counter()
         p = self.p_all
-        known = self._solved.get(self.pval.tobytes()) if not np.isfinite(radius) else None
+        known_sol = self._solved.get(self.pval.tobytes()) if not np.isfinite(radius) else None
+        known = known_sol.support if known_sol is not None else None
         g0 = self.g_at(start)
         t_start = self.start_t(start, g0)
         if known is not None:
@@ -598,7 +603,8 @@ class DesignNLP:
             g_known = self.g_at(known)
             t_known = self.start_t(known, g_known)
             if t_known <= t_start * (1 + 1e-9):
-                start, t_start, g0 = known, t_known, g_known
+                return replace(known_sol, iterations=0, fallbacks=0,
+                               time_s=time.perf_counter() - t0)
         z0 = self.z_of(start, t_start * 1.01 + 1e-6)
         lbx, ubx = list(self.lbx), list(self.ubx)
         for k in range(len(self.names)):
@@ -637,15 +643,13 @@ class DesignNLP:
                 break
             rows = rows | bad | self._near(gval, z[-1])
             x0 = list(z[:-1]) + [self._t_needed(gval, z[-1]) * 1.01 + 1e-9]  # warm, t feasible
-        if not np.isfinite(radius) and converged(st):
-            self._solved[self.pval.tobytes()] = self.support_of(z)
         lam_g = np.zeros(len(gval))  # rows outside the working set: inactive, zero multiplier
         lam_g[rows] = np.array(sol["lam_g"]).ravel()
         viol = float(np.max(np.concatenate([[0.0], lbg - gval, gval - ubg])))
+        self._last = (z, lam_g)  # the last IPOPT answer in full (tests check its multipliers)
         lam = {}
         for name, l_, gi in zip(self.gname, lam_g, gval):
             lam[name] = lam.get(name, 0.0) + float(l_)
-        self._last = (z, lam_g)
         lam_x = np.array(sol["lam_x"]).ravel()
         # d(objective)/d(bound) of each design variable: log variables -> per unit of K
         bound_sens = {}
@@ -655,9 +659,12 @@ class DesignNLP:
             bound_sens[v] = d if v != "Lg" else d / self.Lref
             if v != "Lg":
                 bound_sens[v] = d / x
-        return NLPSolution(support=self.support_of(z), objective=float(z[-1]) * self.scale,
-                           status=st["return_status"], success=converged(st),
-                           iterations=iters, time_s=time.perf_counter() - t0,
-                           lam=lam, max_violation=viol, scale=self.scale,
-                           d_scenarios=_LazySens(self, z, lam_g), bound_sensitivity=bound_sens,
-                           fallbacks=fallbacks)
+        out = NLPSolution(support=self.support_of(z), objective=float(z[-1]) * self.scale,
+                          status=st["return_status"], success=converged(st),
+                          iterations=iters, time_s=time.perf_counter() - t0,
+                          lam=lam, max_violation=viol, scale=self.scale,
+                          d_scenarios=_LazySens(self, z, lam_g), bound_sensitivity=bound_sens,
+                          fallbacks=fallbacks)
+        if not np.isfinite(radius) and converged(st):
+            self._solved[self.pval.tobytes()] = out
+        return out

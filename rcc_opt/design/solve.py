@@ -351,7 +351,7 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
                  "fallbacks": sol.fallbacks,
                  "scenarios": len(sc), "objective_nlp": sol.objective,
                  "objective_scenarios": fxn, "templates_changed": tpl_new != tpl,
-                 "trust_radius": radius, "support": dict(xn)}
+                 "trust_radius": radius, "start": dict(x), "support": dict(xn)}
         if tpl_new != tpl:
             ok_xn = not violated(evaluate_worst(problem, xn, sc).margins)
             if ok_xn and fxn < fx * (1 - 1e-9):
