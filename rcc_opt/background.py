@@ -39,11 +39,12 @@ def _can_fork() -> bool:
 
 class Background:
     """``fn(*args)`` in a forked child; :meth:`result` waits for it (or computes it here).
+    ``timeout``: seconds after which a child that has not answered is killed (None: no limit).
 
     Use it as a context manager, or call :meth:`cancel` in a ``finally``: a child whose value
     is not wanted is then killed and reaped."""
 
-    def __init__(self, fn, *args, timeout: float = TIMEOUT_S):
+    def __init__(self, fn, *args, timeout: float | None = TIMEOUT_S):
         self.fn, self.args, self.timeout = fn, args, timeout
         self.pid = None
         self._read = None
@@ -103,11 +104,11 @@ class Background:
         import time
 
         chunks, fd = [], self._read
-        end = time.monotonic() + self.timeout
+        end = None if self.timeout is None else time.monotonic() + self.timeout
         try:
             while True:
-                left = end - time.monotonic()
-                if left <= 0 or not select.select([fd], [], [], left)[0]:
+                left = None if end is None else end - time.monotonic()
+                if left is not None and left <= 0 or not select.select([fd], [], [], left)[0]:
                     return None  # timed out: cancel() kills it
                 b = os.read(fd, 1 << 20)
                 if not b:

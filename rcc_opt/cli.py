@@ -5,6 +5,7 @@ Exit status: 0 success, 2 bad spec or usage, 3 infeasible, 4 solver failure, 1 o
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import sys
@@ -196,24 +197,33 @@ def _run_design(args):
     say = (lambda m: None) if args.quiet or not sys.stderr.isatty() else (
         lambda m: print(f"  {m}", file=sys.stderr))
     from .background import Background
-    from .design.solve import spec_seed
 
-    # the GP seed (most of it importing cvxpy, 0.7 s) in a child process, while this one imports
-    # what the exact check and the report need (pandas, matplotlib: 0.6 s); same seed either way
-    with Background(spec_seed, spec) as seed_job:  # leaving it kills an unused child (precheck)
+    # the design (its GP seed first: most of the seed is importing cvxpy, 0.7 s) in a child
+    # process, while this one imports what the exact check and the report need (pandas,
+    # matplotlib: 1.2 s); the same design either way (the child's value, pickled without the
+    # problem's caches, or computed here where the child cannot).  Until 2026-12-18 only the seed
+    # ran in the child, and the design waited for this process's imports (0.2 s longer than the
+    # seed) after it
+    run = functools.partial(design, n_grid=args.grid, progress=say)
+    # no timeout: a design may take minutes (a fine --grid, a restoration), and a child killed
+    # for it would be done again here; a Ctrl-C here kills it (leaving the block)
+    with Background(run, spec, timeout=None) as job:
         _preload(report=bool(args.format))
-        result = design(spec, n_grid=args.grid, progress=say, seed_source=seed_job.result)
-    # the exact check of the worst case (0.25 s) in a child while this process builds the
-    # report's figures (0.3-0.5 s), which need nothing of design.json; same record either way.
-    # design.json is written even if building the figures fails or is interrupted: the design
-    # is finished by then (a review found it lost on a Ctrl-C there)
+        result = job.result()
+    # the exact check of the worst case (0.25 s) in a child while this process and another
+    # child build and draw the report's figures (1-1.3 s of one core), which need nothing of
+    # design.json; same record and bytes either way.  design.json is written even if drawing
+    # the figures fails or is interrupted: the design is finished by then (a review found it
+    # lost on a Ctrl-C there)
     figures = None
     with Background(exact_check_record, result) as exact_job:
         try:
             if args.format:
-                from .report.content import design_figures
+                from .report.content import design_figures, figure_drawings
+                from .report.write import render_figures
 
                 figures = design_figures(result)
+                render_figures(figure_drawings(figures), args.format)
         finally:
             doc = design_record(result, exact=lambda r: exact_job.result())
             write_json_atomic(out / "design.json", doc)

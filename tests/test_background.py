@@ -70,6 +70,13 @@ SCRIPT = textwrap.dedent("""
     j = Background(slow_in_child, 3, timeout=0.5)
     out["timeout"] = [j.result(), j.forked, time.perf_counter() - t < 5]
 
+    def slowish(x):  # answers after the 0.5 s that time the child above out
+        time.sleep(1.0)
+        return x * 3
+
+    j = Background(slowish, 4, timeout=None)  # no limit: waits for the child's answer
+    out["no_timeout"] = [j.result(), j.forked]
+
     import select
     real_select = select.select
 
@@ -124,6 +131,7 @@ def test_background_value_fallbacks_and_cancel():
     assert out["cancel_s"] < 5  # a 30 s child is killed, not waited for
     assert out["with_thread"] == [True, 4, False]  # another thread: no fork
     assert out["timeout"] == [30, False, True]  # a child that does not answer: killed, here
+    assert out["no_timeout"] == [12, True]  # timeout=None: the child's value, however late
     assert out["interrupt"] == "raised" and out["children_left"] is False
     assert out["no_stdout"] == 25
 
@@ -136,8 +144,9 @@ def test_rcc_opt_serial_turns_the_child_off():
 
 
 def test_design_cli_gives_the_same_record_with_and_without_child_processes(tmp_path):
-    """The seed and half of the figures come from child processes by default; the design and
-    the report are the same as with RCC_OPT_SERIAL=1 (only the times differ)."""
+    """The design (with its seed), the exact check and about half of the figures come from
+    child processes by default; the design and the report are the same as with
+    RCC_OPT_SERIAL=1 (only the times differ)."""
     def run(name, env):
         out = tmp_path / name
         p = subprocess.run([sys.executable, "-m", "rcc_opt", "design", "--format", "md",

@@ -488,6 +488,25 @@ def test_a_solved_nlp_returns_its_solution_without_ipopt(monkeypatch):
     assert calls and third.objective == pytest.approx(first.objective, rel=1e-6)
 
 
+def test_a_design_result_pickles_without_the_problem_caches(results):
+    """The command line computes the design in a child process and pickles it back: the
+    problem's caches (CasADi objects in the NLP solutions) are left out and rebuilt on use."""
+    import pickle
+
+    from rcc_opt.design.solve import evaluate_worst
+
+    r = results["design_uncertain"]
+    assert r.problem._memo and r.problem._nlps  # the design filled them
+    back = pickle.loads(pickle.dumps(r))
+    pb = back.problem
+    assert pb == r.problem and not pb._memo and not pb._nlps
+    assert (back.status, back.objective, back.support) == (r.status, r.objective, r.support)
+    assert back.constraints == r.constraints and back.sensitivities == r.sensitivities
+    w = evaluate_worst(pb, back.support, pb.corner_scenarios())
+    assert w.value == evaluate_worst(r.problem, r.support, r.problem.corner_scenarios()).value
+    assert pb._memo  # the cache works again after unpickling
+
+
 def test_never_optimal_when_ipopt_did_not_converge(monkeypatch):
     """If no IPOPT solve converges, the design may be certified but is not called optimal."""
     import dataclasses

@@ -222,7 +222,7 @@ def test_figures_have_labelled_axes_with_units(designed):
     figs = [b for b in design_document(result, doc) if isinstance(b, Figure)]
     assert [f.stem for f in figs] == FIGURES
     for f in figs:
-        axes = f.fig.get_axes()
+        axes = f.figure().get_axes()
         assert axes, f.stem
         for ax in axes:
             assert UNIT.search(ax.get_ylabel()), (f.stem, ax.get_ylabel())
@@ -275,7 +275,7 @@ def test_evaluate_report(evaluation, tmp_path):
     text = " ".join(p.extract_text() for p in pypdf.PdfReader(str(tmp_path / "report.pdf")).pages)
     assert "Cases" in text and "Support" in text and "53000" in text
     for f in (b for b in evaluate_document(evaluation) if isinstance(b, Figure)):
-        for ax in f.fig.get_axes():
+        for ax in f.figure().get_axes():
             assert UNIT.search(ax.get_ylabel()), (f.stem, ax.get_ylabel())
 
 
@@ -440,3 +440,34 @@ def test_prebuilt_figures_give_the_same_report(designed):
     fa, fb = ([x for x in blocks if isinstance(x, Figure)] for blocks in (a, b))
     assert sorted(f.stem for f in fa) == sorted(FIGURES)
     assert _render(fa, ["png"]) == _render(fb, ["png"])
+
+
+def test_figures_drawn_beforehand_are_not_drawn_again(designed, tmp_path, monkeypatch):
+    """design_figures builds no figure (Drawings build where they are drawn); render_figures
+    draws them (as the command line does while the exact check runs) and writing the report
+    then draws nothing, with the same files as a report drawn in one go."""
+    import rcc_opt.report.write as W
+    from rcc_opt.report.content import design_figures, figure_drawings
+
+    result, doc = designed
+    figs = design_figures(result)
+    drawings = figure_drawings(figs)
+    assert len(drawings) == len(FIGURES) and all(d._fig is None for d in drawings)
+    monkeypatch.setenv("RCC_OPT_SERIAL", "1")  # count the draws in this process
+    drawn = []
+    real = W._figure_bytes
+
+    def counting(fig, kind):
+        drawn.append(kind)
+        return real(fig, kind)
+
+    monkeypatch.setattr(W, "_figure_bytes", counting)
+    W.render_figures(drawings, ("md",))
+    assert drawn == ["png"] * len(FIGURES) and all(set(d.rendered) == {"png"} for d in drawings)
+    drawn.clear()
+    W.write_design_report(result, doc, tmp_path / "pre", formats=("md",), figures=figs)
+    assert drawn == []  # every figure's PNG was known
+    W.write_design_report(result, doc, tmp_path / "inline", formats=("md",))
+    assert len(drawn) == len(FIGURES)
+    for name in sorted(p.name for p in (tmp_path / "inline").iterdir()):
+        assert (tmp_path / "pre" / name).read_bytes() == (tmp_path / "inline" / name).read_bytes()

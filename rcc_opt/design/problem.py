@@ -89,6 +89,14 @@ class RobustProblem:
     # the same structure (nlp.nlp_structure) in a bounded per-thread cache
     _nlps: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
 
+    def __getstate__(self):
+        # pickled (a design computed in a child process, rcc_opt/cli.py) without its caches:
+        # the NLP solutions hold CasADi objects, which do not pickle, and both are rebuilt on use
+        return {k: v for k, v in self.__dict__.items() if k not in ("_memo", "_nlps")}
+
+    def __setstate__(self, state):
+        object.__setattr__(self, "__dict__", {**state, "_memo": {}, "_nlps": {}})
+
     @property
     def design_variables(self) -> tuple[str, ...]:
         return tuple(v for v in VARIABLES if self.bounds[v][0] < self.bounds[v][1])

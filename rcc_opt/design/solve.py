@@ -502,14 +502,11 @@ def _worst_margin(problem: RobustProblem, w: Worst) -> float:
 
 
 def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = None,
-           use_seed: bool = True, seed_source=None) -> DesignResult:
+           use_seed: bool = True) -> DesignResult:
     """Choose K_x, K_theta, L_g for the spec's whole error box (see module docstring).
 
     warm_start: a support {"Kx", "Kt", "Lg"} (e.g. a study's neighbouring point) tried first.
     use_seed: start from the GP seed (False: bound midpoint and grid starts only; benchmarks).
-    seed_source: a callable returning :func:`spec_seed` of this spec, called when the seed is
-    needed (the CLI computes the seed in a child process meanwhile, rcc_opt/background.py);
-    default: the seed is solved here.
     """
     t0 = time.perf_counter()
     problem = build_problem(spec)
@@ -527,7 +524,7 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
                                                "outer_iterations": 0, "scenarios": 0,
                                                "time_s": time.perf_counter() - t0})
     if use_seed:
-        seed = seed_source() if seed_source is not None else run_seed(spec, problem)
+        seed = run_seed(spec, problem)
         say(f"seed: {seed['status']} in {seed['time_s']:.3f} s")
     starts = design_starts(problem, seed.get("support_internal"), warm_start)
     corners = problem.corner_scenarios()
@@ -635,11 +632,6 @@ def certify(problem: RobustProblem, support: dict, n: int = 41) -> Worst:
     """Dense-grid certification (n x n over (eps0, theta0), friction and clearance extremes)."""
     w, _ = search_worst(problem, support, n)
     return w
-
-
-def spec_seed(spec) -> dict:
-    """:func:`run_seed` of a spec on its own problem (what ``design(..., seed_source=)`` expects)."""
-    return run_seed(spec, build_problem(spec))
 
 
 def run_seed(spec, problem) -> dict:

@@ -17,7 +17,7 @@ from ..design.seed import LG_FLOOR_MM
 from ..design.solve import cost_verb
 from . import figures as F
 from . import physics as P
-from .doc import Bullets, Equation, Equations, Figure, Heading, Para, Table, Title
+from .doc import Bullets, Drawing, Equation, Equations, Figure, Heading, Para, Table, Title
 from .fmt import angle, deg, fmt, num, words
 
 N_GRID = 41  # the box map and the reference comparison: one 41 x 41 grid evaluation each
@@ -188,10 +188,19 @@ def case_words(res, i: int) -> str:
 
 
 def figure_blocks(res, idx, labels, what: str) -> list:
-    """Histories, life cycle and jamming diagram of cases ``idx`` of ``res``."""
+    """Histories, life cycle and jamming diagram of cases ``idx`` of ``res``: Drawings, built
+    where they are drawn (the depth histories once per process, for the three of them)."""
     from ..model.cases import history
 
-    hs = [history(res, i) for i in idx]
+    memo: list = []
+
+    def hs() -> list:
+        if not memo:
+            memo.append([history(res, i) for i in idx])
+        return memo[0]
+
+    n = len(idx)
+    # weights (Drawing): 3 + axes; the jamming diagram has a colour bar per case
     return [
         Figure("fig_history", f"Insertion force F_z (with the largest normal contact force, "
                               f"dashed), lateral force F_x, moment M about the tip and tilt "
@@ -199,17 +208,17 @@ def figure_blocks(res, idx, labels, what: str) -> list:
                               f"configuration (Whitney 1982, Figs. 20-25).",
                # 85 % of the text width: the 4-row figure then takes under 2/3 of an A4 page
                # and fits below its heading more often (at 100 % it left most of a page blank)
-               F.history_figure(hs, labels), "85%"),
+               Drawing(lambda: F.history_figure(hs(), labels), 3 + 4 * n), "85%"),
         Figure("fig_lifecycle", "Life-cycle plot (Whitney 1982, Figs. 6, 8): |theta| against "
                                 "depth with the two-point geometry theta = cD/l [14], the wobble "
                                 "limit theta_m = sqrt(2c) [15], the wedging angle theta_w = c/mu "
                                 "[50] and l_w = mu d [49]; circles mark the two-point onset l2.",
-               F.lifecycle_figure(res, idx, labels, hs), "75%"),
+               Drawing(lambda: F.lifecycle_figure(res, idx, labels, hs()), 4), "75%"),
         Figure("fig_jamming", "Jamming diagram (Whitney 1982, Fig. 11): the parallelograms "
                               "|M/(r F_z) + mu (1 + lambda) F_x/F_z| <= lambda, |F_x/F_z| <= 1/mu "
                               "[55], [56] at several depths (lambda = l/(2 r mu) [29]) and the "
                               "force ratios of each case during contact, coloured by depth.",
-               F.jamming_figure(res, idx, labels, hs)),
+               Drawing(lambda: F.jamming_figure(res, idx, labels, hs()), 3 + 2 * n)),
     ]
 
 
@@ -234,9 +243,9 @@ def _bound_text(c: dict) -> str:
 def design_figures(result) -> dict | None:
     """The figures of a design report with the grid evaluations they rest on (None without a
     design): one 41 x 41 grid evaluation of the chosen support (box map, reference comparison,
-    worst cases), the error-box figure and the figures of the worst cases.  They need nothing of
-    design.json, so the command line builds them while the exact check runs in a child process
-    (rcc_opt/cli.py)."""
+    worst cases), the error-box figure and the figures of the worst cases, as Drawings (built
+    when drawn; :func:`figure_drawings` lists them).  They need nothing of design.json, so the
+    command line draws them while the exact check runs in a child process (rcc_opt/cli.py)."""
     if result.support is None:
         return None
     pb, x = result.problem, result.support
@@ -245,10 +254,19 @@ def design_figures(result) -> dict | None:
     box = P.box_map(pb, x, gres, N_GRID, result.worst)
     sc, labels = P.worst_scenarios(pb, result, grid, gres)
     wres = pb.evaluate(x, sc)
-    return {"grid": grid, "gres": gres, "box": box, "error_box": F.error_box_figure(box),
+    # the error box: 1 or 2 panels (zoomed) and a colour bar
+    return {"grid": grid, "gres": gres, "box": box,
+            "error_box": Drawing(lambda: F.error_box_figure(box), 6 if F.box_zoomed(box) else 5),
             "wres": wres,
             "cases": figure_blocks(wres, list(range(len(sc))), labels,
                                    "the worst cases of the chosen support")}
+
+
+def figure_drawings(figures: dict | None) -> list:
+    """Every Drawing of :func:`design_figures` (none without a design)."""
+    if figures is None:
+        return []
+    return [figures["error_box"]] + [b.fig for b in figures["cases"]]
 
 
 def design_document(result, doc: dict, figures: dict | None = None) -> list:

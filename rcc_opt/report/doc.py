@@ -54,12 +54,36 @@ class Equations:
     items: list[Equation]
 
 
+class Drawing:
+    """A figure built on first use: ``build()`` returns the matplotlib Figure.
+
+    A report's figures are built and drawn in whichever process draws them (the command line
+    draws them in two processes, rcc_opt/report/write.py), so a builder that is not needed here
+    costs nothing here.  ``weight`` is the estimated drawing time, in units of about 0.05 s on a
+    2.0 GHz core (3 + the number of axes, see write._render_figures), known before the figure
+    is built.  ``rendered`` holds its bytes per kind ("png", "svg") once drawn."""
+
+    def __init__(self, build, weight: float):
+        self._build, self.weight = build, weight
+        self._fig = None
+        self.rendered: dict = {}
+
+    def figure(self):
+        if self._fig is None:
+            self._fig = self._build()
+        return self._fig
+
+
 @dataclass
 class Figure:
     stem: str  # file name without extension
     caption: str
-    fig: object = field(repr=False)  # matplotlib Figure
+    fig: object = field(repr=False)  # a matplotlib Figure, or a Drawing that builds one
     width: str = "100%"  # of the text width in the PDF
+
+    def figure(self):
+        """The matplotlib Figure (built now if ``fig`` is a :class:`Drawing`)."""
+        return self.fig.figure() if isinstance(self.fig, Drawing) else self.fig
 
 
 # ---------------------------------------------------------------------------------- markdown

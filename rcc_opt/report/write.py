@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io import write_bytes_atomic, write_json_atomic, write_text_atomic
-from .doc import Figure, render_markdown, render_typst
+from .doc import Drawing, Figure, render_markdown, render_typst
 
 FORMATS = ("md", "pdf")
 
@@ -35,23 +35,45 @@ def _figure_bytes(fig, fmt: str) -> bytes:
 
 
 def _render(figs: list, kinds: list) -> list:
-    return [[_figure_bytes(f.fig, k) for k in kinds] for f in figs]
+    return [[_figure_bytes(f.figure(), k) for k in kinds] for f in figs]
+
+
+def _drawing(f):
+    """The Drawing of a Figure block or a Drawing (None: a block of a built figure)."""
+    if isinstance(f, Drawing):
+        return f
+    return f.fig if isinstance(f.fig, Drawing) else None
+
+
+def _weight(f) -> float:
+    """Estimated drawing time of a Figure block or Drawing (see _render_figures)."""
+    d = _drawing(f)
+    return d.weight if d is not None else len(f.fig.axes) + 3
 
 
 def _render_figures(figs: list, kinds: list) -> list:
-    """The bytes of every figure in every kind ("png", "svg"), in order.  Drawing is most of a
-    report's time (0.55 s of the 4 figures of a design report), so a forked child draws about
-    half of them (by estimated drawing time) while this process draws the rest
-    (rcc_opt/background.py: the same bytes where the child cannot)."""
+    """The bytes of every figure (Figure blocks or Drawings) in every kind ("png", "svg"), in
+    order.  Building and drawing are most of a report's time (0.55 s to draw the 4 figures of a
+    design report), so a forked child builds and draws about half of them (by estimated drawing
+    time) while this process does the rest (rcc_opt/background.py: the same bytes where the
+    child cannot).  A Drawing whose bytes are known already (:func:`render_figures`) is not
+    drawn again."""
     from ..background import Background
 
-    if len(figs) < 2:
-        return _render(figs, kinds)
+    def known(f):
+        d = _drawing(f)
+        return d is not None and all(k in d.rendered for k in kinds)
+
+    out = {i: [_drawing(f).rendered[k] for k in kinds] for i, f in enumerate(figs) if known(f)}
+    todo = [i for i in range(len(figs)) if i not in out]
+    if len(todo) < 2:
+        out.update(zip(todo, _render([figs[i] for i in todo], kinds)))
+        return [out[i] for i in range(len(figs))]
     # drawing cost ~ a fixed part plus a part per axes: on a 2.0 GHz core the design report's
     # figures took 0.16 s (1 axes), 0.20 s (2), 0.33 s (4) and 0.48 s (8), about 3 + n axes
     # units; by axes alone the child got 3 figures (0.69 s) against the parent's 1 (0.48 s)
-    weight = [len(f.fig.axes) + 3 for f in figs]
-    order = sorted(range(len(figs)), key=lambda i: -weight[i])
+    weight = {i: _weight(figs[i]) for i in todo}
+    order = sorted(todo, key=lambda i: -weight[i])
     mine, theirs, wm, wt = [], [], 0, 0
     for i in order:  # greedy balance: the heavier figure to the lighter side
         if wt < wm:
@@ -61,9 +83,25 @@ def _render_figures(figs: list, kinds: list) -> list:
             mine.append(i)
             wm += weight[i]
     with Background(_render, [figs[i] for i in theirs], kinds) as job:
-        out = dict(zip(mine, _render([figs[i] for i in mine], kinds)))
+        out.update(zip(mine, _render([figs[i] for i in mine], kinds)))
         out.update(zip(theirs, job.result()))
     return [out[i] for i in range(len(figs))]
+
+
+def kinds_of(formats) -> list:
+    """The figure files the report formats need: PNG for markdown, SVG for the PDF."""
+    return [k for k, f in (("png", "md"), ("svg", "pdf")) if f in formats]
+
+
+def render_figures(drawings: list, formats=FORMATS) -> None:
+    """Build and draw ``drawings`` (Drawings, or Figure blocks of Drawings) now, in two
+    processes as :func:`write_blocks` does, and keep their bytes in the Drawings: writing the
+    report later does not draw them again.  The command line draws a design report's figures
+    while the exact check runs in a child (rcc_opt/cli.py)."""
+    lazy = [d for d in map(_drawing, drawings) if d is not None]
+    kinds = kinds_of(formats)
+    for d, data in zip(lazy, _render_figures(lazy, kinds)):
+        d.rendered.update(zip(kinds, data))
 
 
 def write_blocks(blocks: list, out_dir, formats=FORMATS) -> list[Path]:
@@ -80,7 +118,7 @@ def write_blocks(blocks: list, out_dir, formats=FORMATS) -> list[Path]:
     try:
         final: list[str] = []
         figs = [b for b in blocks if isinstance(b, Figure)]
-        kinds = [k for k, f in (("png", "md"), ("svg", "pdf")) if f in formats]
+        kinds = kinds_of(formats)
         for f, data in zip(figs, _render_figures(figs, kinds)):
             for kind, b in zip(kinds, data):
                 write_bytes_atomic(tmp / f"{f.stem}.{kind}", b)
