@@ -11,8 +11,10 @@ runs the same function on the same (inherited) arguments and returns its value t
 pipe.  Where the child cannot (no ``os.fork`` or not Linux, other Python threads running,
 ``RCC_OPT_SERIAL=1`` in the environment, the child crashed, timed out or its value does not
 pickle), :meth:`Background.result` runs the function in this process instead, so the value is
-the same either way; an exception the function raises in the child is raised again from the
-in-process run, with its traceback.
+the same either way.  An exception the function raises in the child is raised here, with the
+child's traceback as a note, without running the function again (a design that fails would
+otherwise fail twice, its progress printed twice: a review found that).  The child dies with
+this process (Linux's parent-death signal): a ``kill`` of the command leaves no design running.
 """
 from __future__ import annotations
 
@@ -22,6 +24,22 @@ import signal
 import sys
 
 _OK = b"o"
+_ERR = b"e"  # the function raised: (exception, formatted traceback) follow
+_PR_SET_PDEATHSIG = 1  # prctl(2)
+
+
+def _die_with_parent(parent: int) -> None:
+    """In a child: be killed when the parent dies (else a killed command would leave its
+    child computing), and end now if the parent is gone already (the fork's race)."""
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except Exception:  # noqa: BLE001 - best effort; the parent still kills it on cancel()
+        pass
+    if os.getppid() != parent:
+        os._exit(1)
 # a child that has not answered after this long is killed and the value computed here (the
 # children of the CLI take about a second; a deadlocked one must not hang the command)
 TIMEOUT_S = 300.0
@@ -56,6 +74,10 @@ class Background:
             if stream is not None:              # buffered output a second time
                 stream.flush()
         r, w = os.pipe()
+        parent = os.getpid()
+        # a parent that ignores SIGINT (started with nohup or `&` from a script) keeps its child
+        # ignoring it too: a Ctrl-C to the group must not kill the child alone
+        ignored = signal.getsignal(signal.SIGINT) is signal.SIG_IGN
         # no SIGINT between the fork and the bookkeeping: the parent would lose its child, the
         # child would unwind the parent's stack; the child then takes the default action (dies)
         mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
@@ -69,15 +91,24 @@ class Background:
         if pid == 0:  # the child: compute, send, leave without running the parent's exit code
             code = 1
             try:
-                signal.signal(signal.SIGINT, signal.SIG_DFL)
+                signal.signal(signal.SIGINT, signal.SIG_IGN if ignored else signal.SIG_DFL)
                 signal.pthread_sigmask(signal.SIG_SETMASK, mask)
                 os.close(r)
-                data = _OK + pickle.dumps(fn(*args), protocol=pickle.HIGHEST_PROTOCOL)
+                _die_with_parent(parent)
+                try:
+                    value = fn(*args)
+                except Exception as exc:  # noqa: BLE001 - raised again in the parent
+                    import traceback
+
+                    data = _ERR + pickle.dumps((exc, traceback.format_exc()),
+                                               protocol=pickle.HIGHEST_PROTOCOL)
+                else:
+                    data = _OK + pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
                 with os.fdopen(w, "wb") as f:
                     f.write(data)
                 code = 0
-            except BaseException:  # noqa: BLE001 - the parent recomputes (and raises) itself
-                pass
+            except BaseException:  # noqa: BLE001 - e.g. an unpicklable value or exception:
+                pass               # the parent computes it itself
             finally:
                 os._exit(code)
         self.pid, self._read = pid, r
@@ -119,7 +150,7 @@ class Background:
         _, status = os.waitpid(self.pid, 0)
         self.pid = None
         data = b"".join(chunks)
-        return data if status == 0 and data.startswith(_OK) else None
+        return data if status == 0 and data[:1] in (_OK, _ERR) else None
 
     def _result(self):
         if self.pid is not None:
@@ -129,11 +160,15 @@ class Background:
                 self.cancel()  # a child that timed out or was interrupted: kill and reap it
             if data is not None:
                 try:
-                    value = pickle.loads(data[len(_OK):])
+                    value = pickle.loads(data[1:])
                 except Exception:  # noqa: BLE001 - fall through to the in-process run
                     pass
                 else:
                     self.forked = True
+                    if data[:1] == _ERR:
+                        exc, tb = value
+                        exc.add_note(f"raised in a child process (rcc_opt/background.py):\n{tb}")
+                        raise exc
                     return value
         return self.fn(*self.args)
 

@@ -46,6 +46,25 @@ SCRIPT = textwrap.dedent("""
         out["raises"] = "no error"
     except ValueError as e:
         out["raises"] = str(e)
+
+    def raises_in_child_only(x):  # the child's error is raised here; the function not rerun
+        if os.getpid() != parent:
+            raise ValueError(f"child {x}")
+        return "ran again here"
+
+    j = Background(raises_in_child_only, 5)
+    try:
+        out["child_error"] = [j.result()]
+    except ValueError as e:
+        out["child_error"] = [str(e), j.forked,
+                              any("raised in a child" in n and "raises_in_child_only" in n
+                                  for n in getattr(e, "__notes__", []))]
+
+    import signal
+    saved_int = signal.signal(signal.SIGINT, signal.SIG_IGN)  # as under nohup
+    j = Background(lambda x: signal.getsignal(signal.SIGINT) is signal.SIG_IGN, 0)
+    out["sigint_ignored"] = [j.result(), j.forked]
+    signal.signal(signal.SIGINT, saved_int)
     j = Background(unpicklable, 4)
     f = j.result()
     out["unpicklable"] = [f(), j.forked]
@@ -127,6 +146,9 @@ def test_background_value_fallbacks_and_cancel():
     assert out["forked"] == [True, 49, True, True]  # computed in the child, same value, once
     assert out["crash"] == [2, False]  # the child died: computed here
     assert out["raises"] == "bad 3"  # the function's own error, raised here
+    # raised in the child: raised here with the child's traceback, not computed again
+    assert out["child_error"] == ["child 5", True, True]
+    assert out["sigint_ignored"] == [True, True]  # a parent ignoring SIGINT: so does the child
     assert out["unpicklable"] == [4, False]  # the value does not pickle: computed here
     assert out["cancel_s"] < 5  # a 30 s child is killed, not waited for
     assert out["with_thread"] == [True, 4, False]  # another thread: no fork
@@ -134,6 +156,48 @@ def test_background_value_fallbacks_and_cancel():
     assert out["no_timeout"] == [12, True]  # timeout=None: the child's value, however late
     assert out["interrupt"] == "raised" and out["children_left"] is False
     assert out["no_stdout"] == 25
+
+
+ORPHAN_SCRIPT = textwrap.dedent("""
+    import os, signal, time
+    from rcc_opt.background import Background
+
+    def sleep_long(x):
+        time.sleep(60)
+        return x
+
+    j = Background(sleep_long, 1)
+    print("CHILD", j.pid, flush=True)
+    time.sleep(0.5)  # the child is past its start (there it checks that its parent lives)
+    os.kill(os.getpid(), signal.SIGKILL)  # the parent killed (kill -9, a timeout): no cleanup
+""")
+
+
+def _alive(pid: int) -> bool:
+    """Whether process pid runs (a zombie waiting to be reaped counts as dead)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forks on Linux only")
+def test_a_child_dies_with_its_parent():
+    """A killed parent leaves no child computing (the design's child may run for minutes)."""
+    import time
+
+    p = subprocess.run([sys.executable, "-c", ORPHAN_SCRIPT], capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == -9
+    pid = int([x for x in p.stdout.splitlines() if x.startswith("CHILD")][0].split()[1])
+    end = time.monotonic() + 10
+    while _alive(pid) and time.monotonic() < end:
+        time.sleep(0.05)
+    alive = _alive(pid)
+    if alive:  # do not leave it behind
+        os.kill(pid, 9)
+    assert not alive
 
 
 def test_rcc_opt_serial_turns_the_child_off():

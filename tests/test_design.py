@@ -473,7 +473,12 @@ def test_a_solved_nlp_returns_its_solution_without_ipopt(monkeypatch):
     second = again.solve(worse)
     assert not calls and second.iterations == 0 and second.success
     assert second.objective == first.objective and second.support == first.support
-    assert second.lam == first.lam
+    # and it is this NLP's solution: its objective at that support (to IPOPT's tolerance on
+    # the epigraph rows, 5e-7 relative here), every row met
+    assert again.start_t(second.support) * again.scale == pytest.approx(second.objective,
+                                                                         rel=1e-5)
+    g = again.g_at(second.support) + again.isobj * again.start_t(second.support)
+    assert np.all(g >= np.array(again.lbg) - 1e-6) and np.all(g <= np.array(again.ubg) + 1e-6)
     assert np.array_equal(np.asarray(second.d_scenarios), np.asarray(first.d_scenarios))
     again.solve(worse, radius=0.1)  # a trust region: IPOPT runs
     assert calls
@@ -935,8 +940,9 @@ def test_spec_with_a_certified_design_is_never_called_infeasible():
 
 
 def _spy_phases(monkeypatch) -> list:
-    """Record (phase, second_try) of every IPOPT solve of the designs that follow (phase 1: the
-    starts on the corners; phase 2: the exchange loop with the box search)."""
+    """Record (phase, second_try) of every DesignNLP.solve of the designs that follow (an IPOPT
+    solve unless the NLP returns a stored solution; phase 1: the starts on the corners; phase 2:
+    the exchange loop with the box search)."""
     import rcc_opt.design.nlp as nlp_mod
     import rcc_opt.design.solve as S
 
@@ -983,6 +989,15 @@ def test_phase_two_reuses_the_converged_phase_one_solve(monkeypatch):
 
     real_phase2 = S._phase2
     monkeypatch.setattr(S, "_phase2", lambda *a, **k: real_phase2(*a[:8]))  # no known: solve
+    import rcc_opt.design.nlp as nlp_mod
+
+    spied = nlp_mod.DesignNLP.solve
+
+    def forgetful(self, start, radius=np.inf, **kw):  # nor a stored solution: IPOPT solves
+        self._solved.clear()
+        return spied(self, start, radius, **kw)
+
+    monkeypatch.setattr(nlp_mod.DesignNLP, "solve", forgetful)
     calls.clear()
     r2 = design(spec)
     assert [p for p, _ in calls].count(2) > 0  # without the reuse phase 2 solves

@@ -587,8 +587,9 @@ class DesignNLP:
         this same NLP (the working set ended with every row met), and IPOPT started on it
         took about 10 iterations to return it (the barrier parameter starts again from
         mu_init), 28 ms each on design_uncertain, where three of six solves were such
-        re-solves.  The solution's values are in physical units (objective, sensitivities),
-        so a different objective scale of this NLP does not change them.  The NLP on fixed
+        re-solves.  The solution keeps the objective scale it was solved with
+        (``NLPSolution.scale``; its multipliers are relative to it, and every use multiplies
+        them by it), so its objective and sensitivities in N hold at this NLP's scale too.  The NLP on fixed
         templates is smooth but not always convex, so a better given start is solved from.
         """
         t0 = time.perf_counter()
