@@ -98,7 +98,24 @@ def versions() -> dict:
             out[pkg] = importlib.metadata.version(pkg)
         except importlib.metadata.PackageNotFoundError:
             out[pkg] = "not installed"
+    out["rcc_opt commit"] = _commit()
     return out
+
+
+def _commit() -> str:
+    """The checkout's commit (short hash; "+ changes" if the tracked files differ from it),
+    or "unknown" outside a git checkout."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, text=True,
+                              capture_output=True, timeout=10)
+        dirty = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "rcc_opt", "benchmarks"],
+                               cwd=root, capture_output=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    if head.returncode != 0:
+        return "unknown"
+    return head.stdout.strip() + (" + changes" if dirty.returncode == 1 else "")
 
 
 def design_specs(quick: bool = False, names=None) -> list[Path]:
