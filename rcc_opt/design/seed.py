@@ -464,13 +464,15 @@ def solve_seed(spec) -> SeedResult:
 
 
 def _active(con) -> bool:
-    """True when a GP constraint is tight at the solution (relative slack below 1e-5)."""
+    """True when a GP constraint lhs <= rhs is tight at the solution (relative slack below
+    1e-5).  Each side is evaluated once: a cvxpy expression's value walks its tree, and these
+    evaluations were 13 of the seed's 21 ms (an earlier ``violation() > -1e-9`` test, a third
+    walk, always held: an inequality's violation is max(lhs - rhs, 0))."""
     try:
-        return bool(con.violation() > -1e-9) and abs(float(con.args[0].value)
-                                                      - float(con.args[1].value)) <= 1e-5 * max(
-            abs(float(con.args[1].value)), 1e-12)
+        lv, rv = float(con.args[0].value), float(con.args[1].value)
     except Exception:  # pragma: no cover - a constraint without values
         return False
+    return abs(lv - rv) <= 1e-5 * max(abs(rv), 1e-12)
 
 
 def _geo(iv, floor=0.0) -> float:
