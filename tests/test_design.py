@@ -512,6 +512,26 @@ def test_a_design_result_pickles_without_the_problem_caches(results):
     assert pb._memo  # the cache works again after unpickling
 
 
+def test_a_design_frees_its_problem_without_the_cycle_collector():
+    """A finished design holds no reference cycle through its problem: the NLP solutions the
+    problem stores keep the NLP's graph, not the DesignNLP that points back at the problem
+    (with the cycle, 20 of 40 designs' problems, 2 MB each, stayed alive in a study's loop)."""
+    import gc
+    import weakref
+
+    spec = load_spec(ROOT / "problems" / "design_uncertain.toml")
+    gc.collect()
+    gc.disable()
+    try:
+        r = design(spec)
+        assert r.problem._nlps  # solutions were stored
+        ref = weakref.ref(r.problem)
+        del r
+        assert ref() is None
+    finally:
+        gc.enable()
+
+
 def test_never_optimal_when_ipopt_did_not_converge(monkeypatch):
     """If no IPOPT solve converges, the design may be certified but is not called optimal."""
     import dataclasses

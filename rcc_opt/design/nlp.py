@@ -240,17 +240,35 @@ def build_template(problem: RobustProblem, tpl: Template, fast: bool = True):
     return ca.Function("tpl", [Kx, Kt, Lg, d], outs), [n for n, _ in other]
 
 
+def _dldp(fns: dict, G, zz, Pv, p, z, lam_g) -> np.ndarray:
+    """d/dp of the Lagrangian t + lam' g at (z, lam_g) for parameter values p, without the
+    objective scale's entry (DesignNLP.dLdp); the function is built on first use into fns."""
+    import casadi as ca
+
+    fn = fns.get("dLdp")
+    if fn is None:
+        lam = ca.MX.sym("lam", G.shape[0])
+        fn = fns["dLdp"] = ca.Function("dLdp", [zz, Pv, lam], [ca.jacobian(ca.dot(lam, G), Pv)])
+    return np.array(fn(z, p, lam_g)).ravel()[:-1]
+
+
 class _LazySens:
-    """d(objective)/d(scenario data), (5, N) in N per unit, computed on first use only."""
+    """d(objective)/d(scenario data), (5, N) in N per unit, computed on first use only.
+
+    It keeps the NLP's graph, functions and parameter values, not the DesignNLP: a solution
+    the problem stores (DesignNLP.solve) would otherwise hold the DesignNLP and with it the
+    problem, a reference cycle that only the cyclic garbage collector frees (20 of 40
+    designs' problems were still alive after 40 designs, 2 MB each)."""
 
     def __init__(self, nlp, z, lam_g):
-        self._args = (nlp, z, lam_g)
+        self._args = (nlp._fns, nlp._G, nlp._zz, nlp._Pv, nlp.p_all, nlp.scale, z, lam_g)
         self._val = None
 
     def __array__(self, dtype=None, copy=None):
         if self._val is None:
-            nlp, z, lam_g = self._args
-            self._val = nlp.dLdp(z, lam_g).reshape(len(SCENARIO_FIELDS), -1, order="F") * nlp.scale
+            fns, G, zz, Pv, p, scale, z, lam_g = self._args
+            self._val = (_dldp(fns, G, zz, Pv, p, z, lam_g)
+                         .reshape(len(SCENARIO_FIELDS), -1, order="F") * scale)
         return self._val if dtype is None else self._val.astype(dtype)
 
     def __getitem__(self, k):
@@ -451,14 +469,7 @@ class DesignNLP:
 
     def dLdp(self, z, lam_g):
         """d(objective)/d(scenario data): d/dp of the Lagrangian t + lam' g at the solution."""
-        import casadi as ca
-
-        fn = self._fns.get("dLdp")
-        if fn is None:
-            lam = ca.MX.sym("lam", self._G.shape[0])
-            fn = self._fns["dLdp"] = ca.Function("dLdp", [self._zz, self._Pv, lam],
-                                                 [ca.jacobian(ca.dot(lam, self._G), self._Pv)])
-        return np.array(fn(z, self.p_all, lam_g)).ravel()[:-1]
+        return _dldp(self._fns, self._G, self._zz, self._Pv, self.p_all, z, lam_g)
 
     def distance(self, a: dict, b: dict) -> float:
         """Largest change of a scaled design variable between two supports."""
