@@ -103,13 +103,14 @@ def versions() -> dict:
 
 
 def _commit() -> str:
-    """The checkout's commit (short hash; "+ changes" if the tracked files differ from it),
-    or "unknown" outside a git checkout."""
+    """The checkout's commit (short hash; "+ changes" if the code, rcc_opt/ or the benchmark
+    scripts, differs from it; a results.md not yet committed does not count), or "unknown"
+    outside a git checkout."""
     root = Path(__file__).resolve().parent.parent
     try:
         head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, text=True,
                               capture_output=True, timeout=10)
-        dirty = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "rcc_opt", "benchmarks"],
+        dirty = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", "rcc_opt", "benchmarks/*.py"],
                                cwd=root, capture_output=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return "unknown"

@@ -26,6 +26,9 @@ import sys
 _OK = b"o"
 _ERR = b"e"  # the function raised: (exception, formatted traceback) follow
 _PR_SET_PDEATHSIG = 1  # prctl(2)
+# a child that has not answered after this long is killed and the value computed here (the
+# children of the CLI take about a second; a deadlocked one must not hang the command)
+TIMEOUT_S = 300.0
 
 
 def _die_with_parent(parent: int) -> None:
@@ -40,9 +43,6 @@ def _die_with_parent(parent: int) -> None:
         pass
     if os.getppid() != parent:
         os._exit(1)
-# a child that has not answered after this long is killed and the value computed here (the
-# children of the CLI take about a second; a deadlocked one must not hang the command)
-TIMEOUT_S = 300.0
 
 
 def _can_fork() -> bool:

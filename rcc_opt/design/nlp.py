@@ -241,8 +241,9 @@ def build_template(problem: RobustProblem, tpl: Template, fast: bool = True):
 
 
 def _dldp(fns: dict, G, zz, Pv, p, z, lam_g) -> np.ndarray:
-    """d/dp of the Lagrangian t + lam' g at (z, lam_g) for parameter values p, without the
-    objective scale's entry (DesignNLP.dLdp); the function is built on first use into fns."""
+    """d(objective)/d(scenario data): d/dp of the Lagrangian t + lam' g of an NLP (graph G
+    of (zz, Pv)) at the solution (z, lam_g) for parameter values p, without the objective
+    scale's entry of p; the CasADi function is built on first use into fns (_LazySens)."""
     import casadi as ca
 
     fn = fns.get("dLdp")
@@ -455,7 +456,7 @@ class DesignNLP:
         G = ca.vertcat(*g)
         self.gfun = ca.Function("g", [zz, Pv], [G])
         self._G, self._zz, self._Pv = G, zz, Pv
-        self._fns = {}  # functions built on first use ("dLdp"), shared with the cache entry
+        self._fns = {}  # built on first use (_dldp's "dLdp"), shared with the cache entry
         self._solvers = {}  # working set (row mask bytes) -> IPOPT solver on those rows
         # the graph, its functions and solvers: shared by every problem of the same structure
         # (not the problem itself, nor the per-design solutions)
@@ -466,10 +467,6 @@ class DesignNLP:
     @property
     def p_all(self):
         return np.concatenate([self.pval, [self.scale]])
-
-    def dLdp(self, z, lam_g):
-        """d(objective)/d(scenario data): d/dp of the Lagrangian t + lam' g at the solution."""
-        return _dldp(self._fns, self._G, self._zz, self._Pv, self.p_all, z, lam_g)
 
     def distance(self, a: dict, b: dict) -> float:
         """Largest change of a scaled design variable between two supports."""
@@ -600,8 +597,9 @@ class DesignNLP:
         mu_init), 28 ms each on design_uncertain, where three of six solves were such
         re-solves.  The solution keeps the objective scale it was solved with
         (``NLPSolution.scale``; its multipliers are relative to it, and every use multiplies
-        them by it), so its objective and sensitivities in N hold at this NLP's scale too.  The NLP on fixed
-        templates is smooth but not always convex, so a better given start is solved from.
+        them by it), so its objective and sensitivities in N hold at this NLP's scale too.
+        The NLP on fixed templates is smooth but not always convex, so a better given start
+        is solved from.
         """
         t0 = time.perf_counter()
         p = self.p_all
