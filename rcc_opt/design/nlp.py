@@ -237,6 +237,12 @@ def build_template(problem: RobustProblem, tpl: Template, fast: bool = True):
     Fz, fc, wedge, other = scenario_terms(problem, data, tpl, wrap(Kx), wrap(Kt), wrap(Lg))
     outs = [ca.vertcat(*[unwrap(e) for e in v]) if v else ca.SX(0, 1)
             for v in (Fz, fc, wedge, [e for _, e in other])]
+    # common subexpressions merged: the model's formulas recompute shared terms (A, B, D, the
+    # frame's clearances...) in every configuration and candidate; merged, a template has about
+    # half the instructions (303 -> 180 on design_uncertain's first), which every evaluation of
+    # g and of its Jacobian inside IPOPT runs.  The same operations on the same inputs: the
+    # values are the same
+    outs = ca.cse(outs)
     return ca.Function("tpl", [Kx, Kt, Lg, d], outs), [n for n, _ in other]
 
 
@@ -530,7 +536,18 @@ class DesignNLP:
                     "ipopt.bound_push": 1e-6, "ipopt.bound_frac": 1e-6,
                     # 3 variables: a quasi-Newton Hessian is cheap and avoids second
                     # derivatives through the whole scenario graph
-                    "ipopt.hessian_approximation": "limited-memory"}
+                    "ipopt.hessian_approximation": "limited-memory",
+                    # the KKT systems here have a few hundred rows; MUMPS's default
+                    # permutation and scaling before each factorisation (ICNTL(6) = 7) and the
+                    # Sherman-Morrison solve of the quasi-Newton update (2 back-solves per
+                    # stored pair) cost more than the factorisation itself.  Without the
+                    # permutation and with the update as extra rows of one augmented system,
+                    # a 4-variable, 100-row test NLP took 1.07 instead of 2.84 ms per
+                    # iteration, the 6 problems/ designs 19 % less time in all, and 127
+                    # designs (problems/ and 120 random specs) ended with the same statuses
+                    # and objectives to 1e-9 (scratch A/B of this session's note)
+                    "ipopt.mumps_permuting_scaling": 0,
+                    "ipopt.limited_memory_aug_solver": "extended"}
             if fallback:
                 # L-BFGS can stall near a degenerate optimum (a corner of the bounds with
                 # several active rows): on a random spec every phase-2 solve stopped at max_iter
@@ -542,8 +559,11 @@ class DesignNLP:
                 # the 120 designs took 51.6 s without second tries, 50.3 s with them in both
                 # phases and 47.7 s in phase 2 only (one run each; the phase-1 tries were the
                 # cost).  Not the first try: from far starts the exact Hessian is slower.
+                # MUMPS keeps its default permutation here: this is the robust try, on the
+                # more indefinite KKT systems of the exact Hessian, and it is rare
                 opts.update({"ipopt.hessian_approximation": "exact",
-                             "ipopt.max_iter": FALLBACK_MAX_ITER})
+                             "ipopt.max_iter": FALLBACK_MAX_ITER,
+                             "ipopt.mumps_permuting_scaling": 7})
             idx = np.flatnonzero(rows).tolist()
             nlp = {"x": self._zz, "p": self._Pv, "f": self._zz[-1], "g": self._G[idx]}
             return remember(self._solvers, key, ca.nlpsol("design", "ipopt", nlp, opts), 32)

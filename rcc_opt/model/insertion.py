@@ -76,14 +76,9 @@ def _entry_tol(a):
     return _REL * np.maximum(np.abs(a), 1.0)
 
 
-def _first_after(a, *roots):
-    """Smallest root strictly beyond a (inf if none)."""
-    best = np.full(np.shape(a), np.inf)
-    lim = a + _entry_tol(a)
-    for x in roots:
-        ok = np.isfinite(x) & (x > lim)
-        best = np.where(ok & (x < best), x, best)
-    return best
+def _beyond(x, lim):
+    """The root x where it is finite and strictly beyond the limit lim, else inf."""
+    return np.where(np.isfinite(x) & (x > lim), x, np.inf)
 
 
 
@@ -129,16 +124,18 @@ def _exit(base: int, q: Frame, a, at, prev):
     configuration just left, in this frame), whose boundary is always a root at the entry."""
     l_exit = np.full(np.shape(a), np.inf)
     nxt = np.full(np.shape(a), base)
-    a_at = a - 2 * _entry_tol(a)  # _first_after(a_at, x) accepts x = a
+    lim = a + _entry_tol(a)  # an exit lies beyond this
+    a_at = a - 2 * _entry_tol(a)
+    lim_at = a_at + _entry_tol(a_at)  # where a root at the entry counts: x = a lies beyond it
     cands = _exit_candidates(base, q)
     with np.errstate(invalid="ignore"):
         # two-point contact may begin at the entry only if it lasts: its other root (l2') lies
         # beyond the entry (a double root l2 = l2' is a touch, not a contact interval)
         two = [x for n, x in cands if n == TWO]
-        two_lasts = np.fmax.reduce(two) > a + _entry_tol(a) if two else True
+        two_lasts = np.fmax.reduce(two) > lim if two else True
     for n, x in cands:
         relax = at & (prev != n) & (two_lasts if n == TWO else True)
-        x = np.where(relax, _first_after(a_at, x), _first_after(a, x))
+        x = _beyond(x, np.where(relax, lim_at, lim))
         better = x < l_exit
         l_exit, nxt = np.where(better, x, l_exit), np.where(better, n, nxt)
     return l_exit, nxt
@@ -246,7 +243,10 @@ def evaluate_codes(code: np.ndarray, l: np.ndarray, p: Frame, rows: np.ndarray) 
 
 def contact_force(state: dict) -> np.ndarray:
     """Largest normal contact force of a state (N)."""
-    return np.max(np.stack([state[k] for k in FORCE_KEYS]), axis=0)
+    out = state[FORCE_KEYS[0]]
+    for k in FORCE_KEYS[1:]:
+        out = np.maximum(out, state[k])  # nan propagates, as in a max over the stacked forces
+    return out
 
 
 def _stationary(code: int, q: Frame):
@@ -264,7 +264,8 @@ class Peaks:
 
 def peaks(p: Frame, seg: Segments) -> Peaks:
     """Exact peak insertion force and peak normal contact force of every case over its insertion."""
-    N, K = seg.code.shape
+    N = seg.code.shape[0]
+    K = int(np.count_nonzero((seg.code >= 0).any(axis=0)))  # columns in use (a prefix)
     best_F = np.full(N, -np.inf)
     best_Fl = np.full(N, np.nan)
     best_f = np.full(N, -np.inf)
@@ -287,7 +288,9 @@ def peaks(p: Frame, seg: Segments) -> Peaks:
             with np.errstate(divide="ignore", invalid="ignore"):
                 st = cf.evaluate(int(c), L, q2)
             Fz, fc = st["Fz"], contact_force(st)
-            iF, jf = np.nanargmax(Fz, axis=1), np.nanargmax(fc, axis=1)
+            # the first largest candidate of each case, nan ignored (np.nanargmax, without its
+            # copies and checks: a tenth of an evaluation of 8 cases)
+            iF, jf = (np.argmax(np.where(np.isnan(v), -np.inf, v), axis=1) for v in (Fz, fc))
             ar = np.arange(rows.size)
             vF, vf = Fz[ar, iF], fc[ar, jf]
             upd = vF > best_F[rows]
