@@ -241,6 +241,50 @@ def test_evaluation_memo_is_keyed_by_support_and_scenarios():
     assert c is not a and len(c.peak_contact_force) == len(sc) - 1
 
 
+
+def _case_arrays(res) -> dict:
+    """Every array of a CaseResults (its frame's and segments' too), by field name."""
+    out = {}
+    for f in dataclasses.fields(res):
+        v = getattr(res, f.name)
+        if dataclasses.is_dataclass(v):
+            out.update({f"{f.name}.{g.name}": np.asarray(getattr(v, g.name))
+                        for g in dataclasses.fields(v)})
+        else:
+            out[f.name] = np.asarray(v)
+    return out
+
+
+@pytest.mark.parametrize("name", ["design_paper", "design_uncertain",
+                                  "design_horizontal_payload"])
+def test_the_screen_gives_each_start_its_own_evaluation(name):
+    """design_starts evaluates the named starts in the screen's vectorised call, and a run's
+    first evaluation is its start's rows of it (RobustProblem.prime): those rows must be
+    bitwise the results of evaluating the start alone, for every start, every field."""
+    from rcc_opt.design.solve import design_starts, midpoint
+
+    pb = build_problem(load_spec(ROOT / "problems" / f"{name}.toml"))
+    mid = midpoint(pb)
+    warm = {"Kx": mid["Kx"] * 1.7, "Kt": mid["Kt"] / 2.3, "Lg": mid["Lg"] * 0.9}
+    seed = {"Kx": mid["Kx"] / 3.1, "Kt": mid["Kt"] * 1.9, "Lg": mid["Lg"] * 1.1}
+    evaluated = {}
+    starts = design_starts(pb, seed, warm, evaluated)
+    assert [n for n, _ in starts][:3] == ["warm start", "seed", "bound midpoint"]
+    assert set(evaluated) == {n for n, _ in starts} and len(starts) == 5
+    sc = pb.corner_scenarios()
+    for n, x in starts:
+        alone = _case_arrays(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], sc))
+        primed = _case_arrays(evaluated[n])
+        assert alone.keys() == primed.keys()
+        for k, a in alone.items():
+            assert a.shape == primed[k].shape and np.array_equal(a, primed[k], equal_nan=True), \
+                (n, k)
+    # primed, the run's first evaluation is that object, and it is the support's own
+    x = starts[3][1]
+    pb.prime(x, sc, evaluated[starts[3][0]])
+    assert pb.evaluate(dict(x), sc) is evaluated[starts[3][0]]
+    assert pb.evaluate(starts[4][1], sc) is not evaluated[starts[3][0]]
+
 def test_built_nlps_die_with_their_problem():
     """A finished design leaves its problem (and the solutions its NLPs found) behind, and the
     shared cache of built NLPs stays bounded (a study of many designs in one worker must not

@@ -164,8 +164,7 @@ class RobustProblem:
         Kx, Kt, Lg = support["Kx"], support["Kt"], support["Lg"]
         key = None
         if all(np.ndim(v) == 0 for v in (Kx, Kt, Lg)):
-            key = (float(Kx), float(Kt), float(Lg),
-                   *(getattr(sc, f).tobytes() for f in ("eps0", "theta0", "mu", "r", "R")))
+            key = self._memo_key(support, sc)
             hit = self._memo.get(key)
             if hit is not None:
                 return hit
@@ -173,6 +172,18 @@ class RobustProblem:
         if key is not None:
             remember(self._memo, key, res, MEMO_SIZE)
         return res
+
+    @staticmethod
+    def _memo_key(support: dict, sc: Scenarios) -> tuple:
+        return (float(support["Kx"]), float(support["Kt"]), float(support["Lg"]),
+                *(getattr(sc, f).tobytes() for f in ("eps0", "theta0", "mu", "r", "R")))
+
+    def prime(self, support: dict, sc: Scenarios, res: CaseResults) -> None:
+        """Memoise ``res`` as :meth:`evaluate`'s result of the scalar ``support`` on ``sc``: the
+        rows of a vectorised evaluation of many supports (design/solve.py, the multi-start's
+        screen), which are bitwise those of evaluating the support alone (each case is
+        computed elementwise; tests/test_design.py checks it)."""
+        remember(self._memo, self._memo_key(support, sc), res, MEMO_SIZE)
 
     def _evaluate(self, Kx, Kt, Lg, sc: Scenarios) -> CaseResults:
         de, dt = self.sag(Kx, Kt, Lg)

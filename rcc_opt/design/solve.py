@@ -203,6 +203,11 @@ def support_grid(problem: RobustProblem, n: int) -> dict:
 
 def robust_value(problem: RobustProblem, supports: dict, sc: Scenarios) -> tuple[np.ndarray, np.ndarray]:
     """Worst objective and worst normalised constraint margin of many supports over ``sc``."""
+    return _robust_eval(problem, supports, sc)[:2]
+
+
+def _robust_eval(problem: RobustProblem, supports: dict, sc: Scenarios):
+    """:func:`robust_value` and the CaseResults of every (support, scenario), support-major."""
     n = len(supports["Kx"])
     m = len(sc)
     rep = {k: np.repeat(v, m) for k, v in supports.items()}
@@ -214,7 +219,7 @@ def robust_value(problem: RobustProblem, supports: dict, sc: Scenarios) -> tuple
     scale = _margin_scale(problem)
     mm = np.min(np.stack([v.reshape(n, m).min(axis=1) / scale[UNIT_OF[k]]
                           for k, v in marg.items()]), axis=0)
-    return worst, mm
+    return worst, mm, res
 
 
 def _margin_scale(problem: RobustProblem) -> dict:
@@ -410,34 +415,56 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
 
 
 def design_starts(problem: RobustProblem, seed_support: dict | None = None,
-                  warm_start: dict | None = None) -> list[tuple[str, dict]]:
+                  warm_start: dict | None = None,
+                  evaluated: dict | None = None) -> list[tuple[str, dict]]:
     """The multi-start list, in order: warm start, GP seed, bound midpoint, and the best points
     of distinct L_g regions of a coarse support grid screened on the corner scenarios (the
-    robust objective is not convex in (K_x, K_theta, L_g); the best certified design wins)."""
+    robust objective is not convex in (K_x, K_theta, L_g); the best certified design wins).
+
+    evaluated: if given, filled with start name -> CaseResults of that start on the corner
+    scenarios.  The named starts are evaluated in the screen's vectorised call, and each run's
+    first evaluation is its start's (RobustProblem.prime): one call instead of one per start,
+    whose fixed cost (about 5 ms for 8 scenarios) is most of an evaluation this small."""
     starts = []
     if warm_start is not None:
         starts.append(("warm start", dict(warm_start)))
     if seed_support:
         starts.append(("seed", dict(seed_support)))
-    starts.append(("bound midpoint", midpoint(problem)))
+    starts.append(("bound midpoint", {v: float(x) for v, x in midpoint(problem).items()}))
     sup = support_grid(problem, SCREEN_GRID)
-    worst, marg = robust_value(problem, sup, problem.corner_scenarios())
+    n = len(sup["Kx"])
+    both = {v: np.append(sup[v], [float(x[v]) for _, x in starts]) for v in VARIABLES}
+    corners = problem.corner_scenarios()
+    worst, marg, res = _robust_eval(problem, both, corners)
+    worst, marg = worst[:n], marg[:n]  # the grid's, for the picks
     feas = marg >= 0
     order = np.argsort(np.where(feas, worst, np.inf)) if feas.any() else np.argsort(-marg)
-    picked = _distinct_lg(problem, sup, order, 2)
-    return starts + [(f"grid point {k + 1}", x) for k, x in enumerate(picked)]
+    picked = _distinct_lg_rows(problem, sup, order, 2)
+    grid = [(f"grid point {k + 1}", x) for k, (_, x) in enumerate(picked)]
+    if evaluated is not None:
+        m = len(corners)
+        rows = [n + j for j in range(len(starts))] + [i for i, _ in picked]
+        for (name, _), i in zip(starts + grid, rows):
+            evaluated[name] = res.take(slice(i * m, (i + 1) * m))
+    return starts + grid
 
 
 def _distinct_lg(problem: RobustProblem, sup: dict, order, k: int, avoid=()) -> list[dict]:
     """The first k supports of grid ``sup`` in ``order`` whose L_g differ pairwise by more than
     a fifth of the L_g range's top, skipping any at a support in ``avoid``."""
+    return [x for _, x in _distinct_lg_rows(problem, sup, order, k, avoid)]
+
+
+def _distinct_lg_rows(problem: RobustProblem, sup: dict, order, k: int, avoid=()) -> list:
+    """:func:`_distinct_lg` as (grid index, support) pairs."""
     picked: list = []
     for i in order:
         x = {v: float(sup[v][i]) for v in VARIABLES}
         if any(_same_support(problem, x, y) for y in avoid):
             continue
-        if all(abs(x["Lg"] - y["Lg"]) > 0.2 * max(problem.bounds["Lg"][1], 1e-9) for y in picked):
-            picked.append(x)
+        if all(abs(x["Lg"] - y["Lg"]) > 0.2 * max(problem.bounds["Lg"][1], 1e-9)
+               for _, y in picked):
+            picked.append((int(i), x))
         if len(picked) == k:
             break
     return picked
@@ -526,7 +553,8 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
     if use_seed:
         seed = run_seed(spec, problem)
         say(f"seed: {seed['status']} in {seed['time_s']:.3f} s")
-    starts = design_starts(problem, seed.get("support_internal"), warm_start)
+    evaluated: dict = {}
+    starts = design_starts(problem, seed.get("support_internal"), warm_start, evaluated)
     corners = problem.corner_scenarios()
     log: list = []
     # phase 1: every start on the corner scenarios only (cheap); phase 2: the full exchange
@@ -534,6 +562,7 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
     phase1 = []
     paths: list = []
     for name, start in starts:
+        problem.prime(start, corners, evaluated[name])  # the run's first evaluation
         xn, sol, sc, w, info = _exchange(problem, start, corners, log, None, max_outer=8,
                                          paths=paths)
         if xn is None:

@@ -5,7 +5,7 @@ It never sees a spec; :mod:`rcc_opt.evaluate` maps a spec onto it.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -58,6 +58,16 @@ class CaseResults:
 
     def __len__(self):
         return self.sigma.shape[0]
+
+    def take(self, idx) -> "CaseResults":
+        """The results of cases ``idx`` (an index array or a slice): each case's results do
+        not depend on the other cases evaluated with it (tests/test_model.py)."""
+        out = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            out[f.name] = (ins._take(v, idx) if f.name == "frame"
+                           else v.take(idx) if f.name == "segments" else v[idx])
+        return CaseResults(**out)
 
     @property
     def eps0(self):

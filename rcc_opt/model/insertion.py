@@ -161,6 +161,11 @@ class Segments:
     def names(self, i: int) -> list[str]:
         return [cf.NAMES[int(c)] for c in self.code[i] if c >= 0]
 
+    def take(self, idx) -> "Segments":
+        """The sequences of cases ``idx`` (an index array or a slice)."""
+        return Segments(code=self.code[idx], start=self.start[idx], end=self.end[idx],
+                        exit=self.exit[idx], complete=self.complete[idx])
+
 
 def sequence(p: Frame, depth) -> Segments:
     """Event-driven configuration sequence of every case down to the hole depth."""
