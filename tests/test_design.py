@@ -210,6 +210,49 @@ def test_working_set_solution_solves_the_full_nlp(name):
     assert np.count_nonzero(lam) < len(lam) // 2  # exact zeros: rows left out of the set
 
 
+@pytest.mark.parametrize("name, change", [
+    ("design_paper", {}), ("design_uncertain", {}), ("design_tight_fit", {}),
+    ("design_horizontal_payload", {}),
+    ("design_paper", {"max_contact_force": 3.0, "objective": "peak_insertion_force"})])
+def test_nlp_rows_are_the_numeric_models_values(name, change):
+    """The NLP's rows at a support on its own templates (nlp.rows_function, one map call per
+    template) give the numeric model's worst force per scenario and its peak insertion and
+    contact forces over the limits, each scenario's objective rows attributed to it."""
+    from rcc_opt.design.nlp import DesignNLP, identify_templates
+    from rcc_opt.design.solve import midpoint, support_grid
+
+    spec = dataclasses.replace(load_spec(ROOT / "problems" / f"{name}.toml"), **change)
+    pb = build_problem(spec)
+    assert (pb.max_contact_force is not None) == ("max_contact_force" in change)
+    grid = support_grid(pb, 3)
+    sc = pb.corner_scenarios()
+    checked = []
+    for x in [midpoint(pb)] + [{v: float(grid[v][i]) for v in grid} for i in (0, 13, 26)]:
+        res = pb.evaluate(x, sc)
+        if not res.model_valid.all() or not res.chamfer_crossed.all():
+            continue
+        nlp = DesignNLP(pb, sc, identify_templates(pb, x, sc), scale=7.0)
+        g, name_of = nlp.g_at(x), np.array(nlp.gname)
+        assert set(name_of) >= {"objective", "insertion_force", "no_wedging", "model_validity"}
+        for kind, (lo, hi) in {"objective": (0, np.inf), "insertion_force": (-np.inf, 1),
+                               "no_wedging": (0, np.inf)}.items():
+            assert np.all(np.array(nlp.lbg)[name_of == kind] == lo), kind
+            assert np.all(np.array(nlp.ubg)[name_of == kind] == hi), kind
+        # t = 0: an objective row is -F / scale; the largest of a scenario is its peak force
+        obj = pb.objective_values(res)
+        for j in range(len(sc)):
+            mine = (name_of == "objective") & (nlp.gscen == j)
+            assert mine.any()
+            assert -g[mine].min() * 7.0 == pytest.approx(obj[j], rel=1e-9, abs=1e-12)
+        Fz = g[name_of == "insertion_force"].max() * pb.max_insertion_force
+        assert Fz == pytest.approx(np.max(res.peak_insertion_force), rel=1e-9)
+        if pb.max_contact_force is not None:
+            fc = g[name_of == "contact_force_limit"].max() * pb.max_contact_force
+            assert fc == pytest.approx(np.max(res.peak_contact_force), rel=1e-9)
+        checked.append(x)
+    assert len(checked) >= 3
+
+
 def test_line_search_only_accepts_feasible_improvements():
     from rcc_opt.design.solve import _line_search, evaluate_worst, midpoint
 

@@ -220,6 +220,46 @@ def template_function(problem: RobustProblem, tpl: Template):
     return _CACHE[key]
 
 
+# the kinds of a template's NLP rows, in DesignNLP's order, with their bounds (normalised)
+ROW_BOUNDS = {"objective": (0.0, np.inf), "insertion_force": (-np.inf, 1.0),
+              "contact_force_limit": (-np.inf, 1.0), "no_wedging": (0.0, np.inf)}
+
+
+def rows_function(problem: RobustProblem, tpl: Template):
+    """(CasADi Function, blocks) of the NLP rows of one scenario of template ``tpl``.
+
+    The Function maps (Kx, Kt, Lg, scenario data, t, objective scale s) to one column: the
+    objective rows t - F/s (F the objective's candidates), the insertion-force limits
+    F_z/F_max, the contact-force limits f/f_max (when a limit is given), the wedging margins
+    and the other margins of :func:`template_function`; blocks: (row kind, count) in that order
+    (an other margin is a kind of its own).  The normalisations are part of the cached SX graph,
+    so a DesignNLP's MX graph is one map call per template: every CasADi operator on MX costs
+    about 0.1 ms from Python (SWIG's overload resolution), and building the rows there took
+    most of the 8-10 ms of a new DesignNLP."""
+    key = ("rows", tpl, problem.w, problem.alpha, problem.depth, problem.payload_force,
+           problem.payload_arm, problem.objective, problem.max_insertion_force,
+           problem.max_contact_force)
+    if key in _CACHE:
+        return _CACHE[key]
+    import casadi as ca
+
+    fn, names = template_function(problem, tpl)
+    Kx, Kt, Lg, t, s = (ca.SX.sym(n) for n in ("Kx", "Kt", "Lg", "t", "s"))
+    d = ca.SX.sym("d", len(SCENARIO_FIELDS))
+    Fz, fc, wedge, other = fn(Kx, Kt, Lg, d)
+    obj = fc if problem.objective == "peak_contact_force" else Fz
+    parts = [("objective", t - obj / s), ("insertion_force", Fz / problem.max_insertion_force)]
+    if problem.max_contact_force is not None:
+        parts.append(("contact_force_limit", fc / problem.max_contact_force))
+    parts.append(("no_wedging", wedge))
+    parts += [(n, other[r]) for r, n in enumerate(names)]
+    parts = [(n, e) for n, e in parts if e.shape[0]]
+    rows = ca.vertcat(*[e for _, e in parts]) if parts else ca.SX(0, 1)
+    out = (ca.Function("rows", [Kx, Kt, Lg, d, t, s], [rows]),
+           [(n, e.shape[0]) for n, e in parts])
+    return remember(_CACHE, key, out, 512)
+
+
 def build_template(problem: RobustProblem, tpl: Template, fast: bool = True):
     """(Function, names of the other margins) of :func:`template_function`, built anew.
 
@@ -405,30 +445,29 @@ class DesignNLP:
             gname.extend([name] * n)
             gscen.extend([-1] * n if scen is None else scen)
 
-        obj_is_contact = problem.objective == "peak_contact_force"
-        Fmax = problem.max_insertion_force
-        fmax = problem.max_contact_force
         groups: dict = {}
         for j, tpl in enumerate(templates):
             groups.setdefault(tpl, []).append(j)
         for tpl, cols in groups.items():
-            fn, names = template_function(problem, tpl)
-            outs = fn.map(len(cols))(Kx, Kt, Lg, P[:, cols])
-            Fz, fc, wedge, other = (ca.vec(o) for o in outs)
-            obj = fc if obj_is_contact else Fz
-            if obj.shape[0]:
-                per = obj.shape[0] // len(cols)  # vec is column-major: one scenario after another
-                add(t - obj / s_obj, 0.0, ca.inf, "objective", [c for c in cols for _ in range(per)])
-            if Fz.shape[0]:
-                add(Fz / Fmax, -ca.inf, 1.0, "insertion_force")
-            if fmax is not None and fc.shape[0]:
-                add(fc / fmax, -ca.inf, 1.0, "contact_force_limit")
-            if wedge.shape[0]:
-                add(wedge, 0.0, ca.inf, "no_wedging")
-            if other.shape[0]:
-                k = len(names)
-                for r in range(k):  # names repeat per scenario column (column-major vec)
-                    add(other[r::k], 0.0, ca.inf, names[r])
+            fn, blocks = rows_function(problem, tpl)
+            R, n = sum(c for _, c in blocks), len(cols)
+            if not R:
+                continue
+            # one column of rows per scenario; vec runs scenario after scenario, and the rows
+            # are taken kind by kind (each kind's rows of every scenario in turn)
+            v = ca.vec(fn.map(n)(Kx, Kt, Lg, P[:, cols], t, s_obj))
+            perm, off = [], 0
+            for kind, c in blocks:
+                idx = [j * R + off + i for j in range(n) for i in range(c)]
+                perm += idx
+                lo, hi = ROW_BOUNDS.get(kind, (0.0, np.inf))
+                lbg.extend([lo] * len(idx))
+                ubg.extend([hi] * len(idx))
+                gname.extend([kind] * len(idx))
+                gscen.extend([cols[j] for j in range(n) for _ in range(c)] if kind == "objective"
+                             else [-1] * len(idx))
+                off += c
+            g.append(v[perm])
         # model validity of the one-point formulas: K_theta > K_x (mu r)^2/4 [10]-[11]
         mur = max(problem.mu) * max(r for r, _ in problem.radii)
         add(Kt / (Kx * mur**2 / 4) - 1.01 + 0 * t, 0.0, ca.inf, "model_validity")
