@@ -322,6 +322,21 @@ def test_the_screen_gives_each_start_its_own_evaluation(name):
         for k, a in alone.items():
             assert a.shape == primed[k].shape and np.array_equal(a, primed[k], equal_nan=True), \
                 (n, k)
+    # the screen picks the grid points of one evaluation of the whole grid on every corner
+    from rcc_opt.design.solve import (SCREEN_GRID, _distinct_lg, _screen, robust_value,
+                                      support_grid)
+
+    for change in ({}, {"max_insertion_force": 1e-3}):  # the second: nothing feasible
+        p2 = build_problem(dataclasses.replace(pb.spec, **change))
+        grid = support_grid(p2, SCREEN_GRID)
+        w, m = robust_value(p2, grid, sc)
+        order = np.argsort(np.where(m >= 0, w, np.inf)) if (m >= 0).any() else np.argsort(-m)
+        assert (m >= 0).any() != bool(change)
+        ws, ms, _, _ = _screen(p2, grid, [], sc)  # split in two on design_uncertain
+        assert np.array_equal(ms >= 0, m >= 0)
+        assert np.array_equal(np.where(ms >= 0, ws, np.inf), np.where(m >= 0, w, np.inf))
+        picks = [x for n, x in design_starts(p2, seed, warm) if n.startswith("grid point")]
+        assert picks == _distinct_lg(p2, grid, order, 2) and len(picks) == 2
     # primed, the run's first evaluation is that object, and it is the support's own
     x = starts[3][1]
     pb.prime(x, sc, evaluated[starts[3][0]])

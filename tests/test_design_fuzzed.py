@@ -313,3 +313,48 @@ def test_a_solve_stopped_by_its_trust_region_does_not_end_the_search():
     assert not r.history[-1].get("trust_bound")
     again = design(r.problem.spec, warm_start=r.support)
     assert again.objective >= r.objective * (1 - 1e-6)
+
+
+# rich seed 3, case 2: a support can wedge at the least friction (0.247) and not at the largest
+# (the full model's wedging is not monotone in friction); the start screen's first pass on the
+# largest-friction, smallest-clearance corners (design/solve.py, _screen) must not call such a
+# support feasible
+LOW_FRICTION_WEDGE_SPEC = """
+name = "wedges_at_low_friction"
+[peg]
+diameter = {min = "33.32095341803415 mm", max = "33.32495531178929 mm"}
+[hole]
+diameter = {min = "33.342802756309794 mm", max = "33.34680465006493 mm"}
+chamfer_width = "2.3485047451182814 mm"
+chamfer_angle = "38.78745664213173 deg"
+depth = "56.656417495761346 mm"
+[contact]
+friction = {min = 0.24735441663493996, max = 0.3135440553998761}
+[errors]
+lateral = {min = "-0.25344327134650135 mm", max = "0.45111941445053955 mm"}
+angular = {min = "-0.0755415286941767 deg", max = "0.030190641896332325 deg"}
+""" + PAPER_BOUNDS + """\
+force_direction_error = "7.59517366367346 deg"
+[objective]
+minimize = "peak_insertion_force"
+"""
+
+
+def test_start_screen_is_one_evaluation_of_every_corner():
+    """The screen's two passes give the order of one evaluation on every corner scenario."""
+    import tomllib
+
+    from rcc_opt.design.problem import build_problem
+    from rcc_opt.design.solve import SCREEN_GRID, _screen
+    from rcc_opt.spec import parse_spec
+
+    pb = build_problem(parse_spec(tomllib.loads(LOW_FRICTION_WEDGE_SPEC)))
+    sc = pb.corner_scenarios()
+    grid = support_grid(pb, SCREEN_GRID)
+    w, m = robust_value(pb, grid, sc)
+    first = (sc.mu == max(pb.mu)) & (sc.R - sc.r == min(R - r for r, R in pb.radii))
+    _, m1 = robust_value(pb, grid, sc.take(np.flatnonzero(first)))
+    assert 8 < len(sc) and ((m1 >= 0) & (m < 0)).any()  # the case this spec is here for
+    ws, ms, _, _ = _screen(pb, grid, [], sc)
+    assert np.array_equal(ms >= 0, m >= 0)
+    assert np.array_equal(np.where(ms >= 0, ws, np.inf), np.where(m >= 0, w, np.inf))

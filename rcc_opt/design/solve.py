@@ -432,21 +432,67 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
         starts.append(("seed", dict(seed_support)))
     starts.append(("bound midpoint", {v: float(x) for v, x in midpoint(problem).items()}))
     sup = support_grid(problem, SCREEN_GRID)
-    n = len(sup["Kx"])
-    both = {v: np.append(sup[v], [float(x[v]) for _, x in starts]) for v in VARIABLES}
     corners = problem.corner_scenarios()
-    worst, marg, res = _robust_eval(problem, both, corners)
-    worst, marg = worst[:n], marg[:n]  # the grid's, for the picks
+    worst, marg, res, row = _screen(problem, sup, [x for _, x in starts], corners)
     feas = marg >= 0
     order = np.argsort(np.where(feas, worst, np.inf)) if feas.any() else np.argsort(-marg)
     picked = _distinct_lg_rows(problem, sup, order, 2)
     grid = [(f"grid point {k + 1}", x) for k, (_, x) in enumerate(picked)]
     if evaluated is not None:
         m = len(corners)
-        rows = [n + j for j in range(len(starts))] + [i for i, _ in picked]
+        rows = [row[("start", j)] for j in range(len(starts))] + [row.get(i) for i, _ in picked]
         for (name, _), i in zip(starts + grid, rows):
-            evaluated[name] = res.take(slice(i * m, (i + 1) * m))
+            if i is not None:  # a pick the screen found infeasible early is not evaluated
+                evaluated[name] = res.take(slice(i * m, (i + 1) * m))
     return starts + grid
+
+
+# a screen on more corner scenarios than this first evaluates the grid on those at the largest
+# friction and the smallest clearance, and the rest only where those are met (see _screen)
+SCREEN_SPLIT = 8
+
+
+def _screen(problem: RobustProblem, sup: dict, extra: list, sc: Scenarios):
+    """:func:`robust_value` of the support grid ``sup`` on ``sc``, as the start screen needs
+    it, and the CaseResults of the supports ``extra`` and of the feasible grid supports.
+
+    Returns (worst, margin, results, row): worst and margin per grid support, results of a
+    vectorised evaluation on ``sc`` and row: ("start", j) -> the row block of extra[j], grid
+    index -> that of a grid support (feasible ones, at least).
+
+    With more than SCREEN_SPLIT scenarios the grid is first evaluated on the scenarios at the
+    largest friction and smallest clearance only (where the constraints mostly bind, though not
+    always: tests/test_design_fuzzed.py has a spec that wedges at the least friction only).  A
+    support that violates a constraint there is infeasible on ``sc`` too (a margin over more
+    scenarios is a minimum over more), so only the others are evaluated on all of ``sc``.  The screen's order, infeasible supports last at an infinite worst value, is then
+    the same as from one evaluation of everything, and so are the starts picked from it (the
+    values of a support do not depend on the supports evaluated with it).  Only when no
+    support is feasible does the order use the infeasible supports' margins, and then the
+    grid is evaluated on all of ``sc``.  On design_uncertain (32 scenarios) 72 of 343 grid
+    supports are feasible: 10976 evaluated cases become 2744 + 2624 + 96."""
+    n = len(sup["Kx"])
+    xs = {v: np.array([float(x[v]) for x in extra]) for v in VARIABLES}
+    first = None
+    if len(sc) > SCREEN_SPLIT:
+        tight = min(problem.radii, key=lambda rR: rR[1] - rR[0])
+        first = np.flatnonzero((sc.mu == max(problem.mu)) & (sc.r == tight[0]) & (sc.R == tight[1]))
+    if first is not None and 0 < len(first) < len(sc):
+        _, m1, _ = _robust_eval(problem, sup, sc.take(first))
+        keep = np.flatnonzero(m1 >= 0)
+        both = {v: np.append(sup[v][keep], xs[v]) for v in VARIABLES}
+        w2, m2, res = _robust_eval(problem, both, sc)
+        k = len(keep)
+        if (m2[:k] >= 0).any():
+            worst, marg = np.full(n, np.inf), m1.copy()
+            worst[keep], marg[keep] = w2[:k], m2[:k]
+            row = {int(i): j for j, i in enumerate(keep)}
+            row.update({("start", j): k + j for j in range(len(extra))})
+            return worst, marg, res, row
+    both = {v: np.append(sup[v], xs[v]) for v in VARIABLES}
+    worst, marg, res = _robust_eval(problem, both, sc)
+    row = {i: i for i in range(n)}
+    row.update({("start", j): n + j for j in range(len(extra))})
+    return worst[:n], marg[:n], res, row
 
 
 def _distinct_lg(problem: RobustProblem, sup: dict, order, k: int, avoid=()) -> list[dict]:
@@ -562,7 +608,8 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
     phase1 = []
     paths: list = []
     for name, start in starts:
-        problem.prime(start, corners, evaluated[name])  # the run's first evaluation
+        if name in evaluated:  # the run's first evaluation
+            problem.prime(start, corners, evaluated[name])
         xn, sol, sc, w, info = _exchange(problem, start, corners, log, None, max_outer=8,
                                          paths=paths)
         if xn is None:
