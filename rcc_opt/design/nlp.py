@@ -61,30 +61,33 @@ def identify_templates(problem: RobustProblem, support: dict, sc: Scenarios) -> 
     """Configuration sequences of the scenarios at ``support`` (numeric model)."""
     res = problem.evaluate(support, sc)
     seg = res.segments
+    quad: dict = {}
+
+    def roots_of(mirror: bool):
+        """Both roots of [21] in every scenario's frame (mirrored: the far family's), computed
+        once per call for all scenarios (elementwise: each scenario's are its own)."""
+        if mirror not in quad:
+            a, b, g = cf.two_point_quadratic(res.frame.mirrored() if mirror else res.frame)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                quad[mirror] = (cf.smaller_root(np, a, b, g), cf.larger_root(np, a, b, g))
+        return quad[mirror]
+
     out = []
-    for i in range(len(sc)):
-        used = np.flatnonzero(seg.code[i] >= 0)
-        codes = tuple(int(c) for c in seg.code[i, used])
+    # as Python lists (a row's segments in use are a prefix: -1 after them)
+    for i, (row, start, sigma) in enumerate(zip(seg.code.tolist(), seg.start.tolist(),
+                                                 res.sigma.tolist())):
+        codes = tuple(c for c in row if c >= 0)
         roots = []
-        q = None  # this scenario's frame, gathered only where a boundary needs it
         for k in range(1, len(codes)):
             c0, c1 = codes[k - 1], codes[k]
             kind = "default"
             if {c0 % 10, c1 % 10} == {LIP, TWO}:
-                q = _row_frame(res.frame, i) if q is None else q
-                qq = q.mirrored() if c0 >= 10 or c1 >= 10 else q
-                a, b, g = cf.two_point_quadratic(qq)
-                small, large = (cf.smaller_root(np, a, b, g), cf.larger_root(np, a, b, g))
-                l = seg.start[i, used[k]]
+                small, large = (r[i] for r in roots_of(c0 >= 10 or c1 >= 10))
+                l = start[k]
                 kind = "small" if abs(small - l) <= abs(large - l) else "large"
             roots.append(kind)
-        out.append(Template(sigma=float(res.sigma[i]), codes=codes, roots=tuple(roots)))
+        out.append(Template(sigma=sigma, codes=codes, roots=tuple(roots)))
     return out
-
-
-def _row_frame(p: Frame, i: int) -> Frame:
-    return Frame(**{k: float(getattr(p, k)[i]) for k in ("r", "R", "w", "alpha", "mu", "Kx", "Kt",
-                                                         "Lg", "e", "th0")})
 
 
 def _boundary(X, c0, c1, root, p):
