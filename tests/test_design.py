@@ -337,6 +337,17 @@ def test_the_screen_gives_each_start_its_own_evaluation(name):
         assert np.array_equal(np.where(ms >= 0, ws, np.inf), np.where(m >= 0, w, np.inf))
         picks = [x for n, x in design_starts(p2, seed, warm) if n.startswith("grid point")]
         assert picks == _distinct_lg(p2, grid, order, 2) and len(picks) == 2
+    # the box search's polished scenario is memoised from the polish's own evaluation: bitwise
+    # the evaluation of that scenario alone
+    from rcc_opt.design.solve import search_worst
+
+    w, extra = search_worst(pb, mid, 11)
+    assert len(extra) == 1 or violated(w.margins)
+    if len(extra) == 1:
+        memo = pb.evaluate(mid, extra)
+        alone = _case_arrays(pb._evaluate(mid["Kx"], mid["Kt"], mid["Lg"], extra))
+        assert all(np.array_equal(a, _case_arrays(memo)[k], equal_nan=True)
+                   for k, a in alone.items())
     # primed, the run's first evaluation is that object, and it is the support's own
     x = starts[3][1]
     pb.prime(x, sc, evaluated[starts[3][0]])

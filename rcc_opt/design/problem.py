@@ -149,11 +149,14 @@ class RobustProblem:
         return self._product(np.stack([E.ravel(), T.ravel()], axis=1))
 
     def _product(self, et: np.ndarray) -> Scenarios:
-        mus = sorted(set(self.mu))
-        radii = list(dict.fromkeys(self.radii))
-        rows = [(e, t, m, r, R) for (e, t) in et for m in mus for (r, R) in radii]
-        a = np.array(rows, float)
-        return Scenarios(a[:, 0], a[:, 1], a[:, 2], a[:, 3], a[:, 4])
+        """Every (eps0, theta0) row of ``et`` at every friction and clearance extreme, in that
+        order: for each point, each friction, each (r, R)."""
+        combos = np.array([(m, r, R) for m in sorted(set(self.mu))
+                           for (r, R) in dict.fromkeys(self.radii)], float)
+        et = np.asarray(et, float).reshape(-1, 2)
+        k, n = len(combos), len(et)
+        return Scenarios(np.repeat(et[:, 0], k), np.repeat(et[:, 1], k),
+                         *(np.tile(combos[:, j], n) for j in range(3)))
 
     # -- numeric evaluation ------------------------------------------------------------------
     def evaluate(self, support: dict, sc: Scenarios) -> CaseResults:

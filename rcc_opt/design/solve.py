@@ -84,9 +84,10 @@ def violated(margins: dict) -> dict:
 
 
 def polish(problem: RobustProblem, support: dict, sc: Scenarios, i: int, steps, rounds=2,
-           key=None) -> Scenarios:
+           key=None, found: list | None = None) -> Scenarios:
     """Local refinement around scenario i of a grid: finer grids in (eps0, theta0) around it,
-    maximising the objective (key=None) or minimising a constraint margin (key=name)."""
+    maximising the objective (key=None) or minimising a constraint margin (key=name).
+    found: if given, the best scenario's CaseResults (of the last round) is appended to it."""
     best = sc.take([i])
     de, dt = steps
     for _ in range(rounds):
@@ -104,6 +105,8 @@ def polish(problem: RobustProblem, support: dict, sc: Scenarios, i: int, steps, 
             j = int(np.argmin(problem.margins(res, support)[key]))
         best = cand.take([j])
         de, dt = de / 4, dt / 4
+    if found is not None:
+        found.append(res.take([j]))
     return best
 
 
@@ -115,10 +118,13 @@ def search_worst(problem: RobustProblem, support: dict, n: int = 41):
     w = evaluate_worst(problem, support, grid, grid=f"{n}x{n}")
     steps = ((problem.lateral[1] - problem.lateral[0]) / (n - 1),
              (problem.angular[1] - problem.angular[0]) / (n - 1))
-    adds = [polish(problem, support, grid, w.index, steps)]
+    found: list = []
+    adds = [polish(problem, support, grid, w.index, steps, found=found)]
     for k, (m, i) in violated(w.margins).items():
         adds.append(polish(problem, support, grid, i, steps, key=k))
     extra = Scenarios.concat(*adds)
+    if len(adds) == 1:  # the one polished scenario was evaluated there: no second evaluation
+        problem.prime(support, extra, found[0])
     wx = evaluate_worst(problem, support, extra)
     if np.isfinite(wx.value) and wx.value > w.value:
         w = Worst(value=wx.value, index=-1, scenario=wx.scenario, margins=w.margins, grid=w.grid,
