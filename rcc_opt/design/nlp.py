@@ -587,7 +587,7 @@ class DesignNLP:
                     # a 4-variable, 100-row test NLP took 1.07 instead of 2.84 ms per
                     # iteration, the 6 problems/ designs 19 % less time in all, and 127
                     # designs (problems/ and 120 random specs) ended with the same statuses
-                    # and objectives to 1e-9 (scratch A/B of this session's note)
+                    # and objectives to 1e-9 (benchmarks/README.md, Machines)
                     "ipopt.mumps_permuting_scaling": 0,
                     "ipopt.limited_memory_aug_solver": "extended"}
             if fallback:
