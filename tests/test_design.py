@@ -341,9 +341,14 @@ def test_the_screen_gives_each_start_its_own_evaluation(name):
     # the evaluation of that scenario alone
     from rcc_opt.design.solve import search_worst
 
+    calls = []
+    real = pb._evaluate
+    object.__setattr__(pb, "_evaluate", lambda *a: calls.append(1) or real(*a))
     w, extra = search_worst(pb, mid, 11)
+    object.__delattr__(pb, "_evaluate")
     assert len(extra) == 1 or violated(w.margins)
     if len(extra) == 1:
+        assert len(calls) == 3  # the grid and two polish rounds: the polished point not again
         memo = pb.evaluate(mid, extra)
         alone = _case_arrays(pb._evaluate(mid["Kx"], mid["Kt"], mid["Lg"], extra))
         assert all(np.array_equal(a, _case_arrays(memo)[k], equal_nan=True)

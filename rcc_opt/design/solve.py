@@ -89,6 +89,7 @@ def polish(problem: RobustProblem, support: dict, sc: Scenarios, i: int, steps, 
     maximising the objective (key=None) or minimising a constraint margin (key=name).
     found: if given, the best scenario's CaseResults (of the last round) is appended to it."""
     best = sc.take([i])
+    res = None
     de, dt = steps
     for _ in range(rounds):
         e = np.clip(best.eps0[0] + np.linspace(-de, de, 9), *problem.lateral)
@@ -105,7 +106,7 @@ def polish(problem: RobustProblem, support: dict, sc: Scenarios, i: int, steps, 
             j = int(np.argmin(problem.margins(res, support)[key]))
         best = cand.take([j])
         de, dt = de / 4, dt / 4
-    if found is not None:
+    if found is not None and res is not None:
         found.append(res.take([j]))
     return best
 
@@ -123,7 +124,7 @@ def search_worst(problem: RobustProblem, support: dict, n: int = 41):
     for k, (m, i) in violated(w.margins).items():
         adds.append(polish(problem, support, grid, i, steps, key=k))
     extra = Scenarios.concat(*adds)
-    if len(adds) == 1:  # the one polished scenario was evaluated there: no second evaluation
+    if len(adds) == 1 and found:  # the one polished scenario was evaluated there: no second
         problem.prime(support, extra, found[0])
     wx = evaluate_worst(problem, support, extra)
     if np.isfinite(wx.value) and wx.value > w.value:
@@ -449,7 +450,8 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
         rows = [row[("start", j)] for j in range(len(starts))] + [row.get(i) for i, _ in picked]
         for (name, _), i in zip(starts + grid, rows):
             if i is not None:  # a pick the screen found infeasible early is not evaluated
-                evaluated[name] = res.take(slice(i * m, (i + 1) * m))
+                # an index array, not a slice: copies, so the screen's arrays are not kept
+                evaluated[name] = res.take(np.arange(i * m, (i + 1) * m))
     return starts + grid
 
 
@@ -462,9 +464,11 @@ def _screen(problem: RobustProblem, sup: dict, extra: list, sc: Scenarios):
     """:func:`robust_value` of the support grid ``sup`` on ``sc``, as the start screen needs
     it, and the CaseResults of the supports ``extra`` and of the feasible grid supports.
 
-    Returns (worst, margin, results, row): worst and margin per grid support, results of a
-    vectorised evaluation on ``sc`` and row: ("start", j) -> the row block of extra[j], grid
-    index -> that of a grid support (feasible ones, at least).
+    Returns (worst, margin, results, row): worst and margin per grid support (for a support
+    ruled out by the first pass below, its margin there: negative, and no lower than the true
+    one; its worst is inf), results of a vectorised evaluation on ``sc`` and row: ("start", j)
+    -> the row block of extra[j], grid index -> that of a grid support (feasible ones, at
+    least).
 
     With more than SCREEN_SPLIT scenarios the grid is first evaluated on the scenarios at the
     largest friction and smallest clearance only (where the constraints mostly bind, though not
@@ -475,7 +479,8 @@ def _screen(problem: RobustProblem, sup: dict, extra: list, sc: Scenarios):
     values of a support do not depend on the supports evaluated with it).  Only when no
     support is feasible does the order use the infeasible supports' margins, and then the
     grid is evaluated on all of ``sc``.  On design_uncertain (32 scenarios) 72 of 343 grid
-    supports are feasible: 10976 evaluated cases become 2744 + 2624 + 96."""
+    supports are feasible on the first 8 scenarios and on all 32: the 10976 cases of the grid
+    become 2744 + 2304 (and 32 per named start)."""
     n = len(sup["Kx"])
     xs = {v: np.array([float(x[v]) for x in extra]) for v in VARIABLES}
     first = None

@@ -61,7 +61,8 @@ class CaseResults:
 
     def take(self, idx) -> "CaseResults":
         """The results of cases ``idx`` (an index array or a slice): each case's results do
-        not depend on the other cases evaluated with it (tests/test_model.py)."""
+        not depend on the other cases evaluated with it (tests/test_design.py,
+        test_the_screen_gives_each_start_its_own_evaluation)."""
         out = {}
         for f in fields(self):
             v = getattr(self, f.name)
