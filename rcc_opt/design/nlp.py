@@ -440,13 +440,15 @@ class DesignNLP:
 
         gscen = []  # scenario of each row (-1: none)
 
-        def add(expr, lo, hi, name, scen=None):
-            g.append(expr)
-            n = expr.shape[0]
+        def book(n, lo, hi, name, scen=None):  # bounds, name and scenario of n new rows
             lbg.extend([lo] * n)
             ubg.extend([hi] * n)
             gname.extend([name] * n)
             gscen.extend([-1] * n if scen is None else scen)
+
+        def add(expr, lo, hi, name, scen=None):
+            g.append(expr)
+            book(expr.shape[0], lo, hi, name, scen)
 
         groups: dict = {}
         for j, tpl in enumerate(templates):
@@ -461,14 +463,9 @@ class DesignNLP:
             v = ca.vec(fn.map(n)(Kx, Kt, Lg, P[:, cols], t, s_obj))
             perm, off = [], 0
             for kind, c in blocks:
-                idx = [j * R + off + i for j in range(n) for i in range(c)]
-                perm += idx
-                lo, hi = ROW_BOUNDS.get(kind, (0.0, np.inf))
-                lbg.extend([lo] * len(idx))
-                ubg.extend([hi] * len(idx))
-                gname.extend([kind] * len(idx))
-                gscen.extend([cols[j] for j in range(n) for _ in range(c)] if kind == "objective"
-                             else [-1] * len(idx))
+                perm += [j * R + off + i for j in range(n) for i in range(c)]
+                book(n * c, *ROW_BOUNDS.get(kind, (0.0, np.inf)), kind,
+                     [cols[j] for j in range(n) for _ in range(c)] if kind == "objective" else None)
                 off += c
             g.append(v[perm])
         # model validity of the one-point formulas: K_theta > K_x (mu r)^2/4 [10]-[11]

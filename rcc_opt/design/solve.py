@@ -474,36 +474,40 @@ def _screen(problem: RobustProblem, sup: dict, extra: list, sc: Scenarios):
     largest friction and smallest clearance only (where the constraints mostly bind, though not
     always: tests/test_design_fuzzed.py has a spec that wedges at the least friction only).  A
     support that violates a constraint there is infeasible on ``sc`` too (a margin over more
-    scenarios is a minimum over more), so only the others are evaluated on all of ``sc``.  The screen's order, infeasible supports last at an infinite worst value, is then
-    the same as from one evaluation of everything, and so are the starts picked from it (the
-    values of a support do not depend on the supports evaluated with it).  Only when no
+    scenarios is a minimum over more), so only the others are evaluated on all of ``sc``.
+    The screen's order, infeasible supports last at an infinite worst value, is then the same
+    as from one evaluation of everything, and so are the starts picked from it (the values of
+    a support do not depend on the supports evaluated with it).  Only when no
     support is feasible does the order use the infeasible supports' margins, and then the
     grid is evaluated on all of ``sc``.  On design_uncertain (32 scenarios) 72 of 343 grid
     supports are feasible on the first 8 scenarios and on all 32: the 10976 cases of the grid
     become 2744 + 2304 (and 32 per named start)."""
     n = len(sup["Kx"])
     xs = {v: np.array([float(x[v]) for x in extra]) for v in VARIABLES}
+
+    def on_all(idx):
+        """Grid supports ``idx`` and the extra supports on all of ``sc``: (worst, margin) of the
+        grid ones, the results, and their rows."""
+        both = {v: np.append(sup[v][idx], xs[v]) for v in VARIABLES}
+        w, m, res = _robust_eval(problem, both, sc)
+        row = {int(i): j for j, i in enumerate(idx)}
+        row.update({("start", j): len(idx) + j for j in range(len(extra))})
+        return w[:len(idx)], m[:len(idx)], res, row
+
     first = None
     if len(sc) > SCREEN_SPLIT:
         tight = min(problem.radii, key=lambda rR: rR[1] - rR[0])
-        first = np.flatnonzero((sc.mu == max(problem.mu)) & (sc.r == tight[0]) & (sc.R == tight[1]))
+        first = np.flatnonzero((sc.mu == max(problem.mu)) & (sc.r == tight[0])
+                               & (sc.R == tight[1]))
     if first is not None and 0 < len(first) < len(sc):
         _, m1, _ = _robust_eval(problem, sup, sc.take(first))
         keep = np.flatnonzero(m1 >= 0)
-        both = {v: np.append(sup[v][keep], xs[v]) for v in VARIABLES}
-        w2, m2, res = _robust_eval(problem, both, sc)
-        k = len(keep)
-        if (m2[:k] >= 0).any():
+        w2, m2, res, row = on_all(keep)
+        if (m2 >= 0).any():
             worst, marg = np.full(n, np.inf), m1.copy()
-            worst[keep], marg[keep] = w2[:k], m2[:k]
-            row = {int(i): j for j, i in enumerate(keep)}
-            row.update({("start", j): k + j for j in range(len(extra))})
+            worst[keep], marg[keep] = w2, m2
             return worst, marg, res, row
-    both = {v: np.append(sup[v], xs[v]) for v in VARIABLES}
-    worst, marg, res = _robust_eval(problem, both, sc)
-    row = {i: i for i in range(n)}
-    row.update({("start", j): n + j for j in range(len(extra))})
-    return worst[:n], marg[:n], res, row
+    return on_all(np.arange(n))
 
 
 def _distinct_lg(problem: RobustProblem, sup: dict, order, k: int, avoid=()) -> list[dict]:

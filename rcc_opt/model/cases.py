@@ -5,7 +5,7 @@ It never sees a spec; :mod:`rcc_opt.evaluate` maps a spec onto it.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -63,12 +63,7 @@ class CaseResults:
         """The results of cases ``idx`` (an index array or a slice): each case's results do
         not depend on the other cases evaluated with it (tests/test_design.py,
         test_the_screen_gives_each_start_its_own_evaluation)."""
-        out = {}
-        for f in fields(self):
-            v = getattr(self, f.name)
-            out[f.name] = (ins._take(v, idx) if f.name == "frame"
-                           else v.take(idx) if f.name == "segments" else v[idx])
-        return CaseResults(**out)
+        return ins.take_cases(self, idx)
 
     @property
     def eps0(self):

@@ -14,7 +14,7 @@ at a segment end or at a closed-form stationary point (l* [82] for the two-point
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, is_dataclass
 
 import numpy as np
 
@@ -45,6 +45,13 @@ FRAME_FIELDS = ("r", "R", "w", "alpha", "mu", "Kx", "Kt", "Lg", "e", "th0")
 
 def _take(p: Frame, idx) -> Frame:
     return Frame(**{k: getattr(p, k)[idx] for k in FRAME_FIELDS})
+
+
+def take_cases(obj, idx):
+    """A dataclass of per-case arrays (a Frame, Segments, CaseResults: nested ones too) at the
+    cases ``idx`` (an index array or a slice)."""
+    return type(obj)(**{f.name: take_cases(v, idx) if is_dataclass(v) else v[idx]
+                        for f in fields(obj) for v in (getattr(obj, f.name),)})
 
 
 def codes_in(code) -> list[int]:
@@ -160,11 +167,6 @@ class Segments:
 
     def names(self, i: int) -> list[str]:
         return [cf.NAMES[int(c)] for c in self.code[i] if c >= 0]
-
-    def take(self, idx) -> "Segments":
-        """The sequences of cases ``idx`` (an index array or a slice)."""
-        return Segments(code=self.code[idx], start=self.start[idx], end=self.end[idx],
-                        exit=self.exit[idx], complete=self.complete[idx])
 
 
 def sequence(p: Frame, depth) -> Segments:

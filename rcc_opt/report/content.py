@@ -7,6 +7,7 @@ once here through the problem (``problem.evaluate``) and the model's ``history``
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -192,12 +193,7 @@ def figure_blocks(res, idx, labels, what: str) -> list:
     where they are drawn (the depth histories once per process, for the three of them)."""
     from ..model.cases import history
 
-    memo: list = []
-
-    def hs() -> list:
-        if not memo:
-            memo.append([history(res, i) for i in idx])
-        return memo[0]
+    hs = functools.cache(lambda: [history(res, i) for i in idx])
 
     n = len(idx)
     # weights (Drawing): 3 + axes; the jamming diagram has a colour bar per case
