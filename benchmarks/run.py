@@ -434,8 +434,8 @@ def _study_once(mode, how, why, spec, out, nw, timeout) -> tuple:
 
             from rcc_opt.study.run import WORKER_CONFIG
 
-            # configured as rcc_opt configures its own local processes (a user's cluster is
-            # theirs to configure; the README recommends the same)
+            # configured as the README recommends for a Dask cluster of one's own (a user's
+            # cluster is theirs to configure; rcc_opt's own local processes are not Dask)
             with dask.config.set(WORKER_CONFIG):
                 cluster = LocalCluster(n_workers=nw, threads_per_worker=1, processes=True,
                                        host="127.0.0.1", dashboard_address=None, memory_limit=0,

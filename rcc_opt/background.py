@@ -31,7 +31,7 @@ _PR_SET_PDEATHSIG = 1  # prctl(2)
 TIMEOUT_S = 300.0
 
 
-def _die_with_parent(parent: int) -> None:
+def die_with_parent(parent: int) -> None:
     """In a child: be killed when the parent dies (else a killed command would leave its
     child computing), and end now if the parent is gone already (the fork's race)."""
     try:
@@ -45,14 +45,17 @@ def _die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
-def _can_fork() -> bool:
+def fork_is_safe() -> bool:
     """Fork only on Linux and only from a process without other Python threads (a Dask client
     or worker has some, and a lock one of them holds would stay held in the child)."""
     import threading
 
-    return (hasattr(os, "fork") and sys.platform.startswith("linux")
-            and os.environ.get("RCC_OPT_SERIAL", "0") in ("", "0")
-            and threading.active_count() == 1)
+    return hasattr(os, "fork") and sys.platform.startswith("linux") and threading.active_count() == 1
+
+
+def _can_fork() -> bool:
+    """A Background forks where that is safe, unless ``RCC_OPT_SERIAL=1``."""
+    return os.environ.get("RCC_OPT_SERIAL", "0") in ("", "0") and fork_is_safe()
 
 
 class Background:
@@ -94,7 +97,7 @@ class Background:
                 signal.signal(signal.SIGINT, signal.SIG_IGN if ignored else signal.SIG_DFL)
                 signal.pthread_sigmask(signal.SIG_SETMASK, mask)
                 os.close(r)
-                _die_with_parent(parent)
+                die_with_parent(parent)
                 try:
                     value = fn(*args)
                 except Exception as exc:  # noqa: BLE001 - raised again in the parent

@@ -490,6 +490,12 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_ERROR
+    except RuntimeError as exc:  # a study's points that could not be solved: no traceback
+        study = sys.modules.get("rcc_opt.study.run")  # imported if a study ran
+        if study is None or not isinstance(exc, study.StudyError):
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_ERROR
     except BrokenPipeError:  # a pipe other than stdout (which _QuietPipe guards) went away
         return EXIT_ERROR
     except OSError as exc:  # e.g. the disk filled up while writing: no traceback, exit 1

@@ -4,6 +4,9 @@ import json
 import os
 import shutil
 import signal
+import subprocess
+import sys
+import textwrap
 import threading
 import time
 from pathlib import Path
@@ -181,6 +184,88 @@ def test_killed_worker_loses_no_point(spec_path, serial, tmp_path):
         assert (pdir / name).read_text() == text
 
 
+# In a fresh interpreter (no thread: the pool forks, and the forked workers inherit the patch).
+# "always": point 3 kills its worker each time it is tried.  "once": point 1 kills its worker
+# the first time, after saving the file of point 0 (the same chunk's finished point) as it was.
+DYING = textwrap.dedent("""
+    import os, shutil, sys
+    from pathlib import Path
+    import rcc_opt.study.run as run
+    parent, solve, how, out = os.getpid(), run.solve_point, sys.argv[1], Path(sys.argv[3])
+    seen = out.parent / "killed_once"
+
+    def solve_point(base, p, *args):
+        if os.getpid() != parent:
+            if how == "always" and p["index"] == 3:
+                os._exit(9)
+            if how == "once" and p["index"] == 1 and not seen.exists():
+                shutil.copy(out / "points" / "0000.json", seen)
+                os._exit(9)
+        return solve(base, p, *args)
+
+    run.solve_point = solve_point
+    from rcc_opt.cli import main
+
+    code = main(["trade", sys.argv[2], "--workers", "2", "--out", str(out), "--format", "none"])
+    print("exit", code)
+""")
+
+
+def _dying(how, spec_path, out):
+    """`trade --workers 2` with the DYING patch: (exit status, stdout, stderr)."""
+    p = subprocess.run([sys.executable, "-c", DYING, how, str(spec_path), str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0 and "exit" in p.stdout, p.stderr
+    return int(p.stdout.split()[-1]), p.stdout, p.stderr
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the workers must be forked")
+def test_killed_local_process_loses_no_point(spec_path, serial, tmp_path):
+    """A local worker that dies mid-chunk is replaced; the chunk's finished point is reused,
+    not solved again, and the table is the serial one."""
+    out = tmp_path / "o"
+    code, stdout, stderr = _dying("once", spec_path, out)
+    assert code == 0 and "(2 local processes)" in stdout, stdout + stderr
+    assert (tmp_path / "killed_once").exists()  # the worker did die
+    assert (out / "points" / "0000.json").read_text() == (tmp_path / "killed_once").read_text()
+    same(pd.read_parquet(out / "study.parquet"), serial[1])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the workers must be forked")
+def test_a_chunk_that_kills_its_worker_every_time_is_given_up(spec_path, tmp_path):
+    from rcc_opt.study.run import CHUNK_TRIES
+
+    code, stdout, stderr = _dying("always", spec_path, tmp_path / "o")
+    assert code == 1, stdout + stderr  # an error, not a traceback
+    assert stderr.startswith("error: a local worker process died") and "Traceback" not in stderr
+    assert (f"died {CHUNK_TRIES} times without finishing a point in between on chunk 1 "
+            f"(points [2, 3], exit code 9)" in stderr), stderr
+    assert "--resume --workers 1" in stderr
+    # the other chunk was finished meanwhile; of chunk 1 the point before the fatal one is kept
+    assert sorted(f.name for f in (tmp_path / "o" / "points").glob("*.json")) == [
+        "0000.json", "0001.json", "0002.json"]
+
+
+def test_spawned_processes_give_the_same_table(spec_path, serial, tmp_path, monkeypatch):
+    """Where forking is unsafe (other threads, not Linux) the pool spawns its workers."""
+    import rcc_opt.background
+    from rcc_opt.study import run_study
+
+    import multiprocessing
+
+    asked, get_context = [], multiprocessing.get_context
+
+    def recorded(method=None):
+        asked.append(method)
+        return get_context(method)
+
+    monkeypatch.setattr(rcc_opt.background, "fork_is_safe", lambda: False)
+    monkeypatch.setattr(multiprocessing, "get_context", recorded)
+    res = run_study(spec_path, tmp_path, workers=2, progress=False, formats=())
+    assert res.executor == "2 local processes" and asked == ["spawn"]
+    same(res.table, serial[1])
+
+
 BAD = [
     ({"foo": 1, "sweep": [{"key": "errors.lateral", "values": ["1 mm"]}]}, "study.foo"),
     ({"mode": "grid", "sweep": [{"key": "errors.lateral", "values": ["1 mm"]}]}, "study.mode"),
@@ -342,8 +427,8 @@ def _worker_env():
 
 
 def test_local_workers_keep_glibc_malloc_thresholds(monkeypatch):
-    """The local executor's Dask config removes the nanny's MALLOC_TRIM_THRESHOLD_ (it slows
-    every design by about 14 %), which the default config sets."""
+    """The recommended Dask config (WORKER_CONFIG) removes the nanny's MALLOC_TRIM_THRESHOLD_
+    (it slows every design by about 14 %), which the default config sets."""
     import dask
     from distributed import Client, LocalCluster
 

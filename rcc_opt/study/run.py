@@ -3,15 +3,17 @@
 Executors (identical tables: the chunks, hence the warm-start chains, depend only on the spec):
 
 * serial (``workers=1``, or fewer than two chunks to run): in this process;
-* local processes (``workers=N``): a ``dask.distributed.LocalCluster`` of N single-threaded
-  worker processes bound to 127.0.0.1, started and closed here;
-* an existing Dask cluster (``scheduler="tcp://host:8786"``).
+* local processes (``workers=N``): N worker processes of this module's own (multiprocessing,
+  one pipe each), forked from this process where that is safe, else spawned (a script that
+  calls run_study then needs the ``if __name__ == "__main__":`` guard); no Dask needed;
+* an existing Dask cluster (``scheduler="tcp://host:8786"``, or a ``client``).
 
 A task is one chunk: the base spec as a plain dict (never a solver object), the chunk's points
 and the records already known.  The worker builds its own problems and solvers.  Each finished
 point is written atomically as ``points/NNNN.json``: by the worker itself when the output folder
-is visible to it (a local cluster; a worker killed mid-chunk loses none of the points it
-finished, and the retried task reuses them), and by the client when the chunk's result arrives.
+is visible to it (local processes, or a cluster on this machine; a worker killed mid-chunk loses
+none of the points it finished, and the retried task reuses them), and by the client when the
+chunk's result arrives.
 ``resume=True`` keeps the point files of an interrupted run of the same study (same spec
 contents, grid and version: ``study.json`` holds the hash) and solves only the missing points,
 warm-started from the stored neighbour exactly as in an uninterrupted run.
@@ -31,6 +33,7 @@ import contextlib
 import json
 import math
 import os
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -43,7 +46,8 @@ from .progress import Progress
 POINT_DIR = "points"
 CONNECT_TIMEOUT = "30s"  # to an existing Dask scheduler (--scheduler)
 
-# Dask settings of the local-process executor, inherited by its workers.
+# Dask settings recommended for a Dask cluster of this machine's cores (README; the benchmark's
+# pre-started LocalCluster uses them; rcc_opt's own local processes need no Dask).
 # * The solves hold the GIL; every periodic callback of a worker's event loop (the 10 ms
 #   statistical profiler, the 20 ms tick monitor, the 0.5 s system monitor) must take it from
 #   the solving thread.  On the 200-point benchmark sweep with 2 workers these three settings
@@ -254,6 +258,161 @@ def _run_serial(jobs, on_point):
             on_point(rec)
 
 
+# a chunk whose worker dies (killed, out of memory, a crash in a solver's C code) this many times
+# without a point of it finished in between is given up, and the study raises: a chunk that
+# kills its worker every time must not start workers for ever
+CHUNK_TRIES = 3
+
+
+class StudyError(RuntimeError):
+    """Points of a study could not be solved (their worker processes kept dying); the CLI
+    prints it as an error, exit status 1."""
+
+
+def _pool_worker(conn, parent: int) -> None:
+    """A local worker process: solve the chunks sent on ``conn`` until None (or the pipe
+    closes); die with the study's process (a killed ``trade`` leaves no worker behind)."""
+    from ..background import die_with_parent
+
+    die_with_parent(parent)
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, KeyboardInterrupt):  # the study ended, or Ctrl-C while idle
+            return
+        if job is None:
+            return
+        try:
+            out = ("ok", solve_chunk(job))
+        except BaseException:  # noqa: BLE001 - e.g. an interrupt: raised in the parent
+            import traceback
+
+            out = ("error", traceback.format_exc())
+        conn.send(out)
+
+
+class _Worker:
+    """One local worker process and the chunk it is solving (None: idle)."""
+
+    def __init__(self, ctx):
+        for stream in (sys.stdout, sys.stderr):  # a forked worker must not write this
+            if stream is not None:               # process's buffered output a second time
+                stream.flush()
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_pool_worker, args=(child, os.getpid()), daemon=True)
+        self.proc.start()
+        child.close()
+        self.job = None
+
+
+
+def _stop(pool: list) -> None:
+    """End the workers: each is asked to leave (an idle one does at once); those still busy
+    after one shared second are terminated, and killed if that fails."""
+    for w in pool:
+        with contextlib.suppress(OSError):
+            w.conn.send(None)
+    end = time.monotonic() + 1.0
+    for sig in ("terminate", "kill"):
+        for w in pool:
+            w.proc.join(max(0.0, end - time.monotonic()))
+        alive = [w for w in pool if w.proc.is_alive()]
+        if not alive:
+            break
+        for w in alive:
+            getattr(w.proc, sig)()
+        end = time.monotonic() + 5.0
+    for w in pool:
+        w.conn.close()
+
+
+def _finished(job: dict) -> int:
+    """How many of a chunk's points have a point file (written by the worker as it goes)."""
+    if not job.get("points_dir"):
+        return 0
+    return sum(read_point(job["points_dir"], p["index"], job["study_hash"]) is not None
+               for p in job["points"])
+
+
+def _run_pool(jobs, on_point, n: int, poll=None):
+    """Solve the chunks on ``n`` local worker processes, one chunk at a time per worker.
+
+    The workers write their point files themselves (the folder is local), so ``poll()`` moves
+    the progress bar point by point, and a worker that dies loses none of the points it
+    finished: a new worker takes its place and the chunk is tried again, reusing its finished
+    points from disk (solve_chunk), up to CHUNK_TRIES times without progress; the other
+    workers go on meanwhile, and a chunk given up is raised once every other one is done.
+
+    Workers are forked from this process where that is safe (Linux, no other Python thread;
+    this loop starts none): they start at once, with rcc_opt, NumPy and CasADi imported.
+    Elsewhere they are spawned.  A Dask LocalCluster served here before; on the 200-point
+    benchmark sweep its start-up (Dask's import, a scheduler, two nannies, the workers' own
+    imports: about 1.5 s before the first point) and its event loops (each design about 14 %
+    slower: heartbeats and the worker's threads take the GIL from the solving thread) cost the
+    time of about 40 designs (benchmarks/README.md)."""
+    import multiprocessing
+    from collections import deque
+    from multiprocessing.connection import wait
+
+    from ..background import fork_is_safe
+
+    method = "fork" if fork_is_safe() else "spawn"
+    if method == "fork":
+        from ..design import solve  # noqa: F401 - imported once here, inherited by the workers
+    ctx = multiprocessing.get_context(method)
+    queue = deque(jobs)
+    fails = {}  # chunk -> (tries without progress, points finished at the last try)
+    lost, pool = [], []  # chunks given up; the workers
+    try:
+        pool = [_Worker(ctx) for _ in range(min(n, len(jobs)))]
+        while True:
+            for w in pool:
+                if w.job is None and queue:
+                    w.job = queue.popleft()
+                    # a worker that died since its last result: the sentinel below tells
+                    with contextlib.suppress(OSError):
+                        w.conn.send(w.job)
+            busy = [w for w in pool if w.job is not None]
+            if not busy:
+                break
+            ready = set(wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], 1.0))
+            for k, w in enumerate(pool):
+                if w.job is None or not ready & {w.conn, w.proc.sentinel}:
+                    continue
+                try:
+                    kind, value = w.conn.recv()
+                except (EOFError, OSError):  # the worker died: a new one, and the chunk again
+                    job, w.job = w.job, None
+                    _stop([w])
+                    pool[k] = _Worker(ctx)
+                    got = _finished(job)
+                    tries, before = fails.get(job["chunk"], (0, -1))
+                    tries = 1 if got > before else tries + 1
+                    fails[job["chunk"]] = (tries, got)
+                    if tries < CHUNK_TRIES:
+                        queue.appendleft(job)
+                    else:
+                        lost.append((job, w.proc.exitcode))
+                    continue
+                if kind != "ok":  # solve_point records failures: this is an interrupt or so
+                    raise StudyError(f"a local worker process failed on chunk "
+                                     f"{w.job['chunk']}:\n{value}")
+                w.job = None
+                for rec in value:
+                    on_point(rec)
+            if poll is not None:
+                poll()
+    finally:
+        _stop(pool)
+    if lost:
+        what = "; ".join(f"chunk {job['chunk']} (points {[p['index'] for p in job['points']]}, "
+                         f"exit code {code})" for job, code in lost)
+        raise StudyError(f"a local worker process died {CHUNK_TRIES} times without finishing "
+                         f"a point in between on {what}; every other point is solved and "
+                         f"kept: `trade --resume --workers 1` solves the rest in this process "
+                         f"and shows the error")
+
+
 def _run_dask(jobs, on_point, client, poll=None):
     """Submit one task per chunk; hand each point to ``on_point`` as its chunk returns (and,
     between returns, ``poll()`` picks up the point files the workers have written, so the
@@ -405,18 +564,9 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
                 f"for {workers} processes")
             _run_serial(jobs, on_point)
         else:
-            import logging
-
-            import dask
-            from distributed import Client, LocalCluster
-
             n = min(workers, len(jobs))
             executor = f"{n} local processes"
-            with dask.config.set(WORKER_CONFIG), \
-                    LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                 host="127.0.0.1", dashboard_address="127.0.0.1:0", memory_limit=0,
-                                 silence_logs=logging.ERROR) as cluster, Client(cluster) as c:
-                _run_dask(jobs, on_point, c, poll)
+            _run_pool(jobs, on_point, n, poll)
     finally:
         bar.close()
     missing = [p.index for p in plan.points if p.index not in records]
