@@ -185,22 +185,31 @@ def test_killed_worker_loses_no_point(spec_path, serial, tmp_path):
 
 
 # In a fresh interpreter (no thread: the pool forks, and the forked workers inherit the patch).
-# "always": point 3 kills its worker each time it is tried.  "once": point 1 kills its worker
-# the first time, after saving the file of point 0 (the same chunk's finished point) as it was.
+# A worker kills itself (exit status 9) at a point as many times as KILLS[how] says, each time
+# logged in kills_<index>.  "once": point 1, after saving the file of point 0 (the chunk's point
+# already finished) as it was.  "always": point 3 every time, while point 1 of the other chunk
+# sleeps 2 s first (that chunk is still running when chunk 1 is given up).  "progress": point 0
+# once and point 1 twice (the chunk progresses between its deaths).
 DYING = textwrap.dedent("""
-    import os, shutil, sys
+    import os, shutil, sys, time
     from pathlib import Path
     import rcc_opt.study.run as run
     parent, solve, how, out = os.getpid(), run.solve_point, sys.argv[1], Path(sys.argv[3])
-    seen = out.parent / "killed_once"
+    KILLS = {"once": {1: 1}, "always": {3: 10**6}, "progress": {0: 1, 1: 2}}[how]
 
     def solve_point(base, p, *args):
-        if os.getpid() != parent:
-            if how == "always" and p["index"] == 3:
+        i = p["index"]
+        log = out.parent / f"kills_{i}"
+        if os.getpid() != parent and i in KILLS:
+            done = len(log.read_text()) if log.exists() else 0
+            if done < KILLS[i]:
+                if how == "once":
+                    shutil.copy(out / "points" / "0000.json", out.parent / "point0_then")
+                with open(log, "a") as f:
+                    f.write("x")
                 os._exit(9)
-            if how == "once" and p["index"] == 1 and not seen.exists():
-                shutil.copy(out / "points" / "0000.json", seen)
-                os._exit(9)
+        if how == "always" and i == 1:
+            time.sleep(2.0)
         return solve(base, p, *args)
 
     run.solve_point = solve_point
@@ -211,36 +220,50 @@ DYING = textwrap.dedent("""
 """)
 
 
-def _dying(how, spec_path, out):
-    """`trade --workers 2` with the DYING patch: (exit status, stdout, stderr)."""
-    p = subprocess.run([sys.executable, "-c", DYING, how, str(spec_path), str(out)],
+def _dying(how, spec_path, tmp_path):
+    """`trade --workers 2` with the DYING patch: (exit status, stdout, stderr, kills per point)."""
+    p = subprocess.run([sys.executable, "-c", DYING, how, str(spec_path), str(tmp_path / "o")],
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0 and "exit" in p.stdout, p.stderr
-    return int(p.stdout.split()[-1]), p.stdout, p.stderr
+    kills = {int(f.name.split("_")[1]): len(f.read_text()) for f in tmp_path.glob("kills_*")}
+    return int(p.stdout.split()[-1]), p.stdout, p.stderr, kills
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the workers must be forked")
+FORKED = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="workers must be forked")
+
+
+@FORKED
 def test_killed_local_process_loses_no_point(spec_path, serial, tmp_path):
     """A local worker that dies mid-chunk is replaced; the chunk's finished point is reused,
     not solved again, and the table is the serial one."""
-    out = tmp_path / "o"
-    code, stdout, stderr = _dying("once", spec_path, out)
+    code, stdout, stderr, kills = _dying("once", spec_path, tmp_path)
     assert code == 0 and "(2 local processes)" in stdout, stdout + stderr
-    assert (tmp_path / "killed_once").exists()  # the worker did die
-    assert (out / "points" / "0000.json").read_text() == (tmp_path / "killed_once").read_text()
-    same(pd.read_parquet(out / "study.parquet"), serial[1])
+    assert kills == {1: 1}
+    assert (tmp_path / "o" / "points" / "0000.json").read_text() == (
+        tmp_path / "point0_then").read_text()
+    same(pd.read_parquet(tmp_path / "o" / "study.parquet"), serial[1])
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the workers must be forked")
+@FORKED
+def test_a_chunk_whose_worker_dies_after_progress_is_tried_again(spec_path, serial, tmp_path):
+    """Three deaths in one chunk, each after a new finished point: never given up."""
+    code, stdout, stderr, kills = _dying("progress", spec_path, tmp_path)
+    assert code == 0, stdout + stderr
+    assert kills == {0: 1, 1: 2}
+    same(pd.read_parquet(tmp_path / "o" / "study.parquet"), serial[1])
+
+
+@FORKED
 def test_a_chunk_that_kills_its_worker_every_time_is_given_up(spec_path, tmp_path):
     from rcc_opt.study.run import CHUNK_TRIES
 
-    code, stdout, stderr = _dying("always", spec_path, tmp_path / "o")
+    code, stdout, stderr, kills = _dying("always", spec_path, tmp_path)
     assert code == 1, stdout + stderr  # an error, not a traceback
+    assert kills == {3: CHUNK_TRIES}  # tried CHUNK_TRIES times in all
     assert stderr.startswith("error: a local worker process died") and "Traceback" not in stderr
     assert (f"died {CHUNK_TRIES} times without finishing a point in between on chunk 1 "
-            f"(points [2, 3], exit code 9)" in stderr), stderr
-    assert "--resume --workers 1" in stderr
+            f"(points 2-3, exit status 9); every other chunk is solved" in stderr), stderr
+    assert f"--out {tmp_path / 'o'} --resume --workers 1" in stderr
     # the other chunk was finished meanwhile; of chunk 1 the point before the fatal one is kept
     assert sorted(f.name for f in (tmp_path / "o" / "points").glob("*.json")) == [
         "0000.json", "0001.json", "0002.json"]

@@ -258,15 +258,16 @@ def _run_serial(jobs, on_point):
             on_point(rec)
 
 
-# a chunk whose worker dies (killed, out of memory, a crash in a solver's C code) this many times
-# without a point of it finished in between is given up, and the study raises: a chunk that
-# kills its worker every time must not start workers for ever
+# a chunk whose worker dies (killed, out of memory, a crash in a solver's C code) is tried again
+# on a new worker; once its workers have died this many times with no new point of it finished
+# in between (a death after progress counts as the first), it is given up and the study raises:
+# a chunk that kills its worker every time must not start workers for ever.  Tried 3 times in all
 CHUNK_TRIES = 3
 
 
 class StudyError(RuntimeError):
-    """Points of a study could not be solved (their worker processes kept dying); the CLI
-    prints it as an error, exit status 1."""
+    """Points of a study could not be solved (their worker processes failed or kept dying);
+    the points finished are kept.  The CLI prints it as an error, exit status 1."""
 
 
 def _pool_worker(conn, parent: int) -> None:
@@ -284,10 +285,10 @@ def _pool_worker(conn, parent: int) -> None:
             return
         try:
             out = ("ok", solve_chunk(job))
-        except BaseException:  # noqa: BLE001 - e.g. an interrupt: raised in the parent
-            import traceback
-
-            out = ("error", traceback.format_exc())
+        except KeyboardInterrupt:  # Ctrl-C: the parent stops too
+            out = ("interrupt", None)
+        except BaseException as exc:  # noqa: BLE001 - raised in the parent as a StudyError
+            out = ("error", f"{type(exc).__name__}: {exc}")
         conn.send(out)
 
 
@@ -340,7 +341,7 @@ def _run_pool(jobs, on_point, n: int, poll=None):
     The workers write their point files themselves (the folder is local), so ``poll()`` moves
     the progress bar point by point, and a worker that dies loses none of the points it
     finished: a new worker takes its place and the chunk is tried again, reusing its finished
-    points from disk (solve_chunk), up to CHUNK_TRIES times without progress; the other
+    points from disk (solve_chunk), until CHUNK_TRIES deaths without progress; the other
     workers go on meanwhile, and a chunk given up is raised once every other one is done.
 
     Workers are forked from this process where that is safe (Linux, no other Python thread;
@@ -360,12 +361,13 @@ def _run_pool(jobs, on_point, n: int, poll=None):
     if method == "fork":
         from ..design import solve  # noqa: F401 - imported once here, inherited by the workers
     ctx = multiprocessing.get_context(method)
-    queue = deque(jobs)
-    fails = {}  # chunk -> (tries without progress, points finished at the last try)
-    lost, pool = [], []  # chunks given up; the workers
+    queue, size = deque(jobs), min(n, len(jobs))
+    fails = {}  # chunk -> (deaths counted, points finished at the last death)
+    lost, pool = [], []  # chunks given up; the live workers
     try:
-        pool = [_Worker(ctx) for _ in range(min(n, len(jobs)))]
         while True:
+            while queue and len(pool) < size:  # started as needed, and after a death
+                pool.append(_Worker(ctx))
             for w in pool:
                 if w.job is None and queue:
                     w.job = queue.popleft()
@@ -376,27 +378,29 @@ def _run_pool(jobs, on_point, n: int, poll=None):
             if not busy:
                 break
             ready = set(wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], 1.0))
-            for k, w in enumerate(pool):
-                if w.job is None or not ready & {w.conn, w.proc.sentinel}:
+            for w in busy:
+                if not ready & {w.conn, w.proc.sentinel}:
                     continue
                 try:
                     kind, value = w.conn.recv()
-                except (EOFError, OSError):  # the worker died: a new one, and the chunk again
+                except (EOFError, OSError):  # the worker died: the chunk again, on a new one
                     job, w.job = w.job, None
+                    pool.remove(w)
                     _stop([w])
-                    pool[k] = _Worker(ctx)
                     got = _finished(job)
                     tries, before = fails.get(job["chunk"], (0, -1))
-                    tries = 1 if got > before else tries + 1
+                    tries = 1 if got > before else tries + 1  # a death after progress: 1
                     fails[job["chunk"]] = (tries, got)
                     if tries < CHUNK_TRIES:
                         queue.appendleft(job)
                     else:
                         lost.append((job, w.proc.exitcode))
                     continue
-                if kind != "ok":  # solve_point records failures: this is an interrupt or so
-                    raise StudyError(f"a local worker process failed on chunk "
-                                     f"{w.job['chunk']}:\n{value}")
+                if kind == "interrupt":  # Ctrl-C reached the worker first
+                    raise KeyboardInterrupt
+                if kind != "ok":  # solve_point records a design's failure: this is worse
+                    raise StudyError(f"a local worker process failed on chunk {w.job['chunk']} "
+                                     f"(points {_points(w.job)}): {value}")
                 w.job = None
                 for rec in value:
                     on_point(rec)
@@ -405,12 +409,19 @@ def _run_pool(jobs, on_point, n: int, poll=None):
     finally:
         _stop(pool)
     if lost:
-        what = "; ".join(f"chunk {job['chunk']} (points {[p['index'] for p in job['points']]}, "
-                         f"exit code {code})" for job, code in lost)
+        what = "; ".join(f"chunk {job['chunk']} (points {_points(job)}, {_death(code)})"
+                         for job, code in lost)
         raise StudyError(f"a local worker process died {CHUNK_TRIES} times without finishing "
-                         f"a point in between on {what}; every other point is solved and "
-                         f"kept: `trade --resume --workers 1` solves the rest in this process "
-                         f"and shows the error")
+                         f"a point in between on {what}; every other chunk is solved")
+
+
+def _points(job: dict) -> str:
+    ix = [p["index"] for p in job["points"]]
+    return str(ix[0]) if len(ix) == 1 else f"{ix[0]}-{ix[-1]}"
+
+
+def _death(code) -> str:
+    return f"killed by signal {-code}" if code is not None and code < 0 else f"exit status {code}"
 
 
 def _run_dask(jobs, on_point, client, poll=None):
@@ -566,7 +577,13 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
         else:
             n = min(workers, len(jobs))
             executor = f"{n} local processes"
-            _run_pool(jobs, on_point, n, poll)
+            try:
+                _run_pool(jobs, on_point, n, poll)
+            except StudyError as exc:
+                src = spec.source if spec.source and not spec.source.startswith("<") else "SPEC"
+                raise StudyError(f"{exc}.  The points finished are kept in {pdir}: `python -m "
+                                 f"rcc_opt trade {src} --out {out} --resume --workers 1` solves "
+                                 f"the rest in one process and shows the error") from None
     finally:
         bar.close()
     missing = [p.index for p in plan.points if p.index not in records]
