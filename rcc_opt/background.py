@@ -45,6 +45,13 @@ def die_with_parent(parent: int) -> None:
         os._exit(1)
 
 
+def flush_std_streams() -> None:
+    """Before a fork: a child must not write this process's buffered output a second time."""
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None:
+            stream.flush()
+
+
 def fork_is_safe() -> bool:
     """Fork only on Linux and only from a process without other Python threads (a Dask client
     or worker has some, and a lock one of them holds would stay held in the child)."""
@@ -73,9 +80,7 @@ class Background:
         self._done = False
         if not _can_fork():
             return
-        for stream in (sys.stdout, sys.stderr):  # the child must not write the parent's
-            if stream is not None:              # buffered output a second time
-                stream.flush()
+        flush_std_streams()
         r, w = os.pipe()
         parent = os.getpid()
         # a parent that ignores SIGINT (started with nohup or `&` from a script) keeps its child

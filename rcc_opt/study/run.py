@@ -33,7 +33,6 @@ import contextlib
 import json
 import math
 import os
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -296,15 +295,14 @@ class _Worker:
     """One local worker process and the chunk it is solving (None: idle)."""
 
     def __init__(self, ctx):
-        for stream in (sys.stdout, sys.stderr):  # a forked worker must not write this
-            if stream is not None:               # process's buffered output a second time
-                stream.flush()
+        from ..background import flush_std_streams
+
+        flush_std_streams()
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_pool_worker, args=(child, os.getpid()), daemon=True)
         self.proc.start()
         child.close()
         self.job = None
-
 
 
 def _stop(pool: list) -> None:
@@ -329,8 +327,6 @@ def _stop(pool: list) -> None:
 
 def _finished(job: dict) -> int:
     """How many of a chunk's points have a point file (written by the worker as it goes)."""
-    if not job.get("points_dir"):
-        return 0
     return sum(read_point(job["points_dir"], p["index"], job["study_hash"]) is not None
                for p in job["points"])
 
@@ -580,9 +576,9 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
             try:
                 _run_pool(jobs, on_point, n, poll)
             except StudyError as exc:
-                src = spec.source if spec.source and not spec.source.startswith("<") else "SPEC"
                 raise StudyError(f"{exc}.  The points finished are kept in {pdir}: `python -m "
-                                 f"rcc_opt trade {src} --out {out} --resume --workers 1` solves "
+                                 f"rcc_opt trade {spec.source or 'SPEC'} --out {out} --resume "
+                                 f"--workers 1` solves "
                                  f"the rest in one process and shows the error") from None
     finally:
         bar.close()
