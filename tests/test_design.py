@@ -163,6 +163,65 @@ def test_insertion_force_objective_and_limits():
     assert "contact_force_limit" in r2.message
 
 
+def test_infeasible_force_limit_names_the_least_force_found_and_the_fix():
+    base = load_spec(ROOT / "problems" / "design_paper.toml")
+    free = design(base)  # the least worst-case peak contact force, no limit
+    r = design(base.with_value("limits.max_contact_force", "1 N"))
+    assert r.status == "infeasible" and r.support is None and r.objective is None
+    assert "meets contact_force_limit (limits.max_contact_force = 1 N)" in r.message, r.message
+    fix = float(re.search(r"raise limits.max_contact_force to at least ([0-9.]+) N",
+                          r.message).group(1))
+    assert free.objective <= fix <= free.objective * (1 + 1e-3)  # rounded up: it admits it
+    m = {c["name"]: c["margin"] for c in r.constraints}
+    # the margins are the certification's at the design without the limit: 1 N - 2.058 N
+    assert m["contact_force_limit"] == pytest.approx(1.0 - free.objective, rel=1e-6)
+    assert all(v >= -1e-9 for k, v in m.items() if k != "contact_force_limit")
+    assert r.worst.value == pytest.approx(free.objective, rel=1e-9)
+    assert r.solver["status"] == "Solve_Succeeded"
+    assert r.solver["relaxed"] == "limits.max_contact_force"
+    # the machine's force: the least worst-case peak insertion force found
+    least = design(base.with_value("objective.minimize", "peak_insertion_force"))
+    r2 = design(base.with_value("machine.max_insertion_force", "0.5 N"))
+    assert r2.status == "infeasible"
+    fix2 = float(re.search(r"machine.max_insertion_force to at least ([0-9.]+) N",
+                           r2.message).group(1))
+    assert least.objective <= fix2 <= least.objective * (1 + 1e-3)
+    m2 = {c["name"]: c["margin"] for c in r2.constraints}
+    assert m2["insertion_force"] == pytest.approx(0.5 - least.objective, rel=1e-6)
+    # without the explanation: the search's own verdict at its least-violated support
+    r3 = design(base.with_value("limits.max_contact_force", "1 N"), explain=False)
+    assert r3.status == "infeasible" and "least-violated design found" in r3.message
+    assert "relaxed" not in r3.solver
+
+
+def test_an_infeasible_verdict_the_relaxed_design_refutes_is_designed_again(monkeypatch):
+    import rcc_opt.design.solve as solve
+
+    base = load_spec(ROOT / "problems" / "design_paper.toml")
+    wrong = solve._design(base.with_value("limits.max_contact_force", "1 N"), n_grid=41,
+                          progress=None, warm_start=None, use_seed=True)
+    assert wrong.status == "infeasible"
+    spec = base.with_value("limits.max_contact_force", "2.1 N")  # 2.058 N is reachable
+    real, calls = solve._design, []
+
+    def fake(s, *, always, **kw):  # the search says "infeasible" for the 2.1 N spec
+        calls.append((s.max_contact_force, kw["warm_start"]))
+        if s.max_contact_force == 2.1 and (always or len(calls) == 1):
+            return dataclasses.replace(wrong, problem=build_problem(s))
+        return real(s, **kw)
+
+    monkeypatch.setattr(solve, "_design", lambda s, **kw: fake(s, always=False, **kw))
+    r = design(spec)
+    # the design without the limit meets 2.1 N, so the spec is designed again from it
+    assert [c[0] for c in calls] == [2.1, None, 2.1] and calls[2][1] is not None
+    assert r.status == "optimal" and not violated(certify(r.problem, r.support).margins)
+    assert r.objective <= 2.1
+    calls.clear()
+    monkeypatch.setattr(solve, "_design", lambda s, **kw: fake(s, always=True, **kw))
+    r = design(spec)  # and if that search too says infeasible, the search failed
+    assert r.status == "failed" and "meets every constraint" in r.message, r.message
+
+
 def test_force_direction_error_limits_compliance_centre():
     base = load_spec(ROOT / "problems" / "design_paper.toml")
     free = design(base)

@@ -20,8 +20,9 @@ reported infeasible with its most-violated constraint at the least-violated supp
 from __future__ import annotations
 
 import itertools
+import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -590,12 +591,23 @@ def _worst_margin(problem: RobustProblem, w: Worst) -> float:
 
 
 def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = None,
-           use_seed: bool = True) -> DesignResult:
+           use_seed: bool = True, explain: bool = True) -> DesignResult:
     """Choose K_x, K_theta, L_g for the spec's whole error box (see module docstring).
 
     warm_start: a support {"Kx", "Kt", "Lg"} (e.g. a study's neighbouring point) tried first.
     use_seed: start from the GP seed (False: bound midpoint and grid starts only; benchmarks).
+    explain: an infeasible verdict that rests on one force limit alone is explained by a design
+    without that limit (:func:`_explain_force_limit`).
     """
+    res = _design(spec, n_grid=n_grid, progress=progress, warm_start=warm_start,
+                  use_seed=use_seed)
+    if explain and res.status == "infeasible" and res.support is None and res.worst is not None:
+        res = _explain_force_limit(spec, res, n_grid=n_grid, progress=progress,
+                                   use_seed=use_seed)
+    return res
+
+
+def _design(spec, *, n_grid, progress, warm_start, use_seed) -> DesignResult:
     t0 = time.perf_counter()
     problem = build_problem(spec)
     say = progress or (lambda msg: None)
@@ -848,6 +860,83 @@ def _infeasible(problem, seed, log, elapsed, starts, also=(), scenarios=None) ->
                                            "outer_iterations": len(log),
                                            "scenarios": len(sc), "time_s": elapsed,
                                            "fallbacks": _fallbacks(log)})
+
+
+#: the force limits an infeasible verdict can be explained by: constraint -> (spec key, the
+#: objective that minimises the limited force, what it is called)
+FORCE_LIMITS = {"contact_force_limit": ("limits.max_contact_force", "peak_contact_force",
+                                        "peak contact force"),
+                "insertion_force": ("machine.max_insertion_force", "peak_insertion_force",
+                                    "peak insertion force")}
+#: the machine's force in a spec relaxed of its insertion-force limit, times the spec's own
+#: (max_insertion_force is required, and it enters the model only through that limit [55], [56])
+RELAXED_FORCE = 1e6
+
+
+def _relaxed_spec(spec, name: str):
+    """The spec without the force limit ``name`` (FORCE_LIMITS), minimising the force it limits."""
+    import copy
+
+    from ..spec import parse_spec
+
+    raw = copy.deepcopy(spec.raw)
+    if name == "contact_force_limit":
+        raw.get("limits", {}).pop("max_contact_force", None)
+    else:
+        raw["machine"]["max_insertion_force"] = f"{RELAXED_FORCE * spec.max_insertion_force!r} N"
+    raw.setdefault("objective", {})["minimize"] = FORCE_LIMITS[name][1]
+    return parse_spec(raw, name=spec.name, source=spec.source)
+
+
+def _explain_force_limit(spec, res: DesignResult, *, n_grid, progress, use_seed) -> DesignResult:
+    """An infeasible verdict whose only violated constraint (at the least-violated support
+    found) is a force limit: design the spec without that limit, minimising the force it limits.
+
+    The least-violated support of :func:`_infeasible` comes from a support grid and from runs
+    that did not converge (a contact-force limit of 1 N on the built-in problem: 'violates
+    contact_force_limit by 1.09 N', while the certified design without the limit reaches 2.058
+    N, 1.058 N over).  The design without the limit is the least worst-case force found with
+    every other constraint met, so the verdict names it and the limit that would admit it, as a
+    fix.  Still a search result (the design is a certified local optimum), and the message says
+    "found".  If that design meets the limit after all (the search missed a feasible support),
+    the spec is designed again from it, and the verdict is that run's."""
+    v = violated(res.worst.margins)
+    if len(v) != 1 or next(iter(v)) not in FORCE_LIMITS:
+        return res
+    name = next(iter(v))
+    key, _, what = FORCE_LIMITS[name]
+    t0 = time.perf_counter()
+    say = progress or (lambda msg: None)
+    say(f"infeasible on {key} alone: designing without it, minimising the {what}")
+    relaxed = design(_relaxed_spec(spec, name), n_grid=n_grid, progress=progress,
+                     use_seed=use_seed, explain=False)
+    if relaxed.status != "optimal":
+        return res
+    problem, x = res.problem, relaxed.support
+    cert = certify(problem, x, n_grid)  # the original constraints, the limit among them
+    if not violated(cert.margins):  # the search missed it: design again from there
+        again = design(spec, n_grid=n_grid, progress=progress, warm_start=x, use_seed=use_seed,
+                       explain=False)
+        if again.status != "infeasible":
+            return again
+        return replace(res, status="failed", message=(
+            f"no design was found, yet the support {_fmt_support(x)} meets every constraint "
+            f"on the certification grid; the search failed"))
+    limit = (problem.max_contact_force if name == "contact_force_limit"
+             else problem.max_insertion_force)
+    value = relaxed.objective
+    # the fix rounded up (4 digits), so that the limit it names admits that design
+    e = 10.0 ** (math.floor(math.log10(value)) - 3)
+    fix = math.ceil(value / e * (1 - 1e-12)) * e
+    msg = (f"no support within the bounds meets {name} ({key} = {limit:.4g} N): the least "
+           f"certified worst-case {what} found is {value:.5g} N ({_fmt_support(x)}), with every "
+           f"other constraint met; raise {key} to at least {fix:.4g} N, or widen the "
+           f"[support] bounds")
+    solver = dict(relaxed.solver, time_s=res.solver["time_s"] + time.perf_counter() - t0,
+                  relaxed=key)
+    return replace(res, message=msg, worst=cert, solver=solver,
+                   constraints=[{"name": k, "margin": m, "unit": UNIT_OF[k], "active": m < 0,
+                                 "sensitivity": None} for k, (m, _) in cert.margins.items()])
 
 
 def _fmt_support(x: dict) -> str:
