@@ -96,6 +96,14 @@ def _setup_evaluate(p):
     _add_report_options(p, "evaluation.json")
 
 
+def _note_other_run(out: Path, other: str, what: str) -> None:
+    """`design` and `evaluate` share the default folder reports/<spec name>/: say so when this
+    run's report replaces the other command's in a folder that keeps the other's JSON."""
+    if (out / other).exists():
+        print(f"note: {out} holds {other} from an earlier run; the report and figures there "
+              f"are now this {what}'s (give --out to keep both)", file=sys.stderr)
+
+
 def _run_evaluate(args):
     from .evaluate import evaluate_spec
     from .io import check_output_dir, write_json_atomic, write_text_atomic
@@ -103,6 +111,8 @@ def _run_evaluate(args):
 
     spec = _load(args.spec, "evaluate")
     out = _out_dir(args, spec)
+    if args.format:
+        _note_other_run(out, "design.json", "evaluation")
     if args.history:
         check_output_dir(args.history, "--history")
     ev = evaluate_spec(spec)
@@ -118,6 +128,8 @@ def _run_evaluate(args):
         for i in range(len(ev.cases)):
             write_text_atomic(hist / f"case_{i:02d}.csv", history(ev.cases, i).to_csv(index=False))
     if args.json:
+        for n in ev.notes:  # on stderr, so that stdout stays one JSON document (and in "notes")
+            print("note:", n, file=sys.stderr)
         json.dump(doc, sys.stdout, indent=2)
         print()
         return EXIT_OK
@@ -151,15 +163,22 @@ def _setup_verify(p):
 
 
 def _run_verify(args):
+    from .evaluate import evaluate_spec
     from .verify import verify_spec
 
     spec = _load(args.spec, "evaluate")
-    rows = verify_spec(spec)
+    ev = evaluate_spec(spec)
+    rows = verify_spec(spec, ev)
     if args.json:
+        for n in ev.notes:
+            print("note:", n, file=sys.stderr)
         json.dump(rows, sys.stdout, indent=2)
         print()
         return EXIT_OK
-    print(f"{spec.name}: closed forms (Whitney 1982) against the exact-geometry solver")
+    print(f"{spec.name}: closed forms (Whitney 1982) against the exact-geometry solver, at "
+          f"{_support_text(ev.support.record())}")
+    for n in ev.notes:
+        print("note:", n)
     rows = [{**r, "theta0_deg": math.degrees(r["theta0_rad"])} for r in rows]
     print_table(rows, [("eps0_mm", "eps0 mm"), ("theta0_deg", "theta0 deg"), ("mu", "mu"),
                        ("same_sequence", "same seq"), ("l2_rel", "l2 rel"), ("l2p_rel", "l2' rel"),
@@ -190,6 +209,8 @@ def _run_design(args):
                           "the certification grid must be at least 41 per axis",
                           "omit --grid or give 41 or more")
     out = _out_dir(args, spec)
+    if args.format:
+        _note_other_run(out, "evaluation.json", "design")
     if not spec.design_variables:
         print("note: every support value (K_x, K_theta, L_g) is fixed in the spec: nothing to "
               "choose, so this certifies the given support over the error box; `evaluate` "
@@ -298,7 +319,7 @@ def _run_report(args):
 
     say = lambda m: print(m, file=sys.stderr)  # noqa: E731
     written = report_specs(args.paths, Path(args.out), formats=args.format, progress=say)
-    print(f"wrote {len(written)} files under {args.out}")
+    print(f"wrote {len(written)} file{'' if len(written) == 1 else 's'} under {args.out}")
     return EXIT_OK
 
 
@@ -485,7 +506,8 @@ def main(argv=None) -> int:
     try:
         return args.run(args)
     except SpecError as exc:
-        print(f"error: {exc.located()}", file=sys.stderr)
+        for e in (exc, *getattr(exc, "others", ())):
+            print(f"error: {e.located()}", file=sys.stderr)
         return EXIT_SPEC
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

@@ -40,7 +40,8 @@ class Evaluation:
     def record(self) -> dict:
         """The `evaluate --json` document."""
         return {"support": self.support.record(),
-                "cases": [case_record(self.cases, i) for i in range(len(self.cases))]}
+                "cases": [case_record(self.cases, i) for i in range(len(self.cases))],
+                "notes": list(self.notes)}
 
 
 def spec_support(spec: Spec) -> tuple[Support, list[str]]:

@@ -670,15 +670,23 @@ def _parse_spec(raw: dict, *, name, source, sha256) -> Spec:
     chamfer_angle = _scalar(hole, "chamfer_angle", "hole", S["hole"]["chamfer_angle"])
     depth = _scalar(hole, "depth", "hole", S["hole"]["depth"])
     if not peg_d.hi < hole_d.lo:
+        # either key may be the one mistyped: the rule quotes the other as written
+        def toml(v):
+            if isinstance(v, dict):
+                return "{" + ", ".join(f"{k} = {toml(x)}" for k, x in v.items()) + "}"
+            return f'"{v}"' if isinstance(v, str) else repr(v)
+
+        hole_txt = toml(hole.get("diameter"))
         if peg_d.fixed and hole_d.fixed:
-            rule = (f"peg must be narrower than the hole (peg {peg_d.hi:.6g} mm >= "
-                    f"hole {hole_d.lo:.6g} mm)")
+            rule = (f"peg must be narrower than the hole, hole.diameter = {hole_txt} (peg "
+                    f"{peg_d.hi:.6g} mm >= hole {hole_d.lo:.6g} mm)")
         else:
-            rule = (f"peg must be narrower than the hole over the whole tolerance bands "
-                    f"(peg max {peg_d.hi:.6g} mm >= hole min {hole_d.lo:.6g} mm)")
+            rule = (f"peg must be narrower than the hole, hole.diameter = {hole_txt}, over the "
+                    f"whole tolerance bands (peg max {peg_d.hi:.6g} mm >= hole min "
+                    f"{hole_d.lo:.6g} mm)")
         raise SpecError("peg.diameter", peg.get("diameter"), rule,
-                        "make the peg diameter (max) smaller than the hole diameter (min)",
-                        show_value=True)
+                        "make peg.diameter (max) smaller than hole.diameter (min); check both "
+                        "values and their units", show_value=True)
 
     friction = _interval(contact, "friction", "contact", S["contact"]["friction"])
 

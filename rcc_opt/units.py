@@ -121,6 +121,9 @@ class SpecError(ValueError):
         self.fix = str(fix or "")
         self._show_value = (value is not None) if show_value is None else bool(show_value)
         self.source: str | None = None  # the spec file, when the error is about one of its keys
+        # errors of further specs checked together (``report`` validates every spec it is given
+        # first): printed after this one, so that one run lists every spec to fix
+        self.others: list = []
         super().__init__(self._message())
 
     def _message(self) -> str:

@@ -45,11 +45,12 @@ def compare_case(res, i, exact) -> dict:
     }
 
 
-def verify_spec(spec: Spec) -> list[dict]:
-    """Run the closed forms and the exact solver on the spec's cases; one row of differences each."""
+def verify_spec(spec: Spec, ev=None) -> list[dict]:
+    """Run the closed forms and the exact solver on the spec's cases; one row of differences
+    each.  ev: the spec's :func:`evaluate_spec` if already computed."""
     from .exact import simulate_exact
 
-    ev = evaluate_spec(spec)
+    ev = evaluate_spec(spec) if ev is None else ev
     res, s = ev.cases, ev.support
     rows = []
     for i in range(len(res)):

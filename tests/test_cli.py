@@ -150,15 +150,50 @@ def test_unusable_history_folder_writes_nothing(tmp_path):
     assert p.returncode == 2 and "--history" in p.stderr and not (tmp_path / "o").exists()
 
 
-def test_report_checks_every_spec_first_and_names_the_bad_file(tmp_path):
+def test_evaluate_json_and_verify_say_which_support_a_range_gave(tmp_path):
+    spec = str(ROOT / "problems" / "design_paper.toml")  # its support is three ranges
+    p = cli("evaluate", spec, "--json", "--format", "none", "--out", str(tmp_path / "e"),
+            cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)  # stdout stays one JSON document; the notes also on stderr
+    assert len(doc["notes"]) == 3 and all("midpoint" in n for n in doc["notes"])
+    assert [f"note: {n}" for n in doc["notes"]] == p.stderr.splitlines()
+    saved = json.loads((tmp_path / "e" / "evaluation.json").read_text())
+    assert saved["notes"] == doc["notes"]
+    v = cli("verify", spec, cwd=tmp_path)
+    assert v.returncode == 0, v.stderr
+    head = v.stdout.splitlines()
+    assert head[0].endswith("at K_x = 10 N/mm, K_theta = 70711 N mm/rad, L_g = 50 mm"), head[0]
+    assert head[1].startswith("note: support.lateral_stiffness is a range")
+
+
+def test_evaluate_after_design_in_one_folder_says_the_report_changes(tmp_path):
+    spec = str(ROOT / "problems" / "whitney1982_lg45.toml")  # fixed support: a quick design
+    first = cli("evaluate", spec, "--out", "o", "--format", "md", cwd=tmp_path)
+    assert first.returncode == 0 and "note: o holds" not in first.stderr
+    d = cli("design", spec, "--out", "o", "--format", "md", "--quiet", cwd=tmp_path)
+    assert d.returncode == 0
+    assert "note: o holds evaluation.json from an earlier run" in d.stderr
+    e = cli("evaluate", spec, "--out", "o", "--format", "md", cwd=tmp_path)
+    assert e.returncode == 0
+    assert ("note: o holds design.json from an earlier run; the report and figures there are "
+            "now this evaluation's (give --out to keep both)") in e.stderr
+
+
+def test_report_checks_every_spec_first_and_names_every_bad_file(tmp_path):
     folder = tmp_path / "specs"
     folder.mkdir()
     lg1 = (ROOT / "problems" / "whitney1982_lg1.toml").read_text()
     (folder / "a_good.toml").write_text(lg1)
-    (folder / "zz_bad.toml").write_text(lg1.replace("chamfer_width", "chamfer_widht"))
+    (folder / "b_bad.toml").write_text(lg1.replace("chamfer_width", "chamfer_widht"))
+    assert 'friction = 0.1' in lg1
+    (folder / "c_bad.toml").write_text(lg1.replace("friction = 0.1", "friction = 2.5"))
     p = cli("report", str(folder), "--out", str(tmp_path / "rep"), "--format", "none", cwd=tmp_path)
     assert p.returncode == 2
-    assert f"{folder / 'zz_bad.toml'}: hole.chamfer_widht" in p.stderr
+    lines = [ln for ln in p.stderr.splitlines() if ln.startswith("error: ")]
+    assert len(lines) == 2, p.stderr
+    assert lines[0].startswith(f"error: {folder / 'b_bad.toml'}: hole.chamfer_widht")
+    assert lines[1].startswith(f"error: {folder / 'c_bad.toml'}: contact.friction = 2.5")
     assert not (tmp_path / "rep").exists()  # the good spec was not run either
 
 

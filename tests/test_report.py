@@ -13,7 +13,7 @@ from rcc_opt import __version__
 from rcc_opt.report import design_document, evaluate_document, fmt, write_design_report
 from rcc_opt.report import write as report_write
 from rcc_opt.report.doc import Figure, math_to_text, render_markdown, render_typst, Para, Table
-from rcc_opt.report.fmt import num, typst_text
+from rcc_opt.report.fmt import SOFT_BREAK, num, typst_text
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -234,6 +234,59 @@ def test_figures_have_labelled_axes_with_units(designed):
         assert f.caption
 
 
+def test_error_box_colour_bar_fits_and_the_map_ends_at_the_box(designed):
+    """The colour bar, its ticks and its label inside the figure (the one-panel layout cut them
+    off), and the heat map's cells end on the box's outline (they spilled half a cell past)."""
+    from matplotlib.collections import QuadMesh
+
+    result, doc = designed
+    fig = next(b for b in design_document(result, doc)
+               if isinstance(b, Figure) and b.stem == "fig_error_box").figure()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer, page = canvas.get_renderer(), fig.bbox
+    for ax in fig.get_axes():
+        bb = ax.get_tightbbox(renderer)
+        assert page.x0 - 1 <= bb.x0 and bb.x1 <= page.x1 + 1, (ax.get_label(), bb, page)
+        assert page.y0 - 1 <= bb.y0 and bb.y1 <= page.y1 + 1, (ax.get_label(), bb, page)
+    panels = [ax for ax in fig.get_axes() if ax.get_label() != "<colorbar>"]
+    assert len(panels) < len(fig.get_axes())  # a colour bar is drawn
+    for ax in panels:
+        xy = next(c for c in ax.collections if isinstance(c, QuadMesh)).get_coordinates()
+        outline = ax.lines[0]  # the error box, drawn first
+        for k, data in enumerate((outline.get_xdata(), outline.get_ydata())):
+            assert xy[..., k].min() == pytest.approx(min(data), abs=1e-12)
+            assert xy[..., k].max() == pytest.approx(max(data), abs=1e-12)
+
+
+def test_wedging_lines_of_one_friction_share_a_colour_and_variants_are_hatched(designed):
+    """Life-cycle plot: the wedging angle and depth of each friction in that friction's colour,
+    one colour per friction (all the depths were grey, alike); history: a configuration's
+    variants (tip contact, reverse two-point) hatched beside the plain ones' shades."""
+    from matplotlib.colors import to_hex
+
+    from rcc_opt.report.figures import CONFIG_HATCH
+
+    result, doc = designed
+    figs = {b.stem: b for b in design_document(result, doc) if isinstance(b, Figure)}
+    ax = figs["fig_lifecycle"].figure().get_axes()[0]
+    col = {}
+    for ln in ax.get_lines():
+        m = re.search(r"^wedging (angle|depth) .*\(mu = ([0-9.]+)\)$", ln.get_label())
+        if m:
+            col.setdefault(m.group(2), set()).add(to_hex(ln.get_color()))
+    assert len(col) == 2, col  # the built-in problem's friction range: two extremes
+    assert all(len(c) == 1 for c in col.values()) and len(set.union(*col.values())) == 2
+    leg = figs["fig_history"].figure().legends[0]
+    hatch = {t.get_text(): getattr(h, "get_hatch", lambda: None)()
+             for t, h in zip(leg.get_texts(), leg.legend_handles)}
+    variants = {n.replace("_", " ") for n in CONFIG_HATCH}
+    assert variants & set(hatch), hatch  # the built-in cases have tip and reverse segments
+    assert {k for k, v in hatch.items() if v} == variants & set(hatch), hatch
+
+
 def test_failed_pdf_leaves_no_report_files(designed, tmp_path, monkeypatch):
     result, doc = designed
 
@@ -294,6 +347,21 @@ def test_report_specs_evaluates_a_fixed_spec(tmp_path):
 def test_markdown_render_is_plain_text_safe():
     md = render_markdown([Table(["a|b"], [["x_y*z"]])])
     assert "a\\|b" in md and "x\\_y\\*z" in md
+    # a soft break (where the PDF may wrap a dotted key) is not in the markdown: a key copied
+    # from it is the key
+    md = render_markdown([Table([f"errors.{SOFT_BREAK}lateral (mm)"], [["1"]])])
+    assert "| errors.lateral (mm) |" in md and SOFT_BREAK not in md
+    assert SOFT_BREAK in render_typst([Table([f"errors.{SOFT_BREAK}lateral"], [["1"]])])
+
+
+def test_a_built_in_spec_is_named_as_in_the_package():
+    from rcc_opt.report.content import title_block
+    from rcc_opt.spec import builtin_spec, load_spec
+
+    assert title_block("design", builtin_spec("design")).lines[-3] == (
+        "spec: built-in (rcc_opt/data/design_builtin.toml)")
+    path = str(ROOT / "problems" / "design_paper.toml")
+    assert title_block("design", load_spec(path)).lines[-3] == f"spec: {path}"
 
 
 def _fixed_payload_spec(tmp_path, Lg="0 mm", payload=True):

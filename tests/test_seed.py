@@ -311,3 +311,18 @@ def test_a_seed_does_not_depend_on_what_was_solved_before():
     after_other = solve_seed(u)
     for r in (again, after_other):
         assert r.support == first.support and r.objective == first.objective
+
+
+def test_an_inaccurate_seed_value_is_still_the_bound_at_its_support():
+    """The report says of an optimal_inaccurate seed that its value is the bound evaluated at
+    the seed's support (so an upper bound there): the phase bounds recomputed in floats at that
+    support give the same value (problems/design_paper.toml ends AlmostSolved on its corner)."""
+    from rcc_opt.spec import load_spec
+
+    spec = load_spec(ROOT / "problems" / "design_paper.toml")
+    res = solve_seed(spec)
+    assert res.status in ("optimal", "optimal_inaccurate") and res.feasible
+    s = res.support
+    terms, _ = _bounds(worst_corner(spec), s["Kx_N_per_mm"], s["Ktheta_Nmm_per_rad"], s["Lg_mm"])
+    bound = max(v for n, v in terms.items() if n.endswith("contact") and v is not None)
+    assert res.objective == pytest.approx(bound, rel=1e-12)

@@ -531,6 +531,13 @@ ERROR_CASES = [
     # peg not narrower than hole
     ("peg.diameter", "0.6 in", r'^peg\.diameter = "0\.6 in": peg must be narrower than the hole'),
     ("peg.diameter", "0.5002 in", r"^peg\.diameter = .*peg must be narrower than the hole"),
+    # the hole may be the key mistyped: it is quoted as written, and the fix names both keys
+    ("hole.diameter", "0.4 in", r'^peg\.diameter = \{min = "12\.66 mm", max = "12\.672 mm"\}: '
+     r'peg must be narrower than the hole, hole\.diameter = "0\.4 in", over the whole tolerance '
+     r"bands \(peg max 12\.672 mm >= hole min 10\.16 mm\); fix: make peg\.diameter \(max\) "
+     r"smaller than hole\.diameter \(min\)"),
+    ("hole.diameter", {"min": "0.4 in", "max": "0.41 in"},
+     r'hole\.diameter = \{min = "0\.4 in", max = "0\.41 in"\}, over the whole tolerance bands'),
     # unknown objective
     ("objective.minimize", "fastest",
      r'^objective\.minimize = "fastest": unknown objective; valid: "peak_contact_force", "peak_insertion_force"'),

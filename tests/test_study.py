@@ -518,7 +518,7 @@ def test_angle_sweep_is_shown_in_degrees_and_stored_in_rad(tmp_path, capsys):
     assert df["errors.angular"].tolist() == pytest.approx([math.radians(0.05), math.radians(0.2)])
     md = (out / "report.md").read_text()
     assert "| errors.angular | deg | 0.05, 0.2 (study.csv: rad) |" in md
-    assert "errors. angular (deg)" in md and "| 0 | 0.05 | optimal" in md
+    assert "| errors.angular (deg) |" in md and "| 0 | 0.05 | optimal" in md
 
 
 def test_log_axis_labels_plain_numbers_and_minor_ticks_only_when_decades_are_few():

@@ -19,7 +19,7 @@ from ..design.solve import cost_verb
 from . import figures as F
 from . import physics as P
 from .doc import Bullets, Drawing, Equation, Equations, Figure, Heading, Para, Table, Title
-from .fmt import angle, deg, fmt, num, words
+from .fmt import angle, deg, fmt, num, spec_source, words
 
 N_GRID = 41  # the box map and the reference comparison: one 41 x 41 grid evaluation each
 MAX_CASES = 4  # evaluate report: histories of at most this many (worst) cases
@@ -45,7 +45,7 @@ def title_block(kind: str, spec) -> Title:
     lines = []
     if spec.description:
         lines.append(spec.description)
-    lines.append(f"spec: {spec.source or 'built-in (' + spec.name + ')'}")
+    lines.append(f"spec: {spec_source(spec)}")
     lines.append(f"spec sha256: {spec.sha256}")
     lines.append(f"rcc_opt {__version__}, model: Whitney (1982) closed forms")
     return Title(f"RCC {kind} report: {spec.name}", lines)
@@ -442,8 +442,10 @@ def _seed_vs_nlp(b, sd, sv, s, o, status, lg_min: float):
     if str(sd.get("status", "")).endswith("_inaccurate"):
         notes.append(f"the GP status {sd['status']} is cvxpy's word for Clarabel's AlmostSolved: "
                      "it stopped at its reduced tolerances (as it can at a seed on a corner of "
-                     "the bounds). The seed is only the NLP's first start; the design is the "
-                     "NLP's and is certified on the grid (next section)")
+                     "the bounds). Its value is the bound evaluated at the seed's support, so it "
+                     "is still an upper bound there; the seed may miss the GP's other "
+                     "constraints by that tolerance. The seed is only the NLP's first start; the "
+                     "design is the NLP's and is certified on the grid (next section)")
     sup = sd.get("support") or {}
     if (sup.get("Lg_mm") is not None and lg_min < LG_FLOOR_MM
             and abs(sup["Lg_mm"] - LG_FLOOR_MM) <= 1e-6 * LG_FLOOR_MM):

@@ -22,6 +22,10 @@ CONFIG_COLORS = {
     "line_far": "#bdbdbd",
     "blocked": "#969696",
 }
+# the variants of a configuration share its colour family and are hatched besides (a newcomer
+# could not tell the light blue of one-point tip contact from that of lip contact)
+CONFIG_HATCH = {"one_point_tip": "///", "two_point_reverse": "///", "one_point_tip_far": "///"}
+FRICTION_COLORS = ("#d62728", "#ff7f0e", "#9467bd", "#8c564b")
 CASE_COLORS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
 
 
@@ -86,7 +90,8 @@ def history_figure(histories, labels):
         for i, (key, ylabel) in enumerate(rows):
             ax = axes[i, j]
             for name, a, b in segs:
-                p = ax.axvspan(a, b, color=CONFIG_COLORS.get(name, "#eeeeee"), alpha=0.6, lw=0)
+                p = ax.axvspan(a, b, facecolor=CONFIG_COLORS.get(name, "#eeeeee"), alpha=0.6,
+                               lw=0, hatch=CONFIG_HATCH.get(name), edgecolor="0.55")
                 seen.setdefault(name, p)
             ax.plot(h["depth"], h[key], color="k", lw=1.2)
             if key == "F_z":
@@ -120,7 +125,8 @@ def lifecycle_figure(res, idx, labels, histories):
     fig = new_figure((6.4, 4.4), left=0.12, right=0.97, top=0.96, bottom=0.12)
     ax = fig.subplots()
     lmax = float(max(res.depth[i] for i in idx))
-    lines = {}  # each limit drawn once: (kind, value) -> label
+    lines = {}  # each limit drawn once: (kind, value) -> label (or (label, friction))
+    fric = {}  # friction -> colour of its wedging lines
     tmax = 0.0
     for k, (i, lab, h) in enumerate(zip(idx, labels, histories)):
         col = CASE_COLORS[k % len(CASE_COLORS)]
@@ -134,16 +140,19 @@ def lifecycle_figure(res, idx, labels, histories):
         tmax = max(tmax, q["theta_m"])
         lines.setdefault(("cD", round(q["cD"], 9)), f"two-point geometry theta = cD/l (cD = {q['cD']:.3g} mm)")
         lines.setdefault(("m", round(q["theta_m"], 9)), f"wobble limit theta_m = sqrt(2c) = {q['theta_m']:.3g} rad")
+        mu = round(q["mu"], 9)
+        fric.setdefault(mu, FRICTION_COLORS[len(fric) % len(FRICTION_COLORS)])
         lines.setdefault(("w", round(q["theta_w"], 9)),
-                         f"wedging angle theta_w = c/mu = {q['theta_w']:.3g} rad (mu = {q['mu']:.3g})")
-        lines.setdefault(("lw", round(q["l_w"], 9)), f"l_w = mu d = {q['l_w']:.3g} mm")
-    styles = {"m": ("0.3", "-."), "w": ("#d62728", "--"), "lw": ("#555555", ":"), "cD": ("0.45", (0, (1, 2)))}
-    n_w = 0
+                         (f"wedging angle theta_w = c/mu = {q['theta_w']:.3g} rad "
+                          f"(mu = {q['mu']:.3g})", mu))
+        lines.setdefault(("lw", round(q["l_w"], 9)),
+                         (f"wedging depth l_w = mu d = {q['l_w']:.3g} mm (mu = {q['mu']:.3g})", mu))
+    # the wedging angle and depth of one friction in one colour (dashed across, dotted up)
+    styles = {"m": ("0.3", "-."), "w": (None, "--"), "lw": (None, ":"), "cD": ("0.45", (0, (1, 2)))}
     for (kind, val), lab in lines.items():
         col, ls = styles[kind]
-        if kind == "w":  # one colour per wedging angle (they differ with friction)
-            col = ("#d62728", "#ff7f0e", "#9467bd", "#8c564b")[n_w % 4]
-            n_w += 1
+        if isinstance(lab, tuple):
+            lab, col = lab[0], fric[lab[1]]
         if kind == "cD":
             ll = np.geomspace(val / (1.5 * tmax), lmax, 100)
             ax.plot(ll, val / ll, color=col, lw=1.0, ls=ls, label=lab)
@@ -245,13 +254,22 @@ def error_box_figure(box):
         fig = new_figure((9.6, 4.6), left=0.08, right=0.92, top=0.93, bottom=0.24, wspace=0.3)
         ax, az = fig.subplots(1, 2)
     else:
-        fig = new_figure((6.4, 5.2), left=0.12, right=0.98, top=0.97, bottom=0.21)
+        # room on the right for the colour bar, its tick labels and its two-line label
+        fig = new_figure((6.4, 5.2), left=0.12, right=0.84, top=0.97, bottom=0.21)
         ax, az = fig.subplots(), None
     norm = None
+    # cell edges halfway between the grid points, the outer ones on the box itself: each cell
+    # shows its grid point's value and the map ends at the box's outline
+    def edges(v, span):
+        if v[-1] - v[0] <= 0:  # no error on this axis: a thin band at its value
+            return v[0] + 0.01 * span * np.linspace(-1, 1, len(v) + 1)
+        return np.r_[v[0], 0.5 * (v[:-1] + v[1:]), v[-1]]
+
+    ee, te = edges(e, x_span), edges(t, t_span)
     for a in (ax, az):
         if a is None:
             continue
-        m = a.pcolormesh(e, t, F.T, shading="nearest", cmap="viridis", rasterized=True, norm=norm)
+        m = a.pcolormesh(ee, te, F.T, shading="flat", cmap="viridis", rasterized=True, norm=norm)
         norm = m.norm
         a.plot([e[0], e[-1], e[-1], e[0], e[0]], [t[0], t[0], t[-1], t[-1], t[0]], color="k",
                lw=1.2, label="error box" if a is ax else None)

@@ -67,6 +67,21 @@ def words(name: str) -> str:
 _TYPST_SPECIAL = set('\\#$*_@<>[]`~/=-+\'"{}')
 
 
+def spec_source(spec) -> str:
+    """Where a report's spec came from: its file as given, or the package's built-in spec by
+    its name in the package (not the install's absolute path)."""
+    from pathlib import Path
+
+    if not spec.source:
+        return f"built-in ({spec.name})"
+    src = Path(spec.source)
+    data = Path(__file__).resolve().parents[1] / "data"
+    try:
+        return f"built-in (rcc_opt/data/{src.resolve().relative_to(data)})"
+    except ValueError:
+        return spec.source
+
+
 def typst_text(s: str) -> str:
     """Escape ``s`` for typst markup (every markup-active character gets a backslash)."""
     return "".join("\\" + ch if ch in _TYPST_SPECIAL else ch for ch in str(s))
@@ -80,6 +95,12 @@ def typst_string(s: str) -> str:
 _MD_SPECIAL = set("\\`*_[]<>|#")
 
 
+#: a line-break opportunity without a visible space (zero-width space): typst may break a long
+#: table header there; markdown drops it, so that a key copied from the report is the key
+SOFT_BREAK = "\u200b"
+
+
 def md_text(s: str) -> str:
-    """Escape ``s`` for markdown text and table cells."""
-    return "".join("\\" + ch if ch in _MD_SPECIAL else ch for ch in str(s))
+    """Escape ``s`` for markdown text and table cells (SOFT_BREAK dropped)."""
+    return "".join("\\" + ch if ch in _MD_SPECIAL else ch
+                   for ch in str(s).replace(SOFT_BREAK, ""))

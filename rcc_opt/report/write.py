@@ -189,7 +189,15 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
     if not files:
         raise SpecError("paths", " ".join(map(str, paths)), "no *.toml spec found",
                         "give spec files or folders that contain *.toml specs")
-    specs = [load_spec(p) for p in files]  # every spec valid before any is run or written
+    specs, errors = [], []  # every spec valid before any is run or written
+    for p in files:
+        try:
+            specs.append(load_spec(p))
+        except SpecError as exc:
+            errors.append(exc)
+    if errors:  # the first, with the others: every bad spec named in one run
+        errors[0].others = errors[1:]
+        raise errors[0]
     names: dict = {}
     for f, sp in zip(files, specs):
         if sp.name in names:

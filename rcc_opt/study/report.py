@@ -8,7 +8,7 @@ from .. import __version__
 from ..report.doc import Bullets, Figure, Heading, Para, Table, Title
 from ..report.figures import new_figure
 from ..report.content import SPEC_VAR, VAR_TEXT
-from ..report.fmt import fmt, num, words
+from ..report.fmt import SOFT_BREAK, fmt, num, spec_source, words
 from ..report.write import write_blocks
 from ..units import base_unit
 
@@ -141,7 +141,7 @@ def study_document(spec, plan, df, info: dict) -> list:
     lines = []
     if spec.description:
         lines.append(spec.description)
-    lines += [f"spec: {spec.source or spec.name}", f"spec sha256: {spec.sha256}",
+    lines += [f"spec: {spec_source(spec)}", f"spec sha256: {spec.sha256}",
               f"rcc_opt {__version__}; study {plan.study_hash}"]
     b: list = [Title(f"RCC trade study: {spec.name}", lines)]
     n = len(df)
@@ -165,8 +165,9 @@ def study_document(spec, plan, df, info: dict) -> list:
         rows.append([a.key, u or "-", vals, a.path])
     b.append(Table(["key", "unit", "values", "spec"], rows))
     b.append(Heading("Results"))
-    # dotted keys break at their dots, with the unit below (no header runs into the next)
-    head = ["#", *[a.key.replace(".", ". ") + (f" ({a.shown[0]})" if a.shown[0] else "")
+    # dotted keys may break at their dots in the PDF, the unit below (no header runs into the
+    # next); the markdown shows the key as written
+    head = ["#", *[a.key.replace(".", "." + SOFT_BREAK) + (f" ({a.shown[0]})" if a.shown[0] else "")
                    for a in plan.axes], "status", "K_x N/mm", "K_theta N mm/rad", "L_g mm",
             "objective N"]
     if plan.mode == "pareto":
@@ -237,7 +238,7 @@ def yield_document(spec, doc: dict, fig) -> list:
     y = doc["yield"]
     s = doc["support"]
     lines = ([spec.description] if spec.description else []) + [
-        f"spec: {spec.source or spec.name}", f"spec sha256: {spec.sha256}", f"rcc_opt {__version__}"]
+        f"spec: {spec_source(spec)}", f"spec sha256: {spec.sha256}", f"rcc_opt {__version__}"]
     b: list = [Title(f"RCC insertion yield: {spec.name}", lines)]
     d = doc["distribution"]
     b.append(Para(f"{doc['samples']} insertions (seed {doc['seed']}) with errors drawn from a "
