@@ -100,8 +100,9 @@ def _note_other_run(out: Path, other: str, what: str) -> None:
     """`design` and `evaluate` share the default folder reports/<spec name>/: say so when this
     run's report replaces the other command's in a folder that keeps the other's JSON."""
     if (out / other).exists():
-        print(f"note: {out} holds {other} from an earlier run; the report and figures there "
-              f"are now this {what}'s (give --out to keep both)", file=sys.stderr)
+        print(f"note: {out} holds {other} from an earlier run; the report there is now this "
+              f"{what}'s, while {other} and the figures this {what} does not draw stay from "
+              f"that run (give --out to keep the two apart)", file=sys.stderr)
 
 
 def _run_evaluate(args):

@@ -146,12 +146,13 @@ class SpecError(ValueError):
 
     def __reduce__(self):  # picklable (e.g. across worker processes)
         return (_rebuild_spec_error, (self.key, self.value, self.rule, self.fix, self._show_value,
-                                      self.source))
+                                      self.source, self.others))
 
 
-def _rebuild_spec_error(key, value, rule, fix, show_value, source=None):
+def _rebuild_spec_error(key, value, rule, fix, show_value, source=None, others=()):
     err = SpecError(key, value, rule, fix, show_value=show_value)
     err.source = source
+    err.others = list(others)
     return err
 
 

@@ -176,8 +176,9 @@ def test_evaluate_after_design_in_one_folder_says_the_report_changes(tmp_path):
     assert "note: o holds evaluation.json from an earlier run" in d.stderr
     e = cli("evaluate", spec, "--out", "o", "--format", "md", cwd=tmp_path)
     assert e.returncode == 0
-    assert ("note: o holds design.json from an earlier run; the report and figures there are "
-            "now this evaluation's (give --out to keep both)") in e.stderr
+    assert ("note: o holds design.json from an earlier run; the report there is now this "
+            "evaluation's, while design.json and the figures this evaluation does not draw stay "
+            "from that run (give --out to keep the two apart)") in e.stderr
 
 
 def test_report_checks_every_spec_first_and_names_every_bad_file(tmp_path):
@@ -188,12 +189,17 @@ def test_report_checks_every_spec_first_and_names_every_bad_file(tmp_path):
     (folder / "b_bad.toml").write_text(lg1.replace("chamfer_width", "chamfer_widht"))
     assert 'friction = 0.1' in lg1
     (folder / "c_bad.toml").write_text(lg1.replace("friction = 0.1", "friction = 2.5"))
+    sweep = (ROOT / "problems" / "study_sweep.toml").read_text()
+    assert 'key = "errors.lateral"' in sweep  # a [study] table is checked first too
+    (folder / "d_bad_study.toml").write_text(sweep.replace('key = "errors.lateral"',
+                                                           'key = "errors.lateal"'))
     p = cli("report", str(folder), "--out", str(tmp_path / "rep"), "--format", "none", cwd=tmp_path)
     assert p.returncode == 2
     lines = [ln for ln in p.stderr.splitlines() if ln.startswith("error: ")]
-    assert len(lines) == 2, p.stderr
+    assert len(lines) == 3, p.stderr
     assert lines[0].startswith(f"error: {folder / 'b_bad.toml'}: hole.chamfer_widht")
     assert lines[1].startswith(f"error: {folder / 'c_bad.toml'}: contact.friction = 2.5")
+    assert lines[2].startswith(f"error: {folder / 'd_bad_study.toml'}: study.sweep[0].key"), lines[2]
     assert not (tmp_path / "rep").exists()  # the good spec was not run either
 
 

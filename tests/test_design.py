@@ -177,8 +177,20 @@ def test_infeasible_force_limit_names_the_least_force_found_and_the_fix():
     assert m["contact_force_limit"] == pytest.approx(1.0 - free.objective, rel=1e-6)
     assert all(v >= -1e-9 for k, v in m.items() if k != "contact_force_limit")
     assert r.worst.value == pytest.approx(free.objective, rel=1e-9)
-    assert r.solver["status"] == "Solve_Succeeded"
-    assert r.solver["relaxed"] == "limits.max_contact_force"
+    rel = r.solver["relaxed"]
+    assert rel["limits"] == ["limits.max_contact_force"] and rel["status"] == "optimal"
+    assert rel["value"] == pytest.approx(free.objective, rel=1e-9)
+    # the worst case and margins are the original spec's certification at that support
+    x = {"Kx": rel["support"]["Kx_N_per_mm"], "Kt": rel["support"]["Ktheta_Nmm_per_rad"],
+         "Lg": rel["support"]["Lg_mm"]}
+    assert r.worst.margins == certify(r.problem, x).margins
+    # without the explanation: the search's own verdict at its least-violated support; the
+    # explained verdict keeps that search's solver record
+    r3 = design(base.with_value("limits.max_contact_force", "1 N"), explain=False)
+    assert r3.status == "infeasible" and "least-violated design found" in r3.message
+    assert "relaxed" not in r3.solver
+    assert {k: v for k, v in r.solver.items() if k not in ("relaxed", "time_s")} == {
+        k: v for k, v in r3.solver.items() if k != "time_s"}
     # the machine's force: the least worst-case peak insertion force found
     least = design(base.with_value("objective.minimize", "peak_insertion_force"))
     r2 = design(base.with_value("machine.max_insertion_force", "0.5 N"))
@@ -188,10 +200,67 @@ def test_infeasible_force_limit_names_the_least_force_found_and_the_fix():
     assert least.objective <= fix2 <= least.objective * (1 + 1e-3)
     m2 = {c["name"]: c["margin"] for c in r2.constraints}
     assert m2["insertion_force"] == pytest.approx(0.5 - least.objective, rel=1e-6)
-    # without the explanation: the search's own verdict at its least-violated support
-    r3 = design(base.with_value("limits.max_contact_force", "1 N"), explain=False)
-    assert r3.status == "infeasible" and "least-violated design found" in r3.message
-    assert "relaxed" not in r3.solver
+    # its worst case is the spec's objective (contact force) at that design, not the insertion
+    # force the relaxed design minimised
+    s2 = r2.solver["relaxed"]["support"]
+    c2 = certify(r2.problem, {"Kx": s2["Kx_N_per_mm"], "Kt": s2["Ktheta_Nmm_per_rad"],
+                              "Lg": s2["Lg_mm"]})
+    assert r2.worst.value == pytest.approx(c2.value, rel=1e-12)
+    assert abs(r2.worst.value - r2.solver["relaxed"]["value"]) > 0.1
+
+
+def test_a_force_limit_is_explained_beside_other_violations_and_together(monkeypatch):
+    import rcc_opt.design.solve as solve
+
+    # a payload: the search's least-violated support also fails the chamfer condition, while
+    # the design without the contact-force limit meets it
+    hp = load_spec(ROOT / "problems" / "design_horizontal_payload.toml")
+    r = design(hp.with_value("limits.max_contact_force", "17 N"))
+    free = design(hp)
+    assert r.status == "infeasible" and "relaxed" in r.solver, r.message
+    assert f"found is {free.objective:.5g} N" in r.message, (r.message, free.objective)
+    # both limits too tight: when no single limit explains it (faked: each relaxed alone
+    # "fails"), both are relaxed together and each gets its fix
+    both = load_spec(ROOT / "problems" / "design_paper.toml").with_value(
+        "machine.max_insertion_force", "1.3 N").with_value("limits.max_contact_force", "1.5 N")
+    real = solve._design
+
+    def single_fails(s, **kw):
+        out = real(s, **kw)
+        one_off = (s.max_contact_force is None) != (s.max_insertion_force > 1e5)
+        return dataclasses.replace(out, status="failed") if one_off else out
+
+    monkeypatch.setattr(solve, "_design", single_fails)
+    r = design(both)
+    assert r.status == "infeasible" and "together" in r.message, r.message
+    assert r.solver["relaxed"]["limits"] == ["limits.max_contact_force",
+                                             "machine.max_insertion_force"]
+    need = {n: lim - r.worst.margins[n][0] for n, lim in (("contact_force_limit", 1.5),
+                                                           ("insertion_force", 1.3))}
+    for key, n in (("limits.max_contact_force", "contact_force_limit"),
+                   ("machine.max_insertion_force", "insertion_force")):
+        fix = float(re.search(key + r" to at least ([0-9.]+) N", r.message).group(1))
+        assert need[n] <= fix <= need[n] * (1 + 1e-3)
+    # a relaxed design that fails another constraint on the original spec (faked: its
+    # certification finds a wedge) explains nothing
+    monkeypatch.setattr(solve, "_design", real)
+    cert = solve.certify
+
+    def wedged(pb, x, n=41):
+        w = cert(pb, x, n)
+        return dataclasses.replace(w, margins={**w.margins, "no_wedging": (-0.01, 0)})
+
+    monkeypatch.setattr(solve, "certify", wedged)
+    r = design(hp.with_value("limits.max_contact_force", "17 N"))
+    assert r.status == "infeasible" and "relaxed" not in r.solver, r.message
+    monkeypatch.setattr(solve, "certify", cert)
+    # and when no relaxed design is certified, the search's own verdict stands
+    monkeypatch.setattr(solve, "_design", lambda s, **kw: (
+        dataclasses.replace(real(s, **kw), status="failed")
+        if s.max_contact_force is None or s.max_insertion_force > 1e5 else real(s, **kw)))
+    r = design(both)
+    assert r.status == "infeasible" and "least-violated design found" in r.message
+    assert "relaxed" not in r.solver
 
 
 def test_an_infeasible_verdict_the_relaxed_design_refutes_is_designed_again(monkeypatch):
@@ -220,6 +289,7 @@ def test_an_infeasible_verdict_the_relaxed_design_refutes_is_designed_again(monk
     monkeypatch.setattr(solve, "_design", lambda s, **kw: fake(s, always=True, **kw))
     r = design(spec)  # and if that search too says infeasible, the search failed
     assert r.status == "failed" and "meets every constraint" in r.message, r.message
+    assert r.support is not None and not violated(certify(r.problem, r.support).margins)
 
 
 def test_force_direction_error_limits_compliance_centre():

@@ -601,6 +601,10 @@ def test_error_attributes():
     import pickle
     e2 = pickle.loads(pickle.dumps(e))
     assert str(e2) == str(e) and e2.key == e.key
+    assert e.others == [] and e2.others == []
+    e.others = [SpecError("peg.diameter", "x", "bad")]  # further specs' errors (report)
+    e3 = pickle.loads(pickle.dumps(e))
+    assert [str(o) for o in e3.others] == ['peg.diameter = "x": bad']
 
 
 def test_peg_range_overlapping_hole_range():

@@ -852,9 +852,7 @@ def _infeasible(problem, seed, log, elapsed, starts, also=(), scenarios=None) ->
                f"{_fmt_support(x)} satisfies the {len(sc)} scenarios checked but was not certified")
     return DesignResult(status=status, message=msg, problem=problem, support=None,
                         objective=None, worst=w,
-                        constraints=[{"name": k, "margin": mm, "unit": UNIT_OF[k],
-                                      "active": mm < 0, "sensitivity": None}
-                                     for k, (mm, _) in w.margins.items()],
+                        constraints=_margin_records(w),
                         seed=seed, solver={"status": log[-1]["status"] if log else "not run",
                                            "iterations": sum(e.get("iterations", 0) for e in log),
                                            "outer_iterations": len(log),
@@ -873,70 +871,114 @@ FORCE_LIMITS = {"contact_force_limit": ("limits.max_contact_force", "peak_contac
 RELAXED_FORCE = 1e6
 
 
-def _relaxed_spec(spec, name: str):
-    """The spec without the force limit ``name`` (FORCE_LIMITS), minimising the force it limits."""
+def _relaxed_spec(spec, names: tuple, objective: str):
+    """The spec without the force limits ``names`` (FORCE_LIMITS), minimising ``objective``."""
     import copy
 
     from ..spec import parse_spec
 
     raw = copy.deepcopy(spec.raw)
-    if name == "contact_force_limit":
-        raw.get("limits", {}).pop("max_contact_force", None)
-    else:
-        raw["machine"]["max_insertion_force"] = f"{RELAXED_FORCE * spec.max_insertion_force!r} N"
-    raw.setdefault("objective", {})["minimize"] = FORCE_LIMITS[name][1]
+    for name in names:
+        if name == "contact_force_limit":
+            raw.get("limits", {}).pop("max_contact_force", None)
+        else:
+            raw["machine"]["max_insertion_force"] = (
+                f"{RELAXED_FORCE * spec.max_insertion_force!r} N")
+    raw.setdefault("objective", {})["minimize"] = objective
     return parse_spec(raw, name=spec.name, source=spec.source)
 
 
+def _round_up(value: float, sig: int = 4) -> float:
+    """``value`` rounded up to ``sig`` significant digits (a limit that admits it)."""
+    e = 10.0 ** (math.floor(math.log10(value)) - sig + 1)
+    return math.ceil(value / e * (1 - 1e-12)) * e
+
+
 def _explain_force_limit(spec, res: DesignResult, *, n_grid, progress, use_seed) -> DesignResult:
-    """An infeasible verdict whose only violated constraint (at the least-violated support
-    found) is a force limit: design the spec without that limit, minimising the force it limits.
+    """An infeasible verdict with a force limit among the constraints violated at the
+    least-violated support found: design the spec without that limit, minimising the force it
+    limits, and name the limit that would admit that design.
 
     The least-violated support of :func:`_infeasible` comes from a support grid and from runs
-    that did not converge (a contact-force limit of 1 N on the built-in problem: 'violates
-    contact_force_limit by 1.09 N', while the certified design without the limit reaches 2.058
-    N, 1.058 N over).  The design without the limit is the least worst-case force found with
-    every other constraint met, so the verdict names it and the limit that would admit it, as a
-    fix.  Still a search result (the design is a certified local optimum), and the message says
-    "found".  If that design meets the limit after all (the search missed a feasible support),
-    the spec is designed again from it, and the verdict is that run's."""
+    that did not converge: a contact-force limit of 1 N on the built-in problem 'violates
+    contact_force_limit by 1.09 N', while the certified design without the limit reaches
+    2.058 N (1.058 N over); with a payload (problems/design_horizontal_payload.toml, 17 N) that
+    support violated the chamfer condition too, while the design without the limit meets it.
+    Each violated force limit is tried alone (most violated first), then, if there are two, both
+    together (minimising the spec's objective).  A try explains the verdict when its design is
+    certified optimal and, on the original spec, violates the relaxed limits only (checked on
+    the certification grid); the message then gives the worst-case force of each at that
+    design and the limit that admits it.  Still a search result (a certified local optimum): the
+    message says "found".  If a design meets every limit after all (the search missed a
+    feasible support), the spec is designed again from it and the verdict is that run's.  The
+    result keeps the original search's solver record; ``solver["relaxed"]`` describes the try.
+    """
+    from .record import support_record
+
     v = violated(res.worst.margins)
-    if len(v) != 1 or next(iter(v)) not in FORCE_LIMITS:
+    forces = [n for n in sorted(v, key=lambda n: v[n][0]) if n in FORCE_LIMITS]
+    if not forces:
         return res
-    name = next(iter(v))
-    key, _, what = FORCE_LIMITS[name]
     t0 = time.perf_counter()
     say = progress or (lambda msg: None)
-    say(f"infeasible on {key} alone: designing without it, minimising the {what}")
-    relaxed = design(_relaxed_spec(spec, name), n_grid=n_grid, progress=progress,
-                     use_seed=use_seed, explain=False)
-    if relaxed.status != "optimal":
-        return res
-    problem, x = res.problem, relaxed.support
-    cert = certify(problem, x, n_grid)  # the original constraints, the limit among them
-    if not violated(cert.margins):  # the search missed it: design again from there
-        again = design(spec, n_grid=n_grid, progress=progress, warm_start=x, use_seed=use_seed,
-                       explain=False)
-        if again.status != "infeasible":
-            return again
-        return replace(res, status="failed", message=(
-            f"no design was found, yet the support {_fmt_support(x)} meets every constraint "
-            f"on the certification grid; the search failed"))
-    limit = (problem.max_contact_force if name == "contact_force_limit"
-             else problem.max_insertion_force)
-    value = relaxed.objective
-    # the fix rounded up (4 digits), so that the limit it names admits that design
-    e = 10.0 ** (math.floor(math.log10(value)) - 3)
-    fix = math.ceil(value / e * (1 - 1e-12)) * e
-    msg = (f"no support within the bounds meets {name} ({key} = {limit:.4g} N): the least "
-           f"certified worst-case {what} found is {value:.5g} N ({_fmt_support(x)}), with every "
-           f"other constraint met; raise {key} to at least {fix:.4g} N, or widen the "
-           f"[support] bounds")
-    solver = dict(relaxed.solver, time_s=res.solver["time_s"] + time.perf_counter() - t0,
-                  relaxed=key)
-    return replace(res, message=msg, worst=cert, solver=solver,
-                   constraints=[{"name": k, "margin": m, "unit": UNIT_OF[k], "active": m < 0,
-                                 "sensitivity": None} for k, (m, _) in cert.margins.items()])
+    problem = res.problem
+    limit = {"contact_force_limit": problem.max_contact_force,
+             "insertion_force": problem.max_insertion_force}
+    tries = [(n,) for n in forces] + ([tuple(forces)] if len(forces) > 1 else [])
+    for names in tries:
+        keys = [FORCE_LIMITS[n][0] for n in names]
+        objective = FORCE_LIMITS[names[0]][1] if len(names) == 1 else problem.objective
+        say(f"infeasible: designing without {' and '.join(keys)}")
+        relaxed = design(_relaxed_spec(spec, names, objective), n_grid=n_grid, progress=progress,
+                         use_seed=use_seed, explain=False)
+        if relaxed.status != "optimal":
+            continue
+        x = relaxed.support
+        cert = certify(problem, x, n_grid)  # the original constraints, the limits among them
+        bad = violated(cert.margins)
+        if not bad:  # the search missed it: design again from there
+            again = design(spec, n_grid=n_grid, progress=progress, warm_start=x,
+                           use_seed=use_seed, explain=False)
+            if again.status != "infeasible":
+                return again
+            return replace(res, status="failed", support=x, objective=cert.value, worst=cert,
+                           message=(f"the search found no feasible design, yet the support "
+                                    f"{_fmt_support(x)} meets every constraint on the "
+                                    f"certification grid ({cert.value:.4g} N); the search "
+                                    f"failed"),
+                           constraints=_margin_records(cert))
+        if set(bad) - set(names):  # another constraint fails there too: no explanation
+            continue
+        # each relaxed limit's certified worst-case force at x: limit - its margin
+        need = {n: limit[n] - cert.margins[n][0] for n in names}
+        what = " and ".join(f"{n} ({FORCE_LIMITS[n][0]} = {limit[n]:.4g} N)" for n in names)
+        if len(names) == 1:
+            n = names[0]
+            found = (f"the least certified worst-case {FORCE_LIMITS[n][2]} found is "
+                     f"{need[n]:.5g} N ({_fmt_support(x)})")
+        else:
+            found = ("the certified design without them (" + _fmt_support(x) + ") has "
+                     + " and ".join(f"a worst-case {FORCE_LIMITS[n][2]} of {need[n]:.5g} N"
+                                    for n in names))
+        fix = " and ".join(f"{FORCE_LIMITS[n][0]} to at least {_round_up(need[n]):.4g} N"
+                           for n in names)
+        msg = (f"no support within the bounds meets {what}{' together' if len(names) > 1 else ''}"
+               f": {found}, with every other constraint met; raise {fix}, or widen the "
+               f"[support] bounds")
+        solver = dict(res.solver, time_s=res.solver["time_s"] + time.perf_counter() - t0,
+                      relaxed={"limits": keys, "objective": objective,
+                               "support": support_record(x), "status": relaxed.status,
+                               "value": relaxed.objective,
+                               "iterations": relaxed.solver.get("iterations")})
+        return replace(res, message=msg, worst=cert, solver=solver,
+                       constraints=_margin_records(cert))
+    return res
+
+
+def _margin_records(cert: Worst) -> list:
+    """Constraint records of an infeasible verdict: the margins of ``cert`` (< 0: violated)."""
+    return [{"name": k, "margin": m, "unit": UNIT_OF[k], "active": m < 0, "sensitivity": None}
+            for k, (m, _) in cert.margins.items()]
 
 
 def _fmt_support(x: dict) -> str:

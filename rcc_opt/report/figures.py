@@ -25,7 +25,8 @@ CONFIG_COLORS = {
 # the variants of a configuration share its colour family and are hatched besides (a newcomer
 # could not tell the light blue of one-point tip contact from that of lip contact)
 CONFIG_HATCH = {"one_point_tip": "///", "two_point_reverse": "///", "one_point_tip_far": "///"}
-FRICTION_COLORS = ("#d62728", "#ff7f0e", "#9467bd", "#8c564b")
+# wedging lines, one colour per friction: none of the first two cases' colours (A red, B blue)
+FRICTION_COLORS = ("#ff7f0e", "#9467bd", "#8c564b", "#e377c2")
 CASE_COLORS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
 
 
@@ -258,14 +259,17 @@ def error_box_figure(box):
         fig = new_figure((6.4, 5.2), left=0.12, right=0.84, top=0.97, bottom=0.21)
         ax, az = fig.subplots(), None
     norm = None
+    # the zoomed panel's margins around the box (mm, deg); an axis without error gets a fixed one
+    pe, pt = 0.04 * (e[-1] - e[0]) or 0.05, 0.04 * (t[-1] - t[0]) or 0.005
+
     # cell edges halfway between the grid points, the outer ones on the box itself: each cell
     # shows its grid point's value and the map ends at the box's outline
-    def edges(v, span):
-        if v[-1] - v[0] <= 0:  # no error on this axis: a thin band at its value
-            return v[0] + 0.01 * span * np.linspace(-1, 1, len(v) + 1)
+    def edges(v, pad):
+        if v[-1] - v[0] <= 0:  # no error on this axis: a band at its value, within the margin
+            return v[0] + 0.4 * pad * np.linspace(-1, 1, len(v) + 1)
         return np.r_[v[0], 0.5 * (v[:-1] + v[1:]), v[-1]]
 
-    ee, te = edges(e, x_span), edges(t, t_span)
+    ee, te = edges(e, pe), edges(t, pt)
     for a in (ax, az):
         if a is None:
             continue
@@ -294,7 +298,6 @@ def error_box_figure(box):
     if az is not None:
         ax.set_title("the box and the limits of the design", fontsize=8)
         az.set_title("the box, zoomed", fontsize=8)
-        pe, pt = 0.04 * (e[-1] - e[0]) or 0.05, 0.04 * (t[-1] - t[0]) or 0.005
         az.set_xlim(e[0] - pe, e[-1] + pe)
         az.set_ylim(t[0] - pt, t[-1] + pt)
     fig.legend(*ax.get_legend_handles_labels(), fontsize=7, loc="lower center", ncol=2,

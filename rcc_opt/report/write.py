@@ -192,7 +192,12 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
     specs, errors = [], []  # every spec valid before any is run or written
     for p in files:
         try:
-            specs.append(load_spec(p))
+            sp = load_spec(p)
+            if sp.study is not None:  # its [study] table too (the points' specs included)
+                from ..study.plan import plan_study
+
+                plan_study(sp)
+            specs.append(sp)
         except SpecError as exc:
             errors.append(exc)
     if errors:  # the first, with the others: every bad spec named in one run
