@@ -15,7 +15,9 @@ region, :func:`_line_search`); phase-1 runs that meet an earlier run's path reus
 If no phase-2 run certifies, a restoration screens a finer support grid on every scenario the
 runs reached and runs phase 2 from its feasible points (up to RESTORE_ROUNDS rounds).  A spec on
 which no start is feasible even on the corners and whose best design fails certification is
-reported infeasible with its most-violated constraint at the least-violated support found.
+reported infeasible with its most-violated constraint at the least-violated support found; when
+a force limit is among the constraints violated there, a design without that limit gives the
+least force found and the limit that would admit it (:func:`_explain_force_limit`).
 """
 from __future__ import annotations
 
@@ -596,8 +598,8 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
 
     warm_start: a support {"Kx", "Kt", "Lg"} (e.g. a study's neighbouring point) tried first.
     use_seed: start from the GP seed (False: bound midpoint and grid starts only; benchmarks).
-    explain: an infeasible verdict that rests on one force limit alone is explained by a design
-    without that limit (:func:`_explain_force_limit`).
+    explain: an infeasible verdict with a force limit among its violated constraints is
+    explained by a design without that limit (:func:`_explain_force_limit`).
     """
     res = _design(spec, n_grid=n_grid, progress=progress, warm_start=warm_start,
                   use_seed=use_seed)
