@@ -671,12 +671,7 @@ def _parse_spec(raw: dict, *, name, source, sha256) -> Spec:
     depth = _scalar(hole, "depth", "hole", S["hole"]["depth"])
     if not peg_d.hi < hole_d.lo:
         # either key may be the one mistyped: the rule quotes the other as written
-        def toml(v):
-            if isinstance(v, dict):
-                return "{" + ", ".join(f"{k} = {toml(x)}" for k, x in v.items()) + "}"
-            return f'"{v}"' if isinstance(v, str) else repr(v)
-
-        hole_txt = toml(hole.get("diameter"))
+        hole_txt = format_value(hole.get("diameter"))
         if peg_d.fixed and hole_d.fixed:
             rule = (f"peg must be narrower than the hole, hole.diameter = {hole_txt} (peg "
                     f"{peg_d.hi:.6g} mm >= hole {hole_d.lo:.6g} mm)")

@@ -126,7 +126,7 @@ def lifecycle_figure(res, idx, labels, histories):
     fig = new_figure((6.4, 4.4), left=0.12, right=0.97, top=0.96, bottom=0.12)
     ax = fig.subplots()
     lmax = float(max(res.depth[i] for i in idx))
-    lines = {}  # each limit drawn once: (kind, value) -> label (or (label, friction))
+    lines = {}  # each limit drawn once: (kind, value) -> (label, its friction or None)
     fric = {}  # friction -> colour of its wedging lines
     tmax = 0.0
     for k, (i, lab, h) in enumerate(zip(idx, labels, histories)):
@@ -139,8 +139,10 @@ def lifecycle_figure(res, idx, labels, histories):
         if np.isfinite(res.l2[i]):
             ax.plot([res.l2[i]], [abs(res.theta2[i])], "o", color=col, ms=6, mfc="none")
         tmax = max(tmax, q["theta_m"])
-        lines.setdefault(("cD", round(q["cD"], 9)), f"two-point geometry theta = cD/l (cD = {q['cD']:.3g} mm)")
-        lines.setdefault(("m", round(q["theta_m"], 9)), f"wobble limit theta_m = sqrt(2c) = {q['theta_m']:.3g} rad")
+        lines.setdefault(("cD", round(q["cD"], 9)),
+                         (f"two-point geometry theta = cD/l (cD = {q['cD']:.3g} mm)", None))
+        lines.setdefault(("m", round(q["theta_m"], 9)),
+                         (f"wobble limit theta_m = sqrt(2c) = {q['theta_m']:.3g} rad", None))
         mu = round(q["mu"], 9)
         fric.setdefault(mu, FRICTION_COLORS[len(fric) % len(FRICTION_COLORS)])
         lines.setdefault(("w", round(q["theta_w"], 9)),
@@ -150,10 +152,10 @@ def lifecycle_figure(res, idx, labels, histories):
                          (f"wedging depth l_w = mu d = {q['l_w']:.3g} mm (mu = {q['mu']:.3g})", mu))
     # the wedging angle and depth of one friction in one colour (dashed across, dotted up)
     styles = {"m": ("0.3", "-."), "w": (None, "--"), "lw": (None, ":"), "cD": ("0.45", (0, (1, 2)))}
-    for (kind, val), lab in lines.items():
+    for (kind, val), (lab, mu) in lines.items():
         col, ls = styles[kind]
-        if isinstance(lab, tuple):
-            lab, col = lab[0], fric[lab[1]]
+        if mu is not None:
+            col = fric[mu]
         if kind == "cD":
             ll = np.geomspace(val / (1.5 * tmax), lmax, 100)
             ax.plot(ll, val / ll, color=col, lw=1.0, ls=ls, label=lab)

@@ -6,6 +6,7 @@ tests agree on the digits (the tests format design.json values with the same fun
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 SIG = 4  # significant figures of every reported quantity unless told otherwise
 
@@ -70,8 +71,6 @@ _TYPST_SPECIAL = set('\\#$*_@<>[]`~/=-+\'"{}')
 def spec_source(spec) -> str:
     """Where a report's spec came from: its file as given, or the package's built-in spec by
     its name in the package (not the install's absolute path)."""
-    from pathlib import Path
-
     if not spec.source:
         return f"built-in ({spec.name})"
     src = Path(spec.source)

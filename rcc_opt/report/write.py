@@ -182,6 +182,7 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
     from ..evaluate import evaluate_spec
     from ..io import check_output_dir
     from ..spec import SpecError, load_spec
+    from ..study.plan import plan_study
 
     say = progress or (lambda msg: None)
     written: list[Path] = []
@@ -194,8 +195,6 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
         try:
             sp = load_spec(p)
             if sp.study is not None:  # its [study] table too (the points' specs included)
-                from ..study.plan import plan_study
-
                 plan_study(sp)
             specs.append(sp)
         except SpecError as exc:

@@ -578,8 +578,8 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
             except StudyError as exc:
                 raise StudyError(f"{exc}.  The points finished are kept in {pdir}: `python -m "
                                  f"rcc_opt trade {spec.source or 'SPEC'} --out {out} --resume "
-                                 f"--workers 1` solves "
-                                 f"the rest in one process and shows the error") from None
+                                 f"--workers 1` solves the rest in one process and shows the "
+                                 f"error") from None
     finally:
         bar.close()
     missing = [p.index for p in plan.points if p.index not in records]
