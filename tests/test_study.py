@@ -269,6 +269,83 @@ def test_a_chunk_that_kills_its_worker_every_time_is_given_up(spec_path, tmp_pat
         "0000.json", "0001.json", "0002.json"]
 
 
+# In a fresh interpreter (the pool forks; the workers inherit the patch): point 3 (chunk 1)
+# sleeps 1.5 s first; prepare_table logs which point files exist each time it is called.
+DRAINED = textwrap.dedent("""
+    import sys, time
+    from pathlib import Path
+    import rcc_opt.study.run as run
+    solve, prepare, out = run.solve_point, run.prepare_table, Path(sys.argv[2])
+
+    def solve_point(base, p, *args):
+        if p["index"] == 3:
+            time.sleep(1.5)
+        return solve(base, p, *args)
+
+    def prepare_table():
+        with open(out.parent / "drained", "a") as f:
+            f.write(",".join(sorted(x.stem for x in (out / "points").glob("*.json"))) + "\\n")
+        prepare()
+
+    run.solve_point, run.prepare_table = solve_point, prepare_table
+    from rcc_opt.cli import main
+
+    print("exit", main(["trade", sys.argv[1], "--workers", "2", "--out", str(out), "--format",
+                        "none"]))
+""")
+
+
+@FORKED
+def test_table_libraries_are_imported_while_the_last_chunk_runs(spec_path, serial, tmp_path):
+    """Once no chunk is left to start and a worker is idle, the parent imports pandas
+    (prepare_table) while the other worker solves, not after the last point: once, before
+    chunk 1's last point exists; the table is the serial one."""
+    p = subprocess.run([sys.executable, "-c", DRAINED, str(spec_path), str(tmp_path / "o")],
+                       capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0 and "exit 0" in p.stdout, p.stdout + p.stderr
+    calls = (tmp_path / "drained").read_text().splitlines()
+    assert len(calls) == 1, calls
+    assert "0003" not in calls[0].split(","), calls
+    same(pd.read_parquet(tmp_path / "o" / "study.parquet"), serial[1])
+
+
+def test_dask_executor_prepares_the_table_when_a_worker_thread_is_idle(monkeypatch):
+    """_run_dask calls on_drain once, as soon as fewer chunks are pending than the cluster has
+    worker threads, and not before (a fake client whose chunks finish one at a time)."""
+    import distributed
+
+    from rcc_opt.study import run as run_mod
+
+    class Future:
+        def __init__(self, job):
+            self.job = job
+
+        def result(self):
+            return [{"index": job_point} for job_point in self.job["points"]]
+
+        def release(self):
+            pass
+
+    class Client:
+        def submit(self, fn, job, **kw):
+            return Future(job)
+
+        def nthreads(self):
+            return {"tcp://a": 1, "tcp://b": 1}
+
+    def wait(pending, timeout, return_when):  # one chunk finishes per call, lowest first
+        first = min(pending, key=lambda f: f.job["chunk"])
+        return {first}, set(pending) - {first}
+
+    monkeypatch.setattr(distributed, "wait", wait)
+    events = []
+    jobs = [{"chunk": c, "points": [2 * c, 2 * c + 1]} for c in range(4)]
+    run_mod._run_dask(jobs, lambda rec: events.append(rec["index"]), Client(),
+                      on_drain=lambda: events.append("drain"))
+    # pending 4, 3, 2 (= 2 threads): no drain; after the third chunk returns, 1 is pending
+    assert events == [0, 1, 2, 3, 4, 5, "drain", 6, 7]
+
+
 def test_spawned_processes_give_the_same_table(spec_path, serial, tmp_path, monkeypatch):
     """Where forking is unsafe (other threads, not Linux) the pool spawns its workers."""
     import rcc_opt.background
@@ -449,9 +526,18 @@ def _worker_env():
     return os.environ.get("MALLOC_TRIM_THRESHOLD_")
 
 
+PRELOADED = ("casadi", "cvxpy", "rcc_opt.design.solve", "rcc_opt.study.preload")
+
+
+def _worker_modules():
+    return [m for m in PRELOADED if m in sys.modules]
+
+
 def test_local_workers_keep_glibc_malloc_thresholds(monkeypatch):
     """The recommended Dask config (WORKER_CONFIG) removes the nanny's MALLOC_TRIM_THRESHOLD_
-    (it slows every design by about 14 %), which the default config sets."""
+    (it slows every design by about 14 %), which the default config sets, and its workers have
+    the solver stack imported before their first task (rcc_opt.study.preload); a default
+    worker has not."""
     import dask
     from distributed import Client, LocalCluster
 
@@ -463,10 +549,31 @@ def test_local_workers_keep_glibc_malloc_thresholds(monkeypatch):
             LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                          dashboard_address="127.0.0.1:0", memory_limit=0) as lc, Client(lc) as client:
         assert list(client.run(_worker_env).values()) == [None]
+        assert list(client.run(_worker_modules).values()) == [list(PRELOADED)]
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address="127.0.0.1:0", memory_limit=0) as lc, Client(lc) as client:
         default = dask.config.get("distributed.nanny.pre-spawn-environ").get("MALLOC_TRIM_THRESHOLD_")
         assert list(client.run(_worker_env).values()) == [None if default is None else str(default)]
+        assert list(client.run(_worker_modules).values()) == [[]]
+
+
+def test_readme_dask_config_file_sets_every_worker_config_key():
+    """The README's ~/.config/dask/rcc.yaml for one's own cluster says what WORKER_CONFIG says."""
+    import re
+
+    import yaml
+
+    from rcc_opt.study.run import WORKER_CONFIG
+
+    text = (ROOT / "README.md").read_text()
+    block = re.search(r"`~/.config/dask/rcc.yaml` holding\n\n```yaml\n(.*?)```", text, re.S)
+    assert block, "the README's Dask config block is gone"
+    conf = yaml.safe_load(block.group(1))
+    for key, value in WORKER_CONFIG.items():
+        got = conf
+        for part in key.split("."):
+            got = got[part]
+        assert got == value, (key, got, value)
 
 
 def test_bad_sweep_key_suggests_and_lists_the_keys():

@@ -56,7 +56,10 @@ CONNECT_TIMEOUT = "30s"  # to an existing Dask scheduler (--scheduler)
 #   slower (design_paper: 0.200 s against 0.175 s per design in a plain process).  None unsets it
 #   (a nanny also sets the variable in the process that runs it, so a default LocalCluster
 #   started earlier in the same process leaks it to later ones).
+# * Preload (rcc_opt/study/preload.py): each worker imports the solver stack as it starts
+#   (about 0.9 s), not in the first task of a study.
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
+                 "distributed.worker.preload": ["rcc_opt.study.preload"],
                  "distributed.admin.tick.interval": "1s",
                  "distributed.admin.system-monitor.interval": "5s",
                  "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
@@ -166,6 +169,14 @@ def _margin_name(name: str) -> str:
     if name.startswith("support.") and name.rsplit(".", 1)[-1] in ("min", "max"):
         name = name.rsplit(".", 1)[0]
     return f"margin.{name}"
+
+
+def prepare_table() -> None:
+    """Import what :func:`study_table` needs (pandas: about 0.6 s).  The parallel executors call
+    it once their workers run out of chunks to start, so the import runs on a core that the
+    last chunks leave idle instead of after the last point (``on_drain`` of _run_pool and
+    _run_dask); the serial executor leaves it to study_table."""
+    import pandas  # noqa: F401
 
 
 def study_table(plan: Plan, records: list[dict]):
@@ -331,7 +342,7 @@ def _finished(job: dict) -> int:
                for p in job["points"])
 
 
-def _run_pool(jobs, on_point, n: int, poll=None):
+def _run_pool(jobs, on_point, n: int, poll=None, on_drain=None):
     """Solve the chunks on ``n`` local worker processes, one chunk at a time per worker.
 
     The workers write their point files themselves (the folder is local), so ``poll()`` moves
@@ -346,7 +357,8 @@ def _run_pool(jobs, on_point, n: int, poll=None):
     benchmark sweep its start-up (Dask's import, a scheduler, two nannies, the workers' own
     imports: about 1.5 s before the first point) and its event loops (each design about 14 %
     slower: heartbeats and the worker's threads take the GIL from the solving thread) cost the
-    time of about 40 designs (benchmarks/README.md)."""
+    time of about 40 designs (benchmarks/README.md).  ``on_drain()`` is called once, in this
+    loop, when no chunk is left to start and a worker is idle."""
     import multiprocessing
     from collections import deque
     from multiprocessing.connection import wait
@@ -373,6 +385,9 @@ def _run_pool(jobs, on_point, n: int, poll=None):
             busy = [w for w in pool if w.job is not None]
             if not busy:
                 break
+            if on_drain is not None and not queue and len(busy) < len(pool):
+                on_drain()
+                on_drain = None
             ready = set(wait([w.conn for w in busy] + [w.proc.sentinel for w in busy], 1.0))
             for w in busy:
                 if not ready & {w.conn, w.proc.sentinel}:
@@ -420,10 +435,11 @@ def _death(code) -> str:
     return f"killed by signal {-code}" if code is not None and code < 0 else f"exit status {code}"
 
 
-def _run_dask(jobs, on_point, client, poll=None):
+def _run_dask(jobs, on_point, client, poll=None, on_drain=None):
     """Submit one task per chunk; hand each point to ``on_point`` as its chunk returns (and,
     between returns, ``poll()`` picks up the point files the workers have written, so the
-    progress bar moves point by point on a shared folder)."""
+    progress bar moves point by point on a shared folder).  ``on_drain()`` is called once, when
+    fewer chunks are pending than the cluster has worker threads (so one is idle)."""
     import uuid
 
     from distributed import wait
@@ -431,7 +447,11 @@ def _run_dask(jobs, on_point, client, poll=None):
     tag = uuid.uuid4().hex[:8]
     pending = {client.submit(solve_chunk, job, key=f"rcc-study-{tag}-chunk{job['chunk']:04d}",
                              pure=False, retries=2) for job in jobs}
+    threads = sum(client.nthreads().values()) if on_drain is not None else 0
     while pending:
+        if on_drain is not None and len(pending) < threads:
+            on_drain()
+            on_drain = None
         try:
             done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
         except TimeoutError:  # distributed.wait raises rather than returning an empty set
@@ -564,7 +584,7 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
     try:
         if client is not None:
             executor = f"dask {scheduler or 'client'}"
-            _run_dask(jobs, on_point, client, poll)
+            _run_dask(jobs, on_point, client, poll, on_drain=prepare_table)
         elif workers <= 1 or len(jobs) <= 1:
             executor = "serial" if workers <= 1 else (
                 f"serial: {len(jobs)} chunk{'' if len(jobs) == 1 else 's'} to solve, too few "
@@ -574,7 +594,7 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
             n = min(workers, len(jobs))
             executor = f"{n} local processes"
             try:
-                _run_pool(jobs, on_point, n, poll)
+                _run_pool(jobs, on_point, n, poll, on_drain=prepare_table)
             except StudyError as exc:
                 raise StudyError(f"{exc}.  The points finished are kept in {pdir}: `python -m "
                                  f"rcc_opt trade {spec.source or 'SPEC'} --out {out} --resume "

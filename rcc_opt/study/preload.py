@@ -1,0 +1,25 @@
+"""Dask worker preload: import the solver stack when a worker starts, not in its first task.
+
+A design imports CasADi (with its IPOPT plugin), cvxpy with Clarabel and SciPy: about 0.9 s in
+a fresh process.  A worker of a Dask cluster of one's own pays that in the first task it runs,
+while the study's clock is running; named in ``distributed.worker.preload`` (the README's
+config file, ``rcc_opt.study.run.WORKER_CONFIG``, or ``dask worker --preload
+rcc_opt.study.preload``) it pays it as it starts, as a long-lived worker has after its first
+study.  Nothing here computes: a study's answers do not depend on whether it was preloaded.
+rcc_opt's own worker processes (``trade --workers N``) need none of this: they are forked with
+the design modules imported, or import them as they start.
+"""
+from __future__ import annotations
+
+import casadi
+import cvxpy  # noqa: F401 - imports its solver interfaces, Clarabel's among them
+
+from ..design import seed, solve  # noqa: F401
+from ..model import cases  # noqa: F401
+from . import run  # noqa: F401 - the task body, solve_chunk
+
+casadi.load_nlpsol("ipopt")  # the plugin's shared libraries, loaded by the first nlpsol
+
+
+def dask_setup(worker=None) -> None:
+    """Called by Dask once the module is imported; the imports above are the whole work."""
