@@ -305,7 +305,8 @@ def test_table_libraries_are_imported_while_the_last_chunk_runs(spec_path, seria
     assert p.returncode == 0 and "exit 0" in p.stdout, p.stdout + p.stderr
     calls = (tmp_path / "drained").read_text().splitlines()
     assert len(calls) == 1, calls
-    assert "0003" not in calls[0].split(","), calls
+    # after chunk 0 returned (its points are there), before chunk 1's last point
+    assert {"0000", "0001"} <= set(calls[0].split(",")) and "0003" not in calls[0], calls
     same(pd.read_parquet(tmp_path / "o" / "study.parquet"), serial[1])
 
 
@@ -331,7 +332,7 @@ def test_dask_executor_prepares_the_table_when_a_worker_thread_is_idle(monkeypat
             return Future(job)
 
         def nthreads(self):
-            return {"tcp://a": 1, "tcp://b": 1}
+            return {"tcp://a": 1, "tcp://b": 2}
 
     def wait(pending, timeout, return_when):  # one chunk finishes per call, lowest first
         first = min(pending, key=lambda f: f.job["chunk"])
@@ -339,11 +340,11 @@ def test_dask_executor_prepares_the_table_when_a_worker_thread_is_idle(monkeypat
 
     monkeypatch.setattr(distributed, "wait", wait)
     events = []
-    jobs = [{"chunk": c, "points": [2 * c, 2 * c + 1]} for c in range(4)]
+    jobs = [{"chunk": c, "points": [2 * c, 2 * c + 1]} for c in range(5)]
     run_mod._run_dask(jobs, lambda rec: events.append(rec["index"]), Client(),
                       on_drain=lambda: events.append("drain"))
-    # pending 4, 3, 2 (= 2 threads): no drain; after the third chunk returns, 1 is pending
-    assert events == [0, 1, 2, 3, 4, 5, "drain", 6, 7]
+    # pending 5, 4, 3 (= 3 threads): no drain; once 2 are pending, one drain (not again at 1)
+    assert events == [0, 1, 2, 3, 4, 5, "drain", 6, 7, 8, 9]
 
 
 def test_spawned_processes_give_the_same_table(spec_path, serial, tmp_path, monkeypatch):
@@ -550,15 +551,32 @@ def test_local_workers_keep_glibc_malloc_thresholds(monkeypatch):
                          dashboard_address="127.0.0.1:0", memory_limit=0) as lc, Client(lc) as client:
         assert list(client.run(_worker_env).values()) == [None]
         assert list(client.run(_worker_modules).values()) == [list(PRELOADED)]
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address="127.0.0.1:0", memory_limit=0) as lc, Client(lc) as client:
+    # Dask's defaults but for the preload (a user's own config file may name one)
+    with dask.config.set({"distributed.worker.preload": []}), \
+            LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                         dashboard_address="127.0.0.1:0", memory_limit=0) as lc, Client(lc) as client:
         default = dask.config.get("distributed.nanny.pre-spawn-environ").get("MALLOC_TRIM_THRESHOLD_")
         assert list(client.run(_worker_env).values()) == [None if default is None else str(default)]
         assert list(client.run(_worker_modules).values()) == [[]]
 
 
+def test_a_preload_that_fails_warns_and_lets_the_worker_start(monkeypatch, caplog):
+    """rcc_opt.study.preload: the imports are an optimisation, so one that fails is a warning
+    (the worker starts; its first task reports the error), not an exception."""
+    import casadi
+
+    from rcc_opt.study import preload
+
+    assert preload.PRELOADED is True
+    monkeypatch.setattr(casadi, "load_nlpsol", lambda name: (_ for _ in ()).throw(
+        RuntimeError("no plugin ipopt")))
+    with caplog.at_level("WARNING", logger="rcc_opt.study.preload"):
+        assert preload.preload() is False
+    assert "did not import (RuntimeError: no plugin ipopt)" in caplog.text
+
+
 def test_readme_dask_config_file_sets_every_worker_config_key():
-    """The README's ~/.config/dask/rcc.yaml for one's own cluster says what WORKER_CONFIG says."""
+    """The README's etc/dask/rcc.yaml for one's own cluster says what WORKER_CONFIG says."""
     import re
 
     import yaml
@@ -566,7 +584,7 @@ def test_readme_dask_config_file_sets_every_worker_config_key():
     from rcc_opt.study.run import WORKER_CONFIG
 
     text = (ROOT / "README.md").read_text()
-    block = re.search(r"`~/.config/dask/rcc.yaml` holding\n\n```yaml\n(.*?)```", text, re.S)
+    block = re.search(r"`etc/dask/rcc.yaml`.*? holding\n\n```yaml\n(.*?)```", text, re.S)
     assert block, "the README's Dask config block is gone"
     conf = yaml.safe_load(block.group(1))
     for key, value in WORKER_CONFIG.items():

@@ -352,7 +352,10 @@ def _run_pool(jobs, on_point, n: int, poll=None, on_drain=None):
     workers go on meanwhile, and a chunk given up is raised once every other one is done.
 
     Workers are forked from this process where that is safe (Linux, no other Python thread;
-    this loop starts none): they start at once, with rcc_opt, NumPy and CasADi imported.
+    this loop starts none): they start at once, with rcc_opt, NumPy and CasADi imported.  A
+    replacement forked after ``on_drain`` also inherits pandas, whose pyarrow runs a native
+    jemalloc thread; jemalloc (like OpenBLAS, whose threads NumPy starts) keeps its locks
+    consistent across fork, and a review ran such a replacement to the serial table.
     Elsewhere they are spawned.  A Dask LocalCluster served here before; on the 200-point
     benchmark sweep its start-up (Dask's import, a scheduler, two nannies, the workers' own
     imports: about 1.5 s before the first point) and its event loops (each design about 14 %
@@ -374,7 +377,8 @@ def _run_pool(jobs, on_point, n: int, poll=None, on_drain=None):
     lost, pool = [], []  # chunks given up; the live workers
     try:
         while True:
-            while queue and len(pool) < size:  # started as needed, and after a death
+            # started as needed, and after a death (not while an idle worker can take the chunk)
+            while len(queue) > sum(w.job is None for w in pool) and len(pool) < size:
                 pool.append(_Worker(ctx))
             for w in pool:
                 if w.job is None and queue:
@@ -438,8 +442,11 @@ def _death(code) -> str:
 def _run_dask(jobs, on_point, client, poll=None, on_drain=None):
     """Submit one task per chunk; hand each point to ``on_point`` as its chunk returns (and,
     between returns, ``poll()`` picks up the point files the workers have written, so the
-    progress bar moves point by point on a shared folder).  ``on_drain()`` is called once, when
-    fewer chunks are pending than the cluster has worker threads (so one is idle)."""
+    progress bar moves point by point on a shared folder).  ``on_drain()`` is called at most
+    once, when fewer chunks are pending than the cluster had worker threads at submission (so
+    one is idle).  It is an optimisation only: on an adaptive cluster with no worker yet it is
+    not called (the table's import then follows the last point), and on one that shrinks it may
+    come early."""
     import uuid
 
     from distributed import wait
