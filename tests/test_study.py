@@ -105,6 +105,63 @@ def test_scheduler_gives_the_same_table(spec_path, serial, cluster, tmp_path):
     same(pd.read_parquet(tmp_path / "study.parquet"), serial[1])
 
 
+# a Dask worker preload that makes rcc_opt unimportable: a worker environment without it
+NO_RCC_OPT = textwrap.dedent("""
+    import sys
+
+    class Block:
+        def find_spec(self, name, path=None, target=None):
+            if name == "rcc_opt" or name.startswith("rcc_opt."):
+                raise ModuleNotFoundError(f"No module named {name!r}")
+
+    for m in [m for m in sys.modules if m.split(".")[0] == "rcc_opt"]:
+        del sys.modules[m]
+    sys.meta_path.insert(0, Block())
+""")
+
+
+def test_scheduler_whose_workers_lack_rcc_opt_is_refused_before_any_file(spec_path, tmp_path,
+                                                                          capsys):
+    """A task the workers cannot unpickle was never answered (the study hung, silently): the
+    workers are asked first, and the command exits 2 naming --scheduler, the worker's error and
+    the fix, with nothing written."""
+    import dask
+    from distributed import LocalCluster
+
+    block = tmp_path / "no_rcc_opt.py"
+    block.write_text(NO_RCC_OPT)
+    with dask.config.set({"distributed.worker.preload": [str(block)]}), \
+            LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                         dashboard_address="127.0.0.1:0", memory_limit=0) as lc:
+        box = {}  # in a thread: without the check the command never returns
+        th = threading.Thread(target=lambda: box.setdefault("code", main(
+            ["trade", str(spec_path), "--scheduler", lc.scheduler_address, "--out",
+             str(tmp_path / "o"), "--format", "none"])), daemon=True)
+        th.start()
+        th.join(120)
+        assert not th.is_alive(), "trade --scheduler hung on workers without rcc_opt"
+    err = capsys.readouterr().err
+    assert box["code"] == 2, err
+    assert err.startswith(f'error: --scheduler = "{lc.scheduler_address}": 1 of the cluster\'s 1 '
+                          f'workers cannot import rcc_opt (tcp://'), err
+    assert "ModuleNotFoundError: No module named 'rcc_opt'" in err
+    assert "fix: install rcc_opt" in err and not (tmp_path / "o").exists()
+
+
+def test_scheduler_whose_workers_run_another_version_is_refused(spec_path, cluster, tmp_path,
+                                                                monkeypatch, capsys):
+    import rcc_opt
+
+    lc, _ = cluster
+    theirs = rcc_opt.__version__
+    monkeypatch.setattr(rcc_opt, "__version__", "9.9.9")  # this command's version, not theirs
+    code = main(["trade", str(spec_path), "--scheduler", lc.scheduler_address, "--out",
+                 str(tmp_path / "o"), "--format", "none"])
+    err = capsys.readouterr().err
+    assert code == 2 and f"2 of the cluster's 2 workers run rcc_opt {theirs} (tcp://" in err, err
+    assert "this command 9.9.9" in err and not (tmp_path / "o").exists()
+
+
 def test_resume_recomputes_only_missing_points(spec_path, serial, tmp_path):
     out = tmp_path / "run"
     shutil.copytree(serial[0], out)

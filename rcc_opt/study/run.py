@@ -519,6 +519,8 @@ def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
     with contextlib.ExitStack() as stack:
         if client is None and scheduler:  # connect first: an unreachable cluster writes nothing
             client = stack.enter_context(_connect(scheduler))
+        if client is not None:  # nor does one whose workers cannot run the study
+            check_workers(client, scheduler or "client")
         return _run_study(spec, plan, out, t0, workers=workers, scheduler=scheduler,
                           resume=resume, n_grid=n_grid, progress=progress, formats=formats,
                           client=client)
@@ -534,6 +536,39 @@ def _connect(address: str):
                         f"{CONNECT_TIMEOUT} ({type(exc).__name__})",
                         "check the address and that `dask scheduler` runs there, or omit "
                         "--scheduler to use local worker processes") from None
+
+
+# evaluated on every worker by check_workers: the built-in eval (pickled by reference, so it
+# unpickles where rcc_opt does not) imports the task body's module and returns rcc_opt's version
+WORKER_PROBE = "__import__('rcc_opt.study.run').__version__"
+
+
+def check_workers(client, address: str) -> None:
+    """Refuse a Dask cluster whose workers cannot import rcc_opt, or run another version of it.
+
+    A task that a worker cannot unpickle (no rcc_opt in its environment) is never answered: the
+    worker's connection to the scheduler fails and the study waited for ever, without a message.
+    Points computed by another version would belong to another study (study_hash holds the
+    version).  Workers that join later are not checked; with none yet, nothing is."""
+    from .. import __version__
+
+    got = client.run(eval, WORKER_PROBE, on_error="return")
+    bad = {w: v for w, v in got.items() if isinstance(v, BaseException)}
+    if bad:
+        w, exc = sorted(bad.items())[0]
+        raise SpecError("--scheduler", address,
+                        f"{len(bad)} of the cluster's {len(got)} workers cannot import rcc_opt "
+                        f"({w}: {type(exc).__name__}: {exc})",
+                        f"install rcc_opt {__version__} in the workers' Python environment (the "
+                        f"one `dask worker` runs in), or omit --scheduler to use local worker "
+                        f"processes")
+    other = {w: v for w, v in got.items() if v != __version__}
+    if other:
+        w, v = sorted(other.items())[0]
+        raise SpecError("--scheduler", address,
+                        f"{len(other)} of the cluster's {len(got)} workers run rcc_opt {v} ({w}), "
+                        f"this command {__version__}: their points would belong to another version",
+                        f"install rcc_opt {__version__} on the workers, or omit --scheduler")
 
 
 def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progress, formats,
