@@ -148,6 +148,49 @@ def test_scheduler_whose_workers_lack_rcc_opt_is_refused_before_any_file(spec_pa
     assert "fix: install rcc_opt" in err and not (tmp_path / "o").exists()
 
 
+# a Dask worker preload: the worker dies at point 3 (exit status 9), every time
+DIES_AT_3 = textwrap.dedent("""
+    import os
+    import rcc_opt.study.run as run
+
+    if not getattr(run, "_dies_at_3", False):  # a preload may run twice in one process
+        run._dies_at_3, solve = True, run.solve_point
+
+        def solve_point(base, p, *args):
+            if p["index"] == 3:
+                os._exit(9)
+            return solve(base, p, *args)
+
+        run.solve_point = solve_point
+""")
+
+
+def test_a_chunk_the_dask_cluster_gives_up_on_is_an_error_not_a_traceback(spec_path, tmp_path,
+                                                                         capsys):
+    """KilledWorker (every worker that ran chunk 1 died) came out as a traceback; now the
+    other chunk is solved and the command exits 1 with the chunk, Dask's reason and the
+    --resume command, the finished points kept."""
+    import dask
+    from distributed import LocalCluster
+
+    dies = tmp_path / "dies_at_3.py"
+    dies.write_text(DIES_AT_3)
+    with dask.config.set({"distributed.worker.preload": [str(dies)],
+                          "distributed.scheduler.allowed-failures": 1}), \
+            LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                         dashboard_address="127.0.0.1:0", memory_limit=0) as lc:
+        code = main(["trade", str(spec_path), "--scheduler", lc.scheduler_address, "--out",
+                     str(tmp_path / "o"), "--format", "none"])
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert err.startswith("error: the Dask cluster gave up on chunk 1 (points 2-3, KilledWorker: "
+                          "Attempted to run task "), err
+    assert "every other chunk is solved" in err and "Traceback" not in err
+    assert f"--out {tmp_path / 'o'} --resume --workers 1" in err
+    assert sorted(f.name for f in (tmp_path / "o" / "points").glob("*.json")) == [
+        "0000.json", "0001.json", "0002.json"]
+
+
 def test_scheduler_whose_workers_run_another_version_is_refused(spec_path, cluster, tmp_path,
                                                                 monkeypatch, capsys):
     import rcc_opt

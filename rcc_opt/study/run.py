@@ -446,14 +446,19 @@ def _run_dask(jobs, on_point, client, poll=None, on_drain=None):
     once, when fewer chunks are pending than the cluster had worker threads at submission (so
     one is idle).  It is an optimisation only: on an adaptive cluster with no worker yet it is
     not called (the table's import then follows the last point), and on one that shrinks it may
-    come early."""
+    come early.
+
+    A chunk whose task fails (Dask gives up on it with KilledWorker once its workers died
+    ``distributed.scheduler.allowed-failures`` + 1 times, or the task raised) does not stop
+    the others: once every other chunk is solved a StudyError names it, as in _run_pool."""
     import uuid
 
     from distributed import wait
 
     tag = uuid.uuid4().hex[:8]
-    pending = {client.submit(solve_chunk, job, key=f"rcc-study-{tag}-chunk{job['chunk']:04d}",
-                             pure=False, retries=2) for job in jobs}
+    job_of = {client.submit(solve_chunk, job, key=f"rcc-study-{tag}-chunk{job['chunk']:04d}",
+                            pure=False, retries=2): job for job in jobs}
+    pending, failed = set(job_of), []
     threads = sum(client.nthreads().values()) if on_drain is not None else 0
     while pending:
         if on_drain is not None and len(pending) < threads:
@@ -464,11 +469,21 @@ def _run_dask(jobs, on_point, client, poll=None, on_drain=None):
         except TimeoutError:  # distributed.wait raises rather than returning an empty set
             done = set()
         for fut in done:
-            for rec in fut.result():
+            try:
+                recs = fut.result()
+            except Exception as exc:  # noqa: BLE001 - reported with its chunk below
+                failed.append((job_of[fut], exc))
+                recs = []
+            for rec in recs:
                 on_point(rec)
             fut.release()
-        if poll is not None and pending:
-            poll()
+        if poll is not None and (pending or failed):
+            poll()  # a failed chunk's finished points are on disk
+    if failed:
+        what = "; ".join(f"chunk {job['chunk']} (points {_points(job)}, {type(exc).__name__}: "
+                         f"{str(exc).split('. ')[0].rstrip('.')})"
+                         for job, exc in sorted(failed, key=lambda f: f[0]["chunk"]))
+        raise StudyError(f"the Dask cluster gave up on {what}; every other chunk is solved")
 
 
 def default_workers() -> int:
@@ -635,13 +650,12 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
         else:
             n = min(workers, len(jobs))
             executor = f"{n} local processes"
-            try:
-                _run_pool(jobs, on_point, n, poll, on_drain=prepare_table)
-            except StudyError as exc:
-                raise StudyError(f"{exc}.  The points finished are kept in {pdir}: `python -m "
-                                 f"rcc_opt trade {spec.source or 'SPEC'} --out {out} --resume "
-                                 f"--workers 1` solves the rest in one process and shows the "
-                                 f"error") from None
+            _run_pool(jobs, on_point, n, poll, on_drain=prepare_table)
+    except StudyError as exc:  # chunks given up by a parallel executor
+        raise StudyError(f"{exc}.  The points finished are kept in {pdir}: `python -m "
+                         f"rcc_opt trade {spec.source or 'SPEC'} --out {out} --resume "
+                         f"--workers 1` solves the rest in one process and shows the "
+                         f"error") from None
     finally:
         bar.close()
     missing = [p.index for p in plan.points if p.index not in records]
