@@ -410,29 +410,36 @@ def test_table_libraries_are_imported_while_the_last_chunk_runs(spec_path, seria
     same(pd.read_parquet(tmp_path / "o" / "study.parquet"), serial[1])
 
 
+class _FakeFuture:
+    """What _run_dask uses of a distributed Future: a chunk's points as its result."""
+
+    def __init__(self, job):
+        self.job = job
+
+    def result(self):
+        return [{"index": i} for i in self.job["points"]]
+
+    def release(self):
+        pass
+
+
+class _FakeClient:
+    def __init__(self, threads):
+        self.threads = threads
+
+    def submit(self, fn, job, **kw):
+        return _FakeFuture(job)
+
+    def nthreads(self):
+        return self.threads
+
+
 def test_dask_executor_prepares_the_table_when_a_worker_thread_is_idle(monkeypatch):
     """_run_dask calls on_drain once, as soon as fewer chunks are pending than the cluster has
     worker threads, and not before (a fake client whose chunks finish one at a time)."""
     import distributed
 
     from rcc_opt.study import run as run_mod
-
-    class Future:
-        def __init__(self, job):
-            self.job = job
-
-        def result(self):
-            return [{"index": job_point} for job_point in self.job["points"]]
-
-        def release(self):
-            pass
-
-    class Client:
-        def submit(self, fn, job, **kw):
-            return Future(job)
-
-        def nthreads(self):
-            return {"tcp://a": 1, "tcp://b": 2}
 
     def wait(pending, timeout, return_when):  # one chunk finishes per call, lowest first
         first = min(pending, key=lambda f: f.job["chunk"])
@@ -441,7 +448,8 @@ def test_dask_executor_prepares_the_table_when_a_worker_thread_is_idle(monkeypat
     monkeypatch.setattr(distributed, "wait", wait)
     events = []
     jobs = [{"chunk": c, "points": [2 * c, 2 * c + 1]} for c in range(5)]
-    run_mod._run_dask(jobs, lambda rec: events.append(rec["index"]), Client(),
+    run_mod._run_dask(jobs, lambda rec: events.append(rec["index"]),
+                      _FakeClient({"tcp://a": 1, "tcp://b": 2}),
                       on_drain=lambda: events.append("drain"))
     # pending 5, 4, 3 (= 3 threads): no drain; once 2 are pending, one drain (not again at 1)
     assert events == [0, 1, 2, 3, 4, 5, "drain", 6, 7, 8, 9]
@@ -673,6 +681,36 @@ def test_a_preload_that_fails_warns_and_lets_the_worker_start(monkeypatch, caplo
     with caplog.at_level("WARNING", logger="rcc_opt.study.preload"):
         assert preload.preload() is False
     assert "did not import (RuntimeError: no plugin ipopt)" in caplog.text
+
+
+def test_a_lost_scheduler_ends_the_study_with_an_error_naming_the_unfinished_chunks(monkeypatch):
+    """A client that loses its scheduler has its futures cancelled (an asyncio CancelledError,
+    which `except Exception` misses): a traceback before, a StudyError with Dask's reason now."""
+    import distributed
+    from distributed.client import (CancelledFuturesGroup, FutureCancelledError,
+                                    FuturesCancelledError)
+
+    from rcc_opt.study import run as run_mod
+
+    calls = []
+
+    def wait(pending, timeout, return_when):  # chunk 0 returns, then the scheduler is gone
+        calls.append(len(pending))
+        if len(calls) == 1:
+            first = min(pending, key=lambda f: f.job["chunk"])
+            return {first}, set(pending) - {first}
+        why = "scheduler-connection-lost"
+        raise FuturesCancelledError([CancelledFuturesGroup(
+            [FutureCancelledError(f"k{f.job['chunk']}", why) for f in pending], why)])
+
+    monkeypatch.setattr(distributed, "wait", wait)
+    got = []
+    jobs = [{"chunk": c, "points": [2 * c, 2 * c + 1]} for c in range(3)]
+    with pytest.raises(run_mod.StudyError) as ei:
+        run_mod._run_dask(jobs, lambda rec: got.append(rec["index"]), _FakeClient({"a": 1}))
+    assert got == [0, 1]
+    assert str(ei.value) == ("the Dask cluster cancelled the study's 2 unfinished chunks (1, 2; "
+                             "reason: scheduler-connection-lost)")
 
 
 def test_readme_dask_config_file_sets_every_worker_config_key():

@@ -450,10 +450,13 @@ def _run_dask(jobs, on_point, client, poll=None, on_drain=None):
 
     A chunk whose task fails (Dask gives up on it with KilledWorker once its workers died
     ``distributed.scheduler.allowed-failures`` + 1 times, or the task raised) does not stop
-    the others: once every other chunk is solved a StudyError names it, as in _run_pool."""
+    the others: once every other chunk is solved a StudyError names it, as in _run_pool.  A
+    client that loses its scheduler has every pending future cancelled (an asyncio
+    CancelledError, not an Exception): a StudyError too, the finished points kept."""
     import uuid
 
     from distributed import wait
+    from distributed.utils import CancelledError
 
     tag = uuid.uuid4().hex[:8]
     job_of = {client.submit(solve_chunk, job, key=f"rcc-study-{tag}-chunk{job['chunk']:04d}",
@@ -468,10 +471,19 @@ def _run_dask(jobs, on_point, client, poll=None, on_drain=None):
             done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
         except TimeoutError:  # distributed.wait raises rather than returning an empty set
             done = set()
+        except CancelledError as exc:  # e.g. the scheduler went away
+            if poll is not None:
+                poll()
+            lost = sorted(job_of[f]["chunk"] for f in pending)
+            why = sorted({getattr(g, "reason", "?") for g in getattr(exc, "error_groups", [])}
+                         | ({exc.reason} if getattr(exc, "reason", None) else set()))
+            raise StudyError(f"the Dask cluster cancelled the study's {len(lost)} unfinished "
+                             f"chunk{'' if len(lost) == 1 else 's'} ({', '.join(map(str, lost))}; "
+                             f"reason: {', '.join(why) or type(exc).__name__})") from None
         for fut in done:
             try:
                 recs = fut.result()
-            except Exception as exc:  # noqa: BLE001 - reported with its chunk below
+            except (Exception, CancelledError) as exc:  # noqa: BLE001 - reported below
                 failed.append((job_of[fut], exc))
                 recs = []
             for rec in recs:
