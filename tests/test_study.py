@@ -105,31 +105,32 @@ def test_scheduler_gives_the_same_table(spec_path, serial, cluster, tmp_path):
     same(pd.read_parquet(tmp_path / "study.parquet"), serial[1])
 
 
-# a Dask worker preload that makes rcc_opt unimportable: a worker environment without it
-NO_RCC_OPT = textwrap.dedent("""
+# a Dask worker preload that makes package PKG unimportable: a worker environment without it
+NO_PACKAGE = textwrap.dedent("""
     import sys
 
     class Block:
         def find_spec(self, name, path=None, target=None):
-            if name == "rcc_opt" or name.startswith("rcc_opt."):
+            if name.split(".")[0] == "PKG":
                 raise ModuleNotFoundError(f"No module named {name!r}")
 
-    for m in [m for m in sys.modules if m.split(".")[0] == "rcc_opt"]:
+    for m in [m for m in sys.modules if m.split(".")[0] == "PKG"]:
         del sys.modules[m]
     sys.meta_path.insert(0, Block())
 """)
 
 
+@pytest.mark.parametrize("missing", ["rcc_opt", "casadi"])
 def test_scheduler_whose_workers_lack_rcc_opt_is_refused_before_any_file(spec_path, tmp_path,
-                                                                          capsys):
-    """A task the workers cannot unpickle was never answered (the study hung, silently): the
-    workers are asked first, and the command exits 2 naming --scheduler, the worker's error and
-    the fix, with nothing written."""
+                                                                          capsys, missing):
+    """A task the workers cannot unpickle was never answered (the study hung, silently), and a
+    worker without CasADi stored every point as failed: the workers are asked first, and the
+    command exits 2 naming --scheduler, the worker's error and the fix, with nothing written."""
     import dask
     from distributed import LocalCluster
 
-    block = tmp_path / "no_rcc_opt.py"
-    block.write_text(NO_RCC_OPT)
+    block = tmp_path / "no_package.py"
+    block.write_text(NO_PACKAGE.replace("PKG", missing))
     with dask.config.set({"distributed.worker.preload": [str(block)]}), \
             LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                          dashboard_address="127.0.0.1:0", memory_limit=0) as lc:
@@ -143,8 +144,8 @@ def test_scheduler_whose_workers_lack_rcc_opt_is_refused_before_any_file(spec_pa
     err = capsys.readouterr().err
     assert box["code"] == 2, err
     assert err.startswith(f'error: --scheduler = "{lc.scheduler_address}": 1 of the cluster\'s 1 '
-                          f'workers cannot import rcc_opt (tcp://'), err
-    assert "ModuleNotFoundError: No module named 'rcc_opt'" in err
+                          f'workers cannot import rcc_opt and its solver stack (tcp://'), err
+    assert f"ModuleNotFoundError: No module named '{missing}'" in err
     assert "fix: install rcc_opt" in err and not (tmp_path / "o").exists()
 
 
@@ -183,7 +184,7 @@ def test_a_chunk_the_dask_cluster_gives_up_on_is_an_error_not_a_traceback(spec_p
                      str(tmp_path / "o"), "--format", "none"])
     err = capsys.readouterr().err
     assert code == 1, err
-    assert err.startswith("error: the Dask cluster gave up on chunk 1 (points 2-3, KilledWorker: "
+    assert err.startswith("error: the Dask cluster gave up on chunk 1 (points 2-3), KilledWorker: "
                           "Attempted to run task "), err
     assert "every other chunk is solved" in err and "Traceback" not in err
     assert f"--out {tmp_path / 'o'} --resume --workers 1" in err
@@ -417,21 +418,33 @@ class _FakeFuture:
         self.job = job
 
     def result(self):
-        return [{"index": i} for i in self.job["points"]]
+        return [{"index": p["index"]} for p in self.job["points"]]
 
     def release(self):
         pass
 
+    def cancelled(self):
+        return False
+
+
+def _fake_jobs(n: int, size: int = 2) -> list[dict]:
+    """n chunks of `size` points each, as _jobs makes them (the fields _run_dask reads)."""
+    return [{"chunk": c, "points": [{"index": size * c + i} for i in range(size)]}
+            for c in range(n)]
+
 
 class _FakeClient:
     def __init__(self, threads):
-        self.threads = threads
+        self.threads, self.cancelled = threads, []
 
     def submit(self, fn, job, **kw):
         return _FakeFuture(job)
 
     def nthreads(self):
         return self.threads
+
+    def cancel(self, futures):
+        self.cancelled += [f.job["chunk"] for f in futures]
 
 
 def test_dask_executor_prepares_the_table_when_a_worker_thread_is_idle(monkeypatch):
@@ -447,7 +460,7 @@ def test_dask_executor_prepares_the_table_when_a_worker_thread_is_idle(monkeypat
 
     monkeypatch.setattr(distributed, "wait", wait)
     events = []
-    jobs = [{"chunk": c, "points": [2 * c, 2 * c + 1]} for c in range(5)]
+    jobs = _fake_jobs(5)
     run_mod._run_dask(jobs, lambda rec: events.append(rec["index"]),
                       _FakeClient({"tcp://a": 1, "tcp://b": 2}),
                       on_drain=lambda: events.append("drain"))
@@ -684,8 +697,9 @@ def test_a_preload_that_fails_warns_and_lets_the_worker_start(monkeypatch, caplo
 
 
 def test_a_lost_scheduler_ends_the_study_with_an_error_naming_the_unfinished_chunks(monkeypatch):
-    """A client that loses its scheduler has its futures cancelled (an asyncio CancelledError,
-    which `except Exception` misses): a traceback before, a StudyError with Dask's reason now."""
+    """A client that loses its scheduler has its futures cancelled and wait() raises a
+    CancelledError (a traceback before: wait() was outside any handler); now a StudyError with
+    Dask's reason, and the futures not yet cancelled (a partial cancellation) are cancelled."""
     import distributed
     from distributed.client import (CancelledFuturesGroup, FutureCancelledError,
                                     FuturesCancelledError)
@@ -705,12 +719,84 @@ def test_a_lost_scheduler_ends_the_study_with_an_error_naming_the_unfinished_chu
 
     monkeypatch.setattr(distributed, "wait", wait)
     got = []
-    jobs = [{"chunk": c, "points": [2 * c, 2 * c + 1]} for c in range(3)]
+    jobs = _fake_jobs(3)
+    client = _FakeClient({"a": 1})
     with pytest.raises(run_mod.StudyError) as ei:
-        run_mod._run_dask(jobs, lambda rec: got.append(rec["index"]), _FakeClient({"a": 1}))
-    assert got == [0, 1]
+        run_mod._run_dask(jobs, lambda rec: got.append(rec["index"]), client)
+    assert got == [0, 1] and sorted(client.cancelled) == [1, 2]
     assert str(ei.value) == ("the Dask cluster cancelled the study's 2 unfinished chunks (1, 2; "
                              "reason: scheduler-connection-lost)")
+
+
+def test_a_task_that_raises_on_a_worker_is_named_with_its_frame(monkeypatch):
+    import distributed
+
+    from rcc_opt.study import run as run_mod
+
+    class Raising(_FakeFuture):
+        def result(self):
+            if self.job["chunk"] == 1:
+                raise ValueError("bad warm start. Expected a dict")
+            return super().result()
+
+    class Client(_FakeClient):
+        def submit(self, fn, job, **kw):
+            return Raising(job)
+
+    monkeypatch.setattr(distributed, "wait", lambda pending, timeout, return_when: (
+        set(pending), set()))
+    got = []
+    with pytest.raises(run_mod.StudyError) as ei:
+        run_mod._run_dask(_fake_jobs(3), lambda rec: got.append(rec["index"]), Client({"a": 1}))
+    assert sorted(got) == [0, 1, 4, 5]  # the other chunks are kept
+    msg = str(ei.value)
+    assert msg.startswith("chunk 1 (points 2-3) raised ValueError: bad warm start. Expected a "
+                          "dict at ") and "test_study.py:" in msg and " in result on a Dask " in msg
+
+
+def test_a_worker_that_does_not_answer_the_probe_is_refused(monkeypatch):
+    import threading as th
+
+    from rcc_opt.study import run as run_mod
+
+    class Client:
+        def run(self, *a, **kw):
+            th.Event().wait(5)  # a paused worker
+
+    monkeypatch.setattr(run_mod, "PROBE_TIMEOUT_S", 0.2)
+    with pytest.raises(SpecError) as ei:
+        run_mod.check_workers(Client(), "tcp://x:8786")
+    assert ei.value.key == "--scheduler" and "did not answer within 0.2 s" in ei.value.rule
+
+
+def test_a_worker_that_joins_and_cannot_run_the_study_stops_it(monkeypatch):
+    """Workers that join during the study are checked too: a refused one cancels the pending
+    chunks and ends the study with the check's error (a bad late joiner hung the study)."""
+    import distributed
+
+    from rcc_opt.study import run as run_mod
+
+    class Client(_FakeClient):
+        def nthreads(self):  # a second worker has joined after the first look
+            self.looks = getattr(self, "looks", 0) + 1
+            return self.threads if self.looks <= 2 else {**self.threads, "tcp://new": 1}
+
+    def check(workers):
+        assert workers == {"tcp://new"}
+        raise SpecError("--scheduler", "tcp://x:8786", "1 of the cluster's 1 workers cannot "
+                        "import rcc_opt", "install it")
+
+    def wait(pending, timeout, return_when):
+        first = min(pending, key=lambda f: f.job["chunk"])
+        return {first}, set(pending) - {first}
+
+    monkeypatch.setattr(distributed, "wait", wait)
+    monkeypatch.setattr(run_mod, "CHECK_JOINED_S", -1.0)
+    client = Client({"tcp://a": 1})
+    with pytest.raises(SpecError):
+        run_mod._run_dask(_fake_jobs(3, 1), lambda rec: None,
+                          client, check=check)
+    assert sorted(client.cancelled) == [1, 2]
 
 
 def test_readme_dask_config_file_sets_every_worker_config_key():

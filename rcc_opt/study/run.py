@@ -439,7 +439,10 @@ def _death(code) -> str:
     return f"killed by signal {-code}" if code is not None and code < 0 else f"exit status {code}"
 
 
-def _run_dask(jobs, on_point, client, poll=None, on_drain=None):
+CHECK_JOINED_S = 2.0  # how often _run_dask looks for workers that joined (one scheduler call)
+
+
+def _run_dask(jobs, on_point, client, poll=None, on_drain=None, check=None):
     """Submit one task per chunk; hand each point to ``on_point`` as its chunk returns (and,
     between returns, ``poll()`` picks up the point files the workers have written, so the
     progress bar moves point by point on a shared folder).  ``on_drain()`` is called at most
@@ -451,8 +454,10 @@ def _run_dask(jobs, on_point, client, poll=None, on_drain=None):
     A chunk whose task fails (Dask gives up on it with KilledWorker once its workers died
     ``distributed.scheduler.allowed-failures`` + 1 times, or the task raised) does not stop
     the others: once every other chunk is solved a StudyError names it, as in _run_pool.  A
-    client that loses its scheduler has every pending future cancelled (an asyncio
-    CancelledError, not an Exception): a StudyError too, the finished points kept."""
+    client that loses its scheduler has every pending future cancelled, and wait() raises a
+    CancelledError: a StudyError too, the finished points kept.  ``check(workers)``: called
+    with the workers that join during the study (at most every CHECK_JOINED_S), to refuse one
+    that cannot run it (check_workers); the pending chunks are then cancelled."""
     import uuid
 
     from distributed import wait
@@ -462,11 +467,20 @@ def _run_dask(jobs, on_point, client, poll=None, on_drain=None):
     job_of = {client.submit(solve_chunk, job, key=f"rcc-study-{tag}-chunk{job['chunk']:04d}",
                             pure=False, retries=2): job for job in jobs}
     pending, failed = set(job_of), []
-    threads = sum(client.nthreads().values()) if on_drain is not None else 0
+    nthreads = client.nthreads()
+    threads, seen, looked = sum(nthreads.values()), set(nthreads), time.monotonic()
     while pending:
         if on_drain is not None and len(pending) < threads:
             on_drain()
             on_drain = None
+        if check is not None and time.monotonic() - looked > CHECK_JOINED_S:
+            looked, joined = time.monotonic(), set(client.nthreads()) - seen
+            if joined:
+                try:
+                    seen |= check(joined)
+                except SpecError:
+                    client.cancel(list(pending))
+                    raise
         try:
             done, pending = wait(pending, timeout=1.0, return_when="FIRST_COMPLETED")
         except TimeoutError:  # distributed.wait raises rather than returning an empty set
@@ -474,6 +488,9 @@ def _run_dask(jobs, on_point, client, poll=None, on_drain=None):
         except CancelledError as exc:  # e.g. the scheduler went away
             if poll is not None:
                 poll()
+            live = [f for f in pending if not f.cancelled()]
+            if live:  # a partial cancellation: the rest must not run on (a caller's own client)
+                client.cancel(live)
             lost = sorted(job_of[f]["chunk"] for f in pending)
             why = sorted({getattr(g, "reason", "?") for g in getattr(exc, "error_groups", [])}
                          | ({exc.reason} if getattr(exc, "reason", None) else set()))
@@ -483,7 +500,7 @@ def _run_dask(jobs, on_point, client, poll=None, on_drain=None):
         for fut in done:
             try:
                 recs = fut.result()
-            except (Exception, CancelledError) as exc:  # noqa: BLE001 - reported below
+            except Exception as exc:  # noqa: BLE001 - reported with its chunk below
                 failed.append((job_of[fut], exc))
                 recs = []
             for rec in recs:
@@ -492,10 +509,23 @@ def _run_dask(jobs, on_point, client, poll=None, on_drain=None):
         if poll is not None and (pending or failed):
             poll()  # a failed chunk's finished points are on disk
     if failed:
-        what = "; ".join(f"chunk {job['chunk']} (points {_points(job)}, {type(exc).__name__}: "
-                         f"{str(exc).split('. ')[0].rstrip('.')})"
-                         for job, exc in sorted(failed, key=lambda f: f[0]["chunk"]))
-        raise StudyError(f"the Dask cluster gave up on {what}; every other chunk is solved")
+        raise StudyError("; ".join(_task_failure(job, exc) for job, exc in
+                                   sorted(failed, key=lambda f: f[0]["chunk"]))
+                         + "; every other chunk is solved")
+
+
+def _task_failure(job: dict, exc: BaseException) -> str:
+    """What became of a chunk whose Dask task failed: given up (KilledWorker: its workers
+    died), or the exception it raised with the worker's frame it came from."""
+    import traceback
+
+    where = f"chunk {job['chunk']} (points {_points(job)})"
+    if type(exc).__name__ == "KilledWorker":
+        return (f"the Dask cluster gave up on {where}, KilledWorker: "
+                f"{str(exc).split('. ')[0].rstrip('.')}")
+    frames = traceback.extract_tb(exc.__traceback__)
+    at = f" at {frames[-1].filename}:{frames[-1].lineno} in {frames[-1].name}" if frames else ""
+    return f"{where} raised {type(exc).__name__}: {exc}{at} on a Dask worker"
 
 
 def default_workers() -> int:
@@ -566,29 +596,56 @@ def _connect(address: str):
 
 
 # evaluated on every worker by check_workers: the built-in eval (pickled by reference, so it
-# unpickles where rcc_opt does not) imports the task body's module and returns rcc_opt's version
-WORKER_PROBE = "__import__('rcc_opt.study.run').__version__"
+# unpickles where rcc_opt does not) imports the solver stack and the task body's module and
+# returns rcc_opt's version
+WORKER_PROBE = ("(__import__('casadi').load_nlpsol('ipopt'), __import__('cvxpy'), "
+                "__import__('rcc_opt.study.run').__version__)[-1]")
+PROBE_TIMEOUT_S = 30.0  # a worker that does not answer the probe (paused, overloaded)
 
 
-def check_workers(client, address: str) -> None:
-    """Refuse a Dask cluster whose workers cannot import rcc_opt, or run another version of it.
+def check_workers(client, address: str, workers=None) -> set:
+    """Refuse Dask workers that cannot import rcc_opt and its solver stack (CasADi with IPOPT,
+    cvxpy), run another rcc_opt version, or do not answer within PROBE_TIMEOUT_S; return the
+    addresses checked.  ``workers``: those to check (default: every worker now).
 
     A task that a worker cannot unpickle (no rcc_opt in its environment) is never answered: the
     worker's connection to the scheduler fails and the study waited for ever, without a message.
-    Points computed by another version would belong to another study (study_hash holds the
-    version).  Workers that join later are not checked; with none yet, nothing is."""
+    A worker without CasADi stored every point as failed.  Points computed by another version
+    would belong to another study (study_hash holds the version; two checkouts of one version
+    are not told apart).  _run_dask checks the workers that join during the study."""
+    import threading
+
     from .. import __version__
 
-    got = client.run(eval, WORKER_PROBE, on_error="return")
+    box = {}
+
+    def probe():
+        try:
+            box["got"] = client.run(eval, WORKER_PROBE, workers=workers, on_error="return")
+        except Exception as exc:  # noqa: BLE001 - e.g. the scheduler went away
+            box["exc"] = exc
+
+    th = threading.Thread(target=probe, daemon=True)  # client.run has no timeout of its own
+    th.start()
+    th.join(PROBE_TIMEOUT_S)
+    if "exc" in box:
+        raise box["exc"]
+    if th.is_alive():
+        raise SpecError("--scheduler", address,
+                        f"the cluster's workers did not answer within {PROBE_TIMEOUT_S:g} s "
+                        f"(a paused or overloaded worker)",
+                        "check the workers (`dask worker` logs), or omit --scheduler to use local "
+                        "worker processes")
+    got = box["got"]
     bad = {w: v for w, v in got.items() if isinstance(v, BaseException)}
     if bad:
         w, exc = sorted(bad.items())[0]
         raise SpecError("--scheduler", address,
                         f"{len(bad)} of the cluster's {len(got)} workers cannot import rcc_opt "
-                        f"({w}: {type(exc).__name__}: {exc})",
-                        f"install rcc_opt {__version__} in the workers' Python environment (the "
-                        f"one `dask worker` runs in), or omit --scheduler to use local worker "
-                        f"processes")
+                        f"and its solver stack ({w}: {type(exc).__name__}: {exc})",
+                        f"install rcc_opt {__version__} with its dependencies in the workers' "
+                        f"Python environment (the one `dask worker` runs in), or omit "
+                        f"--scheduler to use local worker processes")
     other = {w: v for w, v in got.items() if v != __version__}
     if other:
         w, v = sorted(other.items())[0]
@@ -596,6 +653,7 @@ def check_workers(client, address: str) -> None:
                         f"{len(other)} of the cluster's {len(got)} workers run rcc_opt {v} ({w}), "
                         f"this command {__version__}: their points would belong to another version",
                         f"install rcc_opt {__version__} on the workers, or omit --scheduler")
+    return set(got)
 
 
 def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progress, formats,
@@ -653,7 +711,8 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
     try:
         if client is not None:
             executor = f"dask {scheduler or 'client'}"
-            _run_dask(jobs, on_point, client, poll, on_drain=prepare_table)
+            _run_dask(jobs, on_point, client, poll, on_drain=prepare_table,
+                      check=lambda ws: check_workers(client, scheduler or "client", ws))
         elif workers <= 1 or len(jobs) <= 1:
             executor = "serial" if workers <= 1 else (
                 f"serial: {len(jobs)} chunk{'' if len(jobs) == 1 else 's'} to solve, too few "
