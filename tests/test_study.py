@@ -726,6 +726,7 @@ def test_a_lost_scheduler_ends_the_study_with_an_error_naming_the_unfinished_chu
     assert got == [0, 1] and sorted(client.cancelled) == [1, 2]
     assert str(ei.value) == ("the Dask cluster cancelled the study's 2 unfinished chunks (1, 2; "
                              "reason: scheduler-connection-lost)")
+    assert ei.value.rerun.startswith("--resume --scheduler ADDRESS` solves the rest once")
 
 
 def test_a_task_that_raises_on_a_worker_is_named_with_its_frame(monkeypatch):
@@ -795,8 +796,33 @@ def test_a_worker_that_joins_and_cannot_run_the_study_stops_it(monkeypatch):
     client = Client({"tcp://a": 1})
     with pytest.raises(SpecError):
         run_mod._run_dask(_fake_jobs(3, 1), lambda rec: None,
-                          client, check=check)
+                          client, check=check, checked={"tcp://a"})
     assert sorted(client.cancelled) == [1, 2]
+
+
+def test_a_cluster_without_workers_gets_one_note(monkeypatch, capsys):
+    """The study waits for workers (an adaptive cluster may start some) but says so, once; a
+    worker without rcc_opt that joins leaves at once (Dask stops a worker that cannot
+    unpickle its task), so the note names that cause."""
+    import distributed
+
+    from rcc_opt.study import run as run_mod
+
+    calls = []
+
+    def wait(pending, timeout, return_when):  # three idle seconds, then everything at once
+        calls.append(1)
+        if len(calls) < 4:
+            raise TimeoutError
+        return set(pending), set()
+
+    monkeypatch.setattr(distributed, "wait", wait)
+    monkeypatch.setattr(run_mod, "CHECK_JOINED_S", -1.0)
+    monkeypatch.setattr(run_mod, "NO_WORKERS_NOTE_S", -1.0)
+    run_mod._run_dask(_fake_jobs(2), lambda rec: None, _FakeClient({}), check=lambda ws: ws)
+    err = capsys.readouterr().err
+    assert err.count("note: the Dask cluster has had no worker for -1 s; the study waits") == 1
+    assert "a worker without rcc_opt leaves as soon as it gets a task" in err
 
 
 def test_readme_dask_config_file_sets_every_worker_config_key():

@@ -277,7 +277,13 @@ CHUNK_TRIES = 3
 
 class StudyError(RuntimeError):
     """Points of a study could not be solved (their worker processes failed or kept dying);
-    the points finished are kept.  The CLI prints it as an error, exit status 1."""
+    the points finished are kept.  The CLI prints it as an error, exit status 1.  ``rerun``:
+    how to go on, when not the default one-process ``--resume --workers 1`` (which shows the
+    error of a point that fails)."""
+
+    def __init__(self, message: str, rerun: str | None = None):
+        super().__init__(message)
+        self.rerun = rerun
 
 
 def _pool_worker(conn, parent: int) -> None:
@@ -440,9 +446,10 @@ def _death(code) -> str:
 
 
 CHECK_JOINED_S = 2.0  # how often _run_dask looks for workers that joined (one scheduler call)
+NO_WORKERS_NOTE_S = 10.0  # a cluster without workers this long gets a note on stderr
 
 
-def _run_dask(jobs, on_point, client, poll=None, on_drain=None, check=None):
+def _run_dask(jobs, on_point, client, poll=None, on_drain=None, check=None, checked=()):
     """Submit one task per chunk; hand each point to ``on_point`` as its chunk returns (and,
     between returns, ``poll()`` picks up the point files the workers have written, so the
     progress bar moves point by point on a shared folder).  ``on_drain()`` is called at most
@@ -456,8 +463,12 @@ def _run_dask(jobs, on_point, client, poll=None, on_drain=None, check=None):
     the others: once every other chunk is solved a StudyError names it, as in _run_pool.  A
     client that loses its scheduler has every pending future cancelled, and wait() raises a
     CancelledError: a StudyError too, the finished points kept.  ``check(workers)``: called
-    with the workers that join during the study (at most every CHECK_JOINED_S), to refuse one
-    that cannot run it (check_workers); the pending chunks are then cancelled."""
+    with the workers not in ``checked`` (those check_workers passed before the submission) as
+    they appear (looked for at most every CHECK_JOINED_S), to refuse one that cannot run the
+    study; the pending chunks are then cancelled.  A cluster that has had no worker for
+    NO_WORKERS_NOTE_S gets one note on stderr: the study waits (an adaptive cluster may still
+    start some), and a worker without rcc_opt that joins leaves at once, before any check, as
+    Dask stops a worker that cannot unpickle its task."""
     import uuid
 
     from distributed import wait
@@ -467,14 +478,24 @@ def _run_dask(jobs, on_point, client, poll=None, on_drain=None, check=None):
     job_of = {client.submit(solve_chunk, job, key=f"rcc-study-{tag}-chunk{job['chunk']:04d}",
                             pure=False, retries=2): job for job in jobs}
     pending, failed = set(job_of), []
-    nthreads = client.nthreads()
-    threads, seen, looked = sum(nthreads.values()), set(nthreads), time.monotonic()
+    threads, seen, looked = sum(client.nthreads().values()), set(checked), -math.inf
+    since, noted = time.monotonic(), False  # the last time a worker was seen
     while pending:
         if on_drain is not None and len(pending) < threads:
             on_drain()
             on_drain = None
         if check is not None and time.monotonic() - looked > CHECK_JOINED_S:
-            looked, joined = time.monotonic(), set(client.nthreads()) - seen
+            looked, now = time.monotonic(), set(client.nthreads())
+            joined = now - seen
+            if now:
+                since = looked
+            elif not noted and looked - since > NO_WORKERS_NOTE_S:
+                import sys
+
+                noted = True
+                print(f"note: the Dask cluster has had no worker for {NO_WORKERS_NOTE_S:g} s; "
+                      f"the study waits for one (a worker without rcc_opt leaves as soon as it "
+                      f"gets a task: see the workers' logs)", file=sys.stderr, flush=True)
             if joined:
                 try:
                     seen |= check(joined)
@@ -496,7 +517,10 @@ def _run_dask(jobs, on_point, client, poll=None, on_drain=None, check=None):
                          | ({exc.reason} if getattr(exc, "reason", None) else set()))
             raise StudyError(f"the Dask cluster cancelled the study's {len(lost)} unfinished "
                              f"chunk{'' if len(lost) == 1 else 's'} ({', '.join(map(str, lost))}; "
-                             f"reason: {', '.join(why) or type(exc).__name__})") from None
+                             f"reason: {', '.join(why) or type(exc).__name__})",
+                             rerun="--resume --scheduler ADDRESS` solves the rest once the "
+                                   "cluster answers again (or `--resume --workers N` on this "
+                                   "machine)") from None
         for fut in done:
             try:
                 recs = fut.result()
@@ -576,9 +600,11 @@ def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
     with contextlib.ExitStack() as stack:
         if client is None and scheduler:  # connect first: an unreachable cluster writes nothing
             client = stack.enter_context(_connect(scheduler))
+        checked = None
         if client is not None:  # nor does one whose workers cannot run the study
-            check_workers(client, scheduler or "client")
+            checked = check_workers(client, scheduler or "client")
         return _run_study(spec, plan, out, t0, workers=workers, scheduler=scheduler,
+                          checked=checked,
                           resume=resume, n_grid=n_grid, progress=progress, formats=formats,
                           client=client)
 
@@ -657,7 +683,7 @@ def check_workers(client, address: str, workers=None) -> set:
 
 
 def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progress, formats,
-               client) -> StudyResult:
+               client, checked=None) -> StudyResult:
     pdir = out / POINT_DIR
     manifest = out / "study.json"
     if resume:
@@ -712,7 +738,8 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
         if client is not None:
             executor = f"dask {scheduler or 'client'}"
             _run_dask(jobs, on_point, client, poll, on_drain=prepare_table,
-                      check=lambda ws: check_workers(client, scheduler or "client", ws))
+                      check=lambda ws: check_workers(client, scheduler or "client", ws),
+                      checked=checked or ())
         elif workers <= 1 or len(jobs) <= 1:
             executor = "serial" if workers <= 1 else (
                 f"serial: {len(jobs)} chunk{'' if len(jobs) == 1 else 's'} to solve, too few "
@@ -723,10 +750,10 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
             executor = f"{n} local processes"
             _run_pool(jobs, on_point, n, poll, on_drain=prepare_table)
     except StudyError as exc:  # chunks given up by a parallel executor
+        rerun = exc.rerun or ("--resume --workers 1` solves the rest in one process and shows "
+                              "the error")
         raise StudyError(f"{exc}.  The points finished are kept in {pdir}: `python -m "
-                         f"rcc_opt trade {spec.source or 'SPEC'} --out {out} --resume "
-                         f"--workers 1` solves the rest in one process and shows the "
-                         f"error") from None
+                         f"rcc_opt trade {spec.source or 'SPEC'} --out {out} {rerun}") from None
     finally:
         bar.close()
     missing = [p.index for p in plan.points if p.index not in records]
