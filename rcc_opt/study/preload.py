@@ -18,17 +18,25 @@ import logging
 log = logging.getLogger(__name__)
 
 
+def import_stack() -> str:
+    """Import the modules a design imports and return rcc_opt's version; an import that fails
+    raises.  Also the probe that rcc_opt.study.run.check_workers runs on every Dask worker."""
+    import casadi
+    import cvxpy  # noqa: F401 - imports its solver interfaces, Clarabel's among them
+
+    from .. import __version__
+    from ..design import seed, solve  # noqa: F401
+    from ..model import cases  # noqa: F401
+    from . import run  # noqa: F401 - the task body, solve_chunk
+
+    casadi.load_nlpsol("ipopt")  # the plugin's shared libraries, loaded by the first nlpsol
+    return __version__
+
+
 def preload() -> bool:
-    """Import the modules a design imports; False (and a warning) if one of them fails."""
+    """:func:`import_stack`; False (and a warning) if one of the imports fails."""
     try:
-        import casadi
-        import cvxpy  # noqa: F401 - imports its solver interfaces, Clarabel's among them
-
-        from ..design import seed, solve  # noqa: F401
-        from ..model import cases  # noqa: F401
-        from . import run  # noqa: F401 - the task body, solve_chunk
-
-        casadi.load_nlpsol("ipopt")  # the plugin's shared libraries, loaded by the first nlpsol
+        import_stack()
     except Exception as exc:  # noqa: BLE001 - a worker without the preload still works
         log.warning("rcc_opt.study.preload: the solver stack did not import (%s: %s); the "
                     "worker starts without it", type(exc).__name__, exc)

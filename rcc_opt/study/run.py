@@ -33,6 +33,7 @@ import contextlib
 import json
 import math
 import os
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -490,8 +491,6 @@ def _run_dask(jobs, on_point, client, poll=None, on_drain=None, check=None, chec
             if now:
                 since = looked
             elif not noted and looked - since > NO_WORKERS_NOTE_S:
-                import sys
-
                 noted = True
                 print(f"note: the Dask cluster has had no worker for {NO_WORKERS_NOTE_S:g} s; "
                       f"the study waits for one (a worker without rcc_opt leaves as soon as it "
@@ -543,8 +542,10 @@ def _task_failure(job: dict, exc: BaseException) -> str:
     died), or the exception it raised with the worker's frame it came from."""
     import traceback
 
+    from distributed.scheduler import KilledWorker
+
     where = f"chunk {job['chunk']} (points {_points(job)})"
-    if type(exc).__name__ == "KilledWorker":
+    if isinstance(exc, KilledWorker):
         return (f"the Dask cluster gave up on {where}, KilledWorker: "
                 f"{str(exc).split('. ')[0].rstrip('.')}")
     frames = traceback.extract_tb(exc.__traceback__)
@@ -622,10 +623,9 @@ def _connect(address: str):
 
 
 # evaluated on every worker by check_workers: the built-in eval (pickled by reference, so it
-# unpickles where rcc_opt does not) imports the solver stack and the task body's module and
-# returns rcc_opt's version
-WORKER_PROBE = ("(__import__('casadi').load_nlpsol('ipopt'), __import__('cvxpy'), "
-                "__import__('rcc_opt.study.run').__version__)[-1]")
+# unpickles where rcc_opt does not) runs the preload's import_stack, which imports the solver
+# stack and the task body's module and returns rcc_opt's version
+WORKER_PROBE = "__import__('rcc_opt.study.preload', fromlist=['_']).import_stack()"
 PROBE_TIMEOUT_S = 30.0  # a worker that does not answer the probe (paused, overloaded)
 
 
