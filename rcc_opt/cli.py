@@ -93,6 +93,9 @@ def _setup_evaluate(p):
     p.add_argument("spec", nargs="?", help="TOML spec (default: the built-in Whitney 1982 problem)")
     p.add_argument("--json", action="store_true", help="print one JSON document to stdout")
     p.add_argument("--history", metavar="DIR", help="write each case's depth history as CSV")
+    p.add_argument("--check", action="store_true",
+                   help="exit 3 when any case fails (chamfer not crossed, wedging or jamming); "
+                        "the files are written all the same")
     _add_report_options(p, "evaluation.json")
 
 
@@ -102,7 +105,7 @@ def _note_other_run(out: Path, other: str, what: str) -> None:
     if (out / other).exists():
         print(f"note: {out} holds {other} from an earlier run; the report there is now this "
               f"{what}'s, while {other} and the figures this {what} does not draw stay from "
-              f"that run (give --out to keep the two apart)", file=sys.stderr)
+              f"that run (give each command its own --out to keep the two apart)", file=sys.stderr)
 
 
 def _run_evaluate(args):
@@ -128,12 +131,13 @@ def _run_evaluate(args):
         hist = Path(args.history)
         for i in range(len(ev.cases)):
             write_text_atomic(hist / f"case_{i:02d}.csv", history(ev.cases, i).to_csv(index=False))
+    status = EXIT_INFEASIBLE if args.check and doc["summary"]["failing"] else EXIT_OK
     if args.json:
         for n in ev.notes:  # on stderr, so that stdout stays one JSON document (and in "notes")
             print("note:", n, file=sys.stderr)
         json.dump(doc, sys.stdout, indent=2)
         print()
-        return EXIT_OK
+        return status
     s = doc["support"]
     print(f"{spec.name}: {_support_text(s)}; machine force {_fmt(spec.max_insertion_force)} N")
     for n in ev.notes:
@@ -144,16 +148,23 @@ def _run_evaluate(args):
                      "configurations": " > ".join(c["configurations"]),
                      "ok": c["chamfer_crossed"] and not c["wedging"] and not c["jamming"]})
     print_table(rows, [("eps0_mm", "eps0 mm"), ("theta0_deg", "theta0 deg"), ("mu", "mu"),
-                       ("l2_mm", "l2 mm"), ("l2p_mm", "l2' mm"), ("lstar_mm", "l* mm"),
+                       *_clearance_column(rows), ("l2_mm", "l2 mm"), ("l2p_mm", "l2' mm"), ("lstar_mm", "l* mm"),
                        ("peak_insertion_force_N", "Fz peak N"), ("peak_insertion_depth_mm", "at mm"),
                        ("peak_contact_force_N", "f peak N"), ("peak_contact_depth_mm", "at mm"),
                        ("chamfer_crossed", "chamfer"), ("wedging", "wedge"), ("jamming", "jam"),
                        ("ok", "ok"), ("configurations", "configurations")])
+    print(f"{spec.name}: {ev.verdict()}")
     if args.history:
         print(f"histories written to {args.history}/case_NN.csv")
     print(f"wrote {out / 'evaluation.json'}"
           + (f" and the report ({', '.join(args.format)}) in {out}" if args.format else ""))
-    return EXIT_OK
+    return status
+
+
+def _clearance_column(rows) -> list:
+    """The clearance-ratio column of a case table, when the cases have more than one (peg or
+    hole diameter bands)."""
+    return [("clearance_ratio", "c")] if len({r["clearance_ratio"] for r in rows}) > 1 else []
 
 
 # ---------------------------------------------------------------- verify
@@ -182,7 +193,7 @@ def _run_verify(args):
         print("note:", n)
     rows = [{**r, "theta0_deg": math.degrees(r["theta0_rad"])} for r in rows]
     print_table(rows, [("eps0_mm", "eps0 mm"), ("theta0_deg", "theta0 deg"), ("mu", "mu"),
-                       ("same_sequence", "same seq"), ("l2_rel", "l2 rel"), ("l2p_rel", "l2' rel"),
+                       *_clearance_column(rows), ("same_sequence", "same seq"), ("l2_rel", "l2 rel"), ("l2p_rel", "l2' rel"),
                        ("peak_Fz_closed_N", "Fz closed"), ("peak_Fz_exact_N", "Fz exact"),
                        ("peak_Fz_rel", "Fz rel"), ("peak_f_closed_N", "f closed"),
                        ("peak_f_exact_N", "f exact"), ("peak_f_rel", "f rel"),
@@ -365,6 +376,9 @@ def _run_trade(args):
     rows = [{k: (None if isinstance(v, float) and v != v else v) for k, v in r.items()}
             for r in df.to_dict("records")]
     print_table(rows, cols)
+    for r in rows:  # why a point has no design (the table's message column, in full)
+        if r["status"] != "optimal":
+            print(f"point {r['point']}: {r['status']}: {r['message']}")
     print(f"wrote {res.out / 'study.json'}, study.csv, study.parquet, points/"
           + (f" and the report ({', '.join(args.format)})" if args.format else ""))
     return EXIT_OK

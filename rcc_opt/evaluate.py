@@ -1,8 +1,9 @@
 """Evaluate a given support on a spec's cases: spec -> model -> result.
 
 The cases are the spec's explicit ``[[errors.case]]`` tables, else the corners, edge midpoints
-and centre of the error box; with a friction range each case is evaluated at both extremes.
-Dimensions are the nominal (mid-band) peg and hole diameters.
+and centre of the error box; with a friction range each case is evaluated at both extremes, and
+with peg or hole diameter bands at both clearance extremes (largest peg in the smallest hole,
+smallest peg in the largest hole), as ``design`` certifies them (RobustProblem.radii).
 """
 from __future__ import annotations
 
@@ -37,10 +38,36 @@ class Evaluation:
     cases: CaseResults
     notes: tuple[str, ...]
 
+    def summary(self) -> dict:
+        """How many cases fail, and why (a case fails when it does not cross the chamfer, wedges
+        [49] or jams), with the worst peak forces of the cases that cross the chamfer (None
+        when none does)."""
+        c = self.cases
+        bad = ~c.chamfer_crossed | c.wedging | c.jamming
+        crossed = c.chamfer_crossed
+        worst = lambda a: float(np.nanmax(a[crossed])) if crossed.any() else None  # noqa: E731
+        return {"cases": len(c), "failing": int(bad.sum()),
+                "chamfer_not_crossed": int((~crossed).sum()), "wedging": int(c.wedging.sum()),
+                "jamming": int(c.jamming.sum()),
+                "worst_peak_contact_force_N": worst(c.peak_contact_force),
+                "worst_peak_insertion_force_N": worst(c.peak_insertion_force)}
+
+    def verdict(self) -> str:
+        """One line: the summary in words (printed by `evaluate` and `report`)."""
+        s = self.summary()
+        if s["worst_peak_contact_force_N"] is None:
+            return f"{s['cases']} cases, none crosses the chamfer"
+        why = ", ".join(f"{s[k]} {w}" for k, w in (("chamfer_not_crossed", "not crossing the chamfer"),
+                                                    ("wedging", "wedging"), ("jamming", "jamming"))
+                        if s[k])
+        return (f"{s['cases']} cases, {s['failing']} failing" + (f" ({why})" if why else "")
+                + f"; worst peak contact force {s['worst_peak_contact_force_N']:.4g} N")
+
     def record(self) -> dict:
         """The `evaluate --json` document."""
         return {"support": self.support.record(),
                 "cases": [case_record(self.cases, i) for i in range(len(self.cases))],
+                "summary": self.summary(),
                 "notes": list(self.notes)}
 
 
@@ -76,8 +103,23 @@ def evaluate_spec(spec: Spec, support: Support | None = None) -> Evaluation:
         support, notes = spec_support(spec)
     cases = box_cases(spec)
     mus = sorted({spec.friction.lo, spec.friction.hi})
-    eps0 = np.repeat(cases[:, 0], len(mus))
-    theta0 = np.repeat(cases[:, 1], len(mus))
+    radii = list(dict.fromkeys(spec.clearance_radii))  # one pair when both diameters are fixed
+    if len(radii) > 1:
+        c_lo, c_hi = spec.clearance_ratio.as_tuple()
+        bands = [k for k in ("peg", "hole") if not getattr(spec, f"{k}_diameter").fixed]
+        what = ("the peg and hole diameters are tolerance bands" if len(bands) == 2
+                else f"the {bands[0]} diameter is a tolerance band")
+        notes.append(f"{what}: every case is evaluated at "
+                     f"the smallest clearance (peg {2 * radii[0][0]:.6g} mm in hole "
+                     f"{2 * radii[0][1]:.6g} mm, c = {c_lo:.4g}) and at the largest (peg "
+                     f"{2 * radii[1][0]:.6g} mm in hole {2 * radii[1][1]:.6g} mm, c = {c_hi:.4g})")
+    # case-major, then friction, then clearance
+    k = len(mus) * len(radii)
+    eps0 = np.repeat(cases[:, 0], k)
+    theta0 = np.repeat(cases[:, 1], k)
+    mu = np.tile(np.repeat(mus, len(radii)), len(cases))
+    r = np.tile([a for a, _ in radii], len(cases) * len(mus))
+    R = np.tile([b for _, b in radii], len(cases) * len(mus))
     if spec.payload is not None:
         # the payload's static sag shifts the rest pose, as in design (RobustProblem.sag)
         from .design.seed import payload_sag
@@ -87,8 +129,7 @@ def evaluate_spec(spec: Spec, support: Support | None = None) -> Evaluation:
         notes = [*notes, f"payload sag included: the rest pose moves by {de:.4g} mm and "
                          f"{math.degrees(dt):.4g} deg, so each case's eps0 and theta0 below are "
                          f"the spec's error plus the sag"]
-    mu = np.tile(mus, len(cases))
-    res = evaluate_cases(r=spec.r_nominal, R=spec.R_nominal, chamfer_width=spec.chamfer_width,
+    res = evaluate_cases(r=r, R=R, chamfer_width=spec.chamfer_width,
                          chamfer_angle=spec.chamfer_angle, depth=spec.depth, mu=mu, Kx=support.Kx,
                          Kt=support.Kt, Lg=support.Lg, eps0=eps0, theta0=theta0,
                          max_insertion_force=spec.max_insertion_force)

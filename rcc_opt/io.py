@@ -68,8 +68,9 @@ def check_output_dir(path: str | Path, option: str = "--out") -> Path:
     try:
         fd, tmp = tempfile.mkstemp(prefix=".rcc_opt_probe.", dir=probe)
     except OSError as exc:
-        raise SpecError(option, str(path), f"cannot write into {probe} "
-                        f"({exc.strerror or type(exc).__name__})", fix) from None
+        where = "the folder" if probe == p else "its nearest existing folder"
+        raise SpecError(option, str(path), f"no file can be created in {where} {probe} (the "
+                        f"system says: {exc.strerror or type(exc).__name__})", fix) from None
     os.close(fd)
     os.unlink(tmp)
     return p

@@ -227,6 +227,14 @@ class Spec:
         return 0.5 * self.hole_diameter.mid
 
     @property
+    def clearance_radii(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """(r, R) in mm at the clearance extremes of the tolerance bands: the largest peg in the
+        smallest hole, then the smallest peg in the largest hole (the same pair twice when both
+        diameters are fixed)."""
+        p, h = self.peg_diameter, self.hole_diameter
+        return ((p.hi / 2, h.lo / 2), (p.lo / 2, h.hi / 2))
+
+    @property
     def clearance_ratio(self) -> Interval:
         """Clearance ratio c = (R - r) / R [Whitney 1982, eq. 4] over the tolerance bands.
 

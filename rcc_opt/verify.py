@@ -29,9 +29,12 @@ def compare_case(res, i, exact) -> dict:
     depth = float(res.depth[i])
     l2pc = min(l2pc, depth)  # both sides report l2' within the hole: clipped to its depth
     l2pe = None if exact.l2p is None else min(float(exact.l2p), depth)
+    if l2pc >= depth and l2pe is not None and l2pe >= depth:
+        l2pc, l2pe = np.nan, None  # neither two-point contact ends in the hole: nothing to compare
     return {
         "eps0_mm": float(res.eps0[i]), "theta0_rad": float(res.theta0[i]),
         "mu": float(res.frame.mu[i]),
+        "clearance_ratio": float((res.frame.R[i] - res.frame.r[i]) / res.frame.R[i]),  # [4]
         "same_sequence": closed == ex,
         "sequence": " > ".join(closed) + " | " + " > ".join(ex),
         "l2_rel": _rel(None if np.isnan(l2c) else float(l2c), exact.l2),
@@ -54,7 +57,7 @@ def verify_spec(spec: Spec, ev=None) -> list[dict]:
     res, s = ev.cases, ev.support
     rows = []
     for i in range(len(res)):
-        ex = simulate_exact(r=spec.r_nominal, R=spec.R_nominal, chamfer_width=spec.chamfer_width,
+        ex = simulate_exact(r=float(res.frame.r[i]), R=float(res.frame.R[i]), chamfer_width=spec.chamfer_width,
                             chamfer_angle=spec.chamfer_angle, depth=spec.depth,
                             mu=float(res.frame.mu[i]), Kx=s.Kx, Kt=s.Kt, Lg=s.Lg,
                             eps0=float(res.eps0[i]), theta0=float(res.theta0[i]))

@@ -12,6 +12,16 @@ depth = "42 mm"
 friction = 0.1
 """
 
+# the Draper Lab 4B RCC of the paper's experiment (sec. 6) and its machine limit
+DRAPER_4B_SUPPORT = """\
+[support]
+lateral_stiffness = "7 N/mm"
+angular_stiffness = "53000 N*mm/rad"
+compliance_center = "45 mm"
+[machine]
+max_insertion_force = "100 N"
+"""
+
 FREE_SUPPORT = """\
 [support]
 lateral_stiffness = "2 N/mm"

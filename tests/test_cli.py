@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from rcc_opt.units import format_value
+from specs import DRAPER_4B_SUPPORT
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = sorted((ROOT / "problems").glob("*.toml"))
@@ -178,7 +179,86 @@ def test_evaluate_after_design_in_one_folder_says_the_report_changes(tmp_path):
     assert e.returncode == 0
     assert ("note: o holds design.json from an earlier run; the report there is now this "
             "evaluation's, while design.json and the figures this evaluation does not draw stay "
-            "from that run (give --out to keep the two apart)") in e.stderr
+            "from that run (give each command its own --out to keep the two apart)") in e.stderr
+
+
+BAND_SPEC = """
+name = "band"
+[peg]
+diameter = {min = "12.60 mm", max = "12.699 mm"}
+[hole]
+diameter = "12.700 mm"
+chamfer_width = "2 mm"
+chamfer_angle = "45 deg"
+depth = "30 mm"
+[contact]
+friction = 0.3
+[errors]
+lateral = "1 mm"
+angular = "0.2 deg"
+""" + DRAPER_4B_SUPPORT
+
+
+def _band_specs(tmp_path):
+    """The band spec, and the same with the peg fixed at each end of its band."""
+    paths = {}
+    for name, peg in (("band", None), ("tight", '"12.699 mm"'), ("loose", '"12.60 mm"')):
+        text = BAND_SPEC if peg is None else BAND_SPEC.replace(
+            'diameter = {min = "12.60 mm", max = "12.699 mm"}', f"diameter = {peg}")
+        paths[name] = tmp_path / f"{name}.toml"
+        paths[name].write_text(text)
+    return paths
+
+
+def test_evaluate_covers_both_clearance_extremes_of_a_diameter_band(tmp_path):
+    """A peg band: every case at the largest peg (smallest clearance) and the smallest peg, as
+    design certifies them; it had been evaluated at the mid-band clearance only, where all 9
+    cases pass, while the tight end wedges."""
+    from rcc_opt.design.problem import build_problem
+    from rcc_opt.evaluate import evaluate_spec
+    from rcc_opt.spec import load_spec
+    from rcc_opt.verify import verify_spec
+
+    paths = _band_specs(tmp_path)
+    specs = {k: load_spec(p) for k, p in paths.items()}
+    band = evaluate_spec(specs["band"])
+    assert build_problem(specs["band"]).radii == specs["band"].clearance_radii
+    cases = band.record()["cases"]
+    assert len(cases) == 18 and band.notes[0].startswith(
+        "the peg diameter is a tolerance band: every case is evaluated at the smallest clearance "
+        "(peg 12.699 mm in hole 12.7 mm, c = 7.874e-05) and at the largest (peg 12.6 mm")
+    for end, sl in (("tight", slice(0, None, 2)), ("loose", slice(1, None, 2))):
+        alone = evaluate_spec(specs[end])
+        assert len(alone.cases) == 9 and not any("tolerance band" in n for n in alone.notes)
+        assert cases[sl] == alone.record()["cases"]  # case-major, then the clearance extremes
+    assert band.summary()["wedging"] == 8  # the tight end wedges; the mid band did not
+    rows = verify_spec(specs["band"], band)
+    tight = verify_spec(specs["tight"])
+    assert rows[0::2] == tight  # the exact solver runs at each case's own clearance
+    assert rows[0]["clearance_ratio"] == pytest.approx((12.7 - 12.699) / 12.7)
+
+
+def test_evaluate_prints_a_verdict_and_check_exits_3_when_a_case_fails(tmp_path):
+    paths = _band_specs(tmp_path)
+    p = cli("evaluate", str(paths["band"]), "--format", "none", "--out", "o", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "band: 18 cases, 8 failing (8 wedging, 6 jamming); worst peak contact force 1072 N" \
+        in p.stdout.splitlines()
+    assert re.search(r"^eps0 mm +theta0 deg +mu +c +l2 mm", p.stdout, re.M)  # the c column
+    c = cli("evaluate", str(paths["band"]), "--format", "none", "--out", "c", "--check", "--json",
+            cwd=tmp_path)
+    assert c.returncode == 3, c.stderr
+    doc = json.loads(c.stdout)
+    assert doc["summary"] == json.loads((tmp_path / "c" / "evaluation.json").read_text())["summary"]
+    assert {k: doc["summary"][k] for k in ("cases", "failing", "chamfer_not_crossed", "wedging",
+                                            "jamming")} == {"cases": 18, "failing": 8,
+                                                            "chamfer_not_crossed": 0,
+                                                            "wedging": 8, "jamming": 6}
+    ok = cli("evaluate", str(paths["loose"]), "--format", "none", "--out", "l", "--check",
+             cwd=tmp_path)
+    assert ok.returncode == 0, ok.stderr
+    assert "band: 9 cases, 0 failing; worst peak contact force 11.33 N" in ok.stdout
+    assert not re.search(r"^eps0 mm +theta0 deg +mu +c ", ok.stdout, re.M)  # one clearance
 
 
 def test_report_checks_every_spec_first_and_names_every_bad_file(tmp_path):
@@ -331,3 +411,13 @@ def test_design_json_survives_a_failure_while_the_figures_are_built(tmp_path, mo
     doc = json.loads((out / "design.json").read_text())
     assert doc["status"] == "optimal" and doc["exact_check"] is not None
     assert not (out / "report.md").exists()
+
+
+@pytest.mark.skipif(not Path("/proc/self").exists(), reason="needs Linux's /proc")
+def test_out_where_no_file_can_be_created_names_the_folder_tried(tmp_path):
+    """/proc exists but takes no files (even for root, where chmod would not stop a write)."""
+    p = cli("design", "--out", "/proc/forbidden", "--format", "none", cwd=tmp_path)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert p.stderr.startswith('error: --out = "/proc/forbidden": no file can be created in its '
+                               'nearest existing folder /proc (the system says: '), p.stderr
+    assert "fix: give a folder you can write to" in p.stderr

@@ -6,6 +6,7 @@ R - r (and with them the angles) are scaled down together: the remaining differe
 small-angle approximation, of order theta/mu (EQUATIONS.md, "Exact geometry versus small angles").
 """
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -154,3 +155,22 @@ def test_one_sided_transition_depth_counts_as_a_full_difference():
 
     assert _rel(None, None) is None and _rel(5.0, None) == 1.0 and _rel(None, 5.0) == 1.0
     assert _rel(5.0, 4.0) == pytest.approx(0.25)
+
+
+def test_l2p_beyond_the_hole_on_both_sides_is_not_compared():
+    """Where both two-point contacts would end below the hole (closed l2' 54.9 mm in a 42 mm
+    hole on design_paper), l2' is not reached: its difference is None ("-"), not 0 (clipping
+    both to the depth had printed a perfect agreement)."""
+    from rcc_opt.evaluate import evaluate_spec
+    from rcc_opt.spec import load_spec
+    from rcc_opt.verify import verify_spec
+
+    spec = load_spec(Path(__file__).resolve().parents[1] / "problems" / "design_paper.toml")
+    ev = evaluate_spec(spec)
+    rows = verify_spec(spec, ev)
+    l2p = [c["l2p_mm"] for c in ev.record()["cases"]]
+    beyond = [r for r, x in zip(rows, l2p) if x is not None and x > spec.depth]
+    inside = [r for r, x in zip(rows, l2p) if x is not None and x < spec.depth]
+    assert beyond and inside
+    assert all(r["l2p_rel"] is None and r["l2_rel"] is not None for r in beyond)
+    assert all(0 < r["l2p_rel"] < 1e-3 for r in inside)

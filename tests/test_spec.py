@@ -28,7 +28,7 @@ from rcc_opt.spec import (
     with_value,
 )
 from rcc_opt.units import registry, to_base
-from specs import WHITNEY_PARTS
+from specs import DRAPER_4B_SUPPORT, WHITNEY_PARTS
 
 DEG = math.pi / 180.0
 IN = 25.4
@@ -40,13 +40,7 @@ angular = "0 deg"
 [[errors.case]]
 lateral = "1.35 mm"
 angular = "0 deg"
-[support]
-lateral_stiffness = "7 N/mm"
-angular_stiffness = "53000 N*mm/rad"
-compliance_center = "45 mm"
-[machine]
-max_insertion_force = "100 N"
-"""
+""" + DRAPER_4B_SUPPORT
 
 MINIMAL = {
     "peg": {"diameter": "0.4989 in"},

@@ -617,7 +617,8 @@ def test_progress_bar_on_a_tty_only():
     assert _dur(float("nan")) == "?"
 
 
-def test_infeasible_and_failed_points_are_recorded_and_the_study_goes_on(tmp_path, monkeypatch):
+def test_infeasible_and_failed_points_are_recorded_and_the_study_goes_on(tmp_path, monkeypatch,
+                                                                         capsys):
     import rcc_opt.design.solve as solve
 
     spec = tmp_path / "study_bad_points.toml"
@@ -642,6 +643,9 @@ values = ["0.8 mm", "2 mm", "3 mm"]
     assert list(df["status"]) == ["infeasible", "optimal", "failed"]
     assert "chamfer" in df["message"][0] and "simulated solver crash" in df["message"][2]
     assert df["objective"].isna().tolist() == [True, False, True]
+    out = capsys.readouterr().out.splitlines()  # the console says why, under the table
+    assert [ln for ln in out if ln.startswith("point ")] == [
+        f"point 0: infeasible: {df['message'][0]}", f"point 2: failed: {df['message'][2]}"]
 
 
 def _worker_env():
@@ -952,3 +956,18 @@ def test_points_without_a_design_are_marked_on_the_x_axis_not_at_a_value():
     assert list(labels["Pareto front (non-dominated)"].get_xdata()) == [0.4]
     assert "infeasible (no design)" in labels
     assert ax.get_ylabel() == "certified worst-case peak insertion force (N)"
+
+
+def test_pareto_log_axis_reads_as_the_tables_print_numbers():
+    """A log x axis of the Pareto figure is labelled 1, 10 as the sweep figures are (it read
+    10^0, 10^1)."""
+    from rcc_opt.study.plan import Axis
+    from rcc_opt.study.report import pareto_figure
+
+    df = pd.DataFrame({"limits.max_contact_force": [1.0, 3.0, 10.0, 30.0],
+                       "status": ["optimal"] * 4, "objective": [4.0, 3.0, 2.0, 1.0],
+                       "pareto": [True] * 4})
+    axis = Axis("limits.max_contact_force", "force", (), (), "study.pareto", from_range=True)
+    ax = pareto_figure(df, axis, "minimize", "peak_insertion_force").axes[0]
+    assert ax.get_xscale() == "log"
+    assert ax.xaxis.get_major_formatter()(10.0, 0) == "10"

@@ -71,6 +71,14 @@ def test_samples_inside_the_box_stay_under_the_certified_worst_case():
     u = estimate_yield(spec_with({"kind": "uniform"}), samples=2000, seed=1, designed=None,
                        support=r.support, figure=False).doc["inside_box"]
     assert u["fraction"] == 1.0
+    # the histogram marks both, so the reader sees the certificate against the samples
+    fig = estimate_yield(s, samples=20000, seed=5, designed=r).figure
+    lines = {ln.get_label().split(" = ")[0]: ln.get_xdata()[0] for ln in fig.axes[0].get_lines()}
+    assert lines["certified worst case"] == r.objective
+    assert lines["largest inside the error box"] == box["peak_contact_force_max_N"]
+    fixed = estimate_yield(s, samples=2000, seed=5, support=r.support).figure
+    labels = [ln.get_label() for ln in fixed.axes[0].get_lines()]
+    assert not any(x.startswith("certified") for x in labels)  # no design: nothing certified
 
 
 def test_inside_box_counts_friction_and_diameter_bands(designed):

@@ -239,8 +239,7 @@ UNIT_OF = {"chamfer_crossed": "mm", "no_wedging": "mm", "insertion_force": "N",
 def build_problem(spec: Spec) -> RobustProblem:
     """The robust problem of a spec."""
     bounds = {v: (getattr(spec, SPEC_KEY[v]).lo, getattr(spec, SPEC_KEY[v]).hi) for v in VARIABLES}
-    peg, hole = spec.peg_diameter, spec.hole_diameter
-    radii = ((peg.hi / 2, hole.lo / 2), (peg.lo / 2, hole.hi / 2))  # smallest, largest clearance
+    radii = spec.clearance_radii  # smallest, largest clearance
     F = a = 0.0
     if spec.payload is not None:
         pl = spec.payload

@@ -624,7 +624,9 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed) -> DesignResult:
                                          for n, m in reasons],
                             seed=seed, solver={"status": "not run", "iterations": 0,
                                                "outer_iterations": 0, "scenarios": 0,
-                                               "time_s": time.perf_counter() - t0})
+                                               "time_s": time.perf_counter() - t0,
+                                               "start": None, "nlp_objective": None,
+                                               "fallbacks": 0})
     if use_seed:
         seed = run_seed(spec, problem)
         say(f"seed: {seed['status']} in {seed['time_s']:.3f} s")

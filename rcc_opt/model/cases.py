@@ -227,6 +227,7 @@ def case_record(res: CaseResults, i: int) -> dict:
         "eps0_mm": _num(res.eps0[i]),
         "theta0_rad": _num(res.theta0[i]),
         "mu": _num(res.frame.mu[i]),
+        "clearance_ratio": _num((res.frame.R[i] - res.frame.r[i]) / res.frame.R[i]),  # [4]
         "configurations": res.configurations(i),
         "l2_mm": _num(res.l2[i]),
         "l2p_mm": _num(res.l2p[i]),

@@ -484,9 +484,14 @@ def evaluate_document(evaluation) -> list:
         ["compliance-centre distance L_g (above the peg tip)", fmt(s["Lg_mm"], "mm")],
     ], "The support evaluated"))
     b.append(Heading("Cases"))
+    b.append(Para(f"Verdict: {evaluation.verdict()} (a case fails when it does not cross the "
+                  f"chamfer, wedges [49] or jams)."))
     cases = rec["cases"]
-    b.append(Table(["#", "eps0", "theta0", "mu", "configurations", "l2", "l2'", "theta2", "l*"], [
+    bands = len({c["clearance_ratio"] for c in cases}) > 1  # peg or hole diameter bands
+    b.append(Table(["#", "eps0", "theta0", "mu", *(["c"] if bands else []), "configurations", "l2",
+                    "l2'", "theta2", "l*"], [
         [str(k + 1), fmt(c["eps0_mm"], "mm"), deg(c["theta0_rad"]), num(c["mu"]),
+         *([num(c["clearance_ratio"])] if bands else []),
          " > ".join(words(x) for x in c["configurations"]), fmt(c["l2_mm"], "mm"),
          fmt(c["l2p_mm"], "mm"), fmt(c["theta2_rad"], "rad"), fmt(c["lstar_mm"], "mm")]
         for k, c in enumerate(cases)], "Cases: contact sequence and two-point events "
@@ -504,7 +509,8 @@ def evaluate_document(evaluation) -> list:
     order, seen = [], set()
     for i in np.argsort(-f, kind="stable"):  # worst first, one of each mirror pair
         p = res.frame
-        key = (round(float(p.e[i]), 9), round(float(p.th0[i]), 12), round(float(p.mu[i]), 9))
+        key = (round(float(p.e[i]), 9), round(float(p.th0[i]), 12), round(float(p.mu[i]), 9),
+               round(float(p.R[i] - p.r[i]), 12))
         if key not in seen and len(order) < MAX_CASES:
             seen.add(key)
             order.append(int(i))
@@ -513,6 +519,7 @@ def evaluate_document(evaluation) -> list:
     b.append(Heading("Insertion histories"))
     labels = [f"case {i + 1}\neps0 = {num(res.eps0[i], 3)} mm, theta0 = "
               f"{num(math.degrees(res.theta0[i]), 3)} deg, mu = {num(res.frame.mu[i], 3)}"
+              + (f", c = {num(cases[i]['clearance_ratio'], 3)}" if bands else "")
               for i in order]
     what = ("every case" if len(order) == len(res) else
             f"the {len(order)} cases of largest peak contact force (mirror images "

@@ -82,7 +82,7 @@ def history_figure(histories, labels):
     fig = new_figure((W, 7.8), left=0.85 / W, right=1 - 0.4 / W, top=0.93, bottom=0.15,
                      hspace=0.12, wspace=0.45)
     axes = fig.subplots(4, n, sharex="col", squeeze=False)
-    rows = (("F_z", "insertion force F_z (N)"), ("F_x", "lateral force F_x (N)"),
+    rows = (("F_z", "F_z, normal force (N)"), ("F_x", "lateral force F_x (N)"),
             ("M", "moment M (N mm)"), ("theta", "tilt theta (rad)"))
     # fewer, shorter tick labels: the tick layout is most of the rendering time
     seen = {}

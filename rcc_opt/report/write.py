@@ -12,8 +12,6 @@ import shutil
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from ..io import write_bytes_atomic, write_json_atomic, write_text_atomic
 from .doc import Drawing, Figure, render_markdown, render_typst
 
@@ -234,11 +232,7 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
         else:
             say(f"{spec.name}: evaluate")
             ev = evaluate_spec(spec)
-            c = ev.cases
-            bad = int((~c.chamfer_crossed | c.wedging | c.jamming).sum())
-            say(f"{spec.name}: {len(c)} cases, {bad} failing (chamfer not crossed, wedging or "
-                f"jamming); worst peak contact force {np.nanmax(c.peak_contact_force):.4g} N"
-                if c.chamfer_crossed.any() else f"{spec.name}: {len(c)} cases, none crosses the chamfer")
+            say(f"{spec.name}: {ev.verdict()}")
             if formats:
                 written += write_evaluate_report(ev, out, formats)
             written.append(write_json_atomic(out / "evaluation.json", ev.record()))

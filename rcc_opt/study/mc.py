@@ -187,7 +187,10 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
     if figure and f.size:
         from .report import histogram_figure
 
-        fig = histogram_figure(f, edges, counts, pct)
+        certified = ((design_info or {}).get("objective")
+                     if spec.objective == "peak_contact_force" else None)
+        fig = histogram_figure(f, edges, counts, pct, certified=certified,
+                               inside_max=box["peak_contact_force_max_N"])
     return YieldResult(doc=doc, figure=fig, support=support)
 
 

@@ -128,6 +128,7 @@ def pareto_figure(df, axis, sense, objective: str | None = None):
     _mark_without_design(ax, x, df["status"].to_numpy())
     if axis.from_range and np.all(x > 0) and len(x) > 2 and x.max() / x.min() > 5:
         ax.set_xscale("log")
+        _plain_log_labels(ax.xaxis)  # 1, 10 as in the sweep figures, not 10^0, 10^1
     ax.set_xlabel(f"{_label(axis)}, {sense}d", fontsize=8)
     ax.set_ylabel("certified " + objective_label(objective), fontsize=8)
     ax.tick_params(labelsize=7)
@@ -218,7 +219,10 @@ def write_study_report(spec, plan, df, out, formats=("md", "pdf"), info=None):
 
 # ------------------------------------------------------------------------------ yield
 
-def histogram_figure(values, edges, counts, pct: dict):
+def histogram_figure(values, edges, counts, pct: dict, certified=None, inside_max=None):
+    """Histogram of the peak contact forces with their p50/p95/p99, and, when given, the
+    certified worst case of the design (N) and the largest force of the samples inside the
+    error box it is certified on."""
     fig = new_figure((6.0, 3.6), left=0.12, right=0.97, top=0.9, bottom=0.15)
     ax = fig.subplots()
     ax.stairs(counts, edges, fill=True, color="#9ecae1", edgecolor="#3182bd")
@@ -226,6 +230,10 @@ def histogram_figure(values, edges, counts, pct: dict):
                         ("p99", pct.get("p99"), ":")):
         if v is not None:
             ax.axvline(v, color="#d62728", ls=ls, lw=1, label=f"{name} = {num(v)} N")
+    for label, v, ls, c in (("certified worst case", certified, "-", "k"),
+                            ("largest inside the error box", inside_max, (0, (4, 2)), "#ff7f0e")):
+        if v is not None:  # dashed on top: it may sit just under the certified value
+            ax.axvline(v, color=c, ls=ls, lw=1.2, label=f"{label} = {num(v)} N")
     ax.set_xlabel("peak normal contact force (N)", fontsize=8)
     ax.set_ylabel("samples", fontsize=8)
     ax.tick_params(labelsize=7)
@@ -280,7 +288,9 @@ def yield_document(spec, doc: dict, fig) -> list:
         b.append(Para(text + "."))
     b.append(Table(["sampled quantity", "how"], [[k, v] for k, v in d["description"].items()]))
     if fig is not None:
-        b.append(Figure("fig_yield_histogram", "Distribution of the peak normal contact force.",
+        b.append(Figure("fig_yield_histogram", "Distribution of the peak normal contact force, "
+                        "with its percentiles (red), the design's certified worst case (black) "
+                        "and the largest force of the samples inside the error box (orange).",
                         fig))
     for n in doc.get("notes", []):
         b.append(Para("Note: " + n))
