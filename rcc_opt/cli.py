@@ -94,8 +94,8 @@ def _setup_evaluate(p):
     p.add_argument("--json", action="store_true", help="print one JSON document to stdout")
     p.add_argument("--history", metavar="DIR", help="write each case's depth history as CSV")
     p.add_argument("--check", action="store_true",
-                   help="exit 3 when any case fails (chamfer not crossed, wedging or jamming); "
-                        "the files are written all the same")
+                   help="exit 3 when any case fails (chamfer not crossed, wedging, jamming or "
+                        "outside the model's validity); the files are written all the same")
     _add_report_options(p, "evaluation.json")
 
 
@@ -146,7 +146,8 @@ def _run_evaluate(args):
     for c in doc["cases"]:
         rows.append({**c, "theta0_deg": None if c["theta0_rad"] is None else math.degrees(c["theta0_rad"]),
                      "configurations": " > ".join(c["configurations"]),
-                     "ok": c["chamfer_crossed"] and not c["wedging"] and not c["jamming"]})
+                     "ok": (c["chamfer_crossed"] and not c["wedging"] and not c["jamming"]
+                            and c["model_valid"])})
     print_table(rows, [("eps0_mm", "eps0 mm"), ("theta0_deg", "theta0 deg"), ("mu", "mu"),
                        *_clearance_column(rows), ("l2_mm", "l2 mm"), ("l2p_mm", "l2' mm"), ("lstar_mm", "l* mm"),
                        ("peak_insertion_force_N", "Fz peak N"), ("peak_insertion_depth_mm", "at mm"),
@@ -206,7 +207,7 @@ def _run_verify(args):
 def _setup_design(p):
     p.add_argument("spec", nargs="?", help="TOML spec (default: the built-in design problem)")
     _add_report_options(p, "design.json")
-    p.add_argument("--grid", type=int, default=41, help="certification grid per axis (default and least 41)")
+    p.add_argument("--grid", type=int, default=41, help="certification grid per axis (default and least 41, at most 801)")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
 
 
@@ -216,10 +217,8 @@ def _run_design(args):
     from .io import write_json_atomic
 
     spec = _load(args.spec, "design")
-    if args.grid < 41:
-        return _arg_error("--grid", args.grid,
-                          "the certification grid must be at least 41 per axis",
-                          "omit --grid or give 41 or more")
+    if not 41 <= args.grid <= MAX_GRID:
+        return _grid_error(args.grid)
     out = _out_dir(args, spec)
     if args.format:
         _note_other_run(out, "evaluation.json", "design")
@@ -346,16 +345,24 @@ def _setup_trade(p):
                    help="run on an existing Dask cluster, e.g. tcp://host:8786")
     p.add_argument("--resume", action="store_true",
                    help="keep the finished points of an interrupted study in --out, solve the rest")
-    p.add_argument("--grid", type=int, default=41, help="certification grid per axis (default and least 41)")
+    p.add_argument("--grid", type=int, default=41, help="certification grid per axis (default and least 41, at most 801)")
+
+
+MAX_GRID = 801  # certification grid per axis: 801 x 801 took 1 GB and 7 s on design_paper
+MAX_SAMPLES = 2_000_000  # yield samples in one run: 10^6 took 1.5 GB and 8.5 s
+
+
+def _grid_error(grid):
+    return _arg_error("--grid", grid, f"the certification grid must be 41 to {MAX_GRID} per axis "
+                      f"({MAX_GRID} x {MAX_GRID} takes about 1 GB of memory)",
+                      "omit --grid or give 41 to 801")
 
 
 def _run_trade(args):
     from .study import run_study
 
-    if args.grid < 41:
-        return _arg_error("--grid", args.grid,
-                          "the certification grid must be at least 41 per axis",
-                          "omit --grid or give 41 or more")
+    if not 41 <= args.grid <= MAX_GRID:
+        return _grid_error(args.grid)
     if args.workers is not None and args.workers < 1:
         return _arg_error("--workers", args.workers, "must be at least 1", "e.g. --workers 2")
     spec = _load(args.spec, "design")
@@ -401,8 +408,10 @@ def _run_yield(args):
     from .io import write_json_atomic
     from .study.mc import DesignUnavailable, estimate_yield
 
-    if args.samples < 1:
-        return _arg_error("--samples", args.samples, "must be at least 1", "e.g. --samples 100000")
+    if not 1 <= args.samples <= MAX_SAMPLES:
+        return _arg_error("--samples", args.samples, f"must be 1 to {MAX_SAMPLES} (10^6 samples "
+                          f"take about 1.5 GB of memory)", "e.g. --samples 100000; for more, "
+                          "run several --seed values and pool the counts")
     if args.seed < 0:
         return _arg_error("--seed", args.seed, "must be a non-negative integer", "e.g. --seed 0")
     spec = _load(args.spec, "design")

@@ -40,15 +40,16 @@ class Evaluation:
 
     def summary(self) -> dict:
         """How many cases fail, and why (a case fails when it does not cross the chamfer, wedges
-        [49] or jams), with the worst peak forces of the cases that cross the chamfer (None
-        when none does)."""
+        [49], jams or leaves the model's validity: CaseResults.success, as `yield` counts), with
+        the worst peak forces of the cases that cross the chamfer (None when none does)."""
         c = self.cases
-        bad = ~c.chamfer_crossed | c.wedging | c.jamming
+        bad = ~c.success()
         crossed = c.chamfer_crossed
         worst = lambda a: float(np.nanmax(a[crossed])) if crossed.any() else None  # noqa: E731
         return {"cases": len(c), "failing": int(bad.sum()),
                 "chamfer_not_crossed": int((~crossed).sum()), "wedging": int(c.wedging.sum()),
                 "jamming": int(c.jamming.sum()),
+                "model_invalid": int((crossed & ~c.model_valid).sum()),
                 "worst_peak_contact_force_N": worst(c.peak_contact_force),
                 "worst_peak_insertion_force_N": worst(c.peak_insertion_force)}
 
@@ -57,9 +58,9 @@ class Evaluation:
         s = self.summary()
         if s["worst_peak_contact_force_N"] is None:
             return f"{s['cases']} cases, none crosses the chamfer"
-        why = ", ".join(f"{s[k]} {w}" for k, w in (("chamfer_not_crossed", "not crossing the chamfer"),
-                                                    ("wedging", "wedging"), ("jamming", "jamming"))
-                        if s[k])
+        why = ", ".join(f"{s[k]} {w}" for k, w in (
+            ("chamfer_not_crossed", "not crossing the chamfer"), ("wedging", "wedging"),
+            ("jamming", "jamming"), ("model_invalid", "outside the model's validity")) if s[k])
         return (f"{s['cases']} cases, {s['failing']} failing" + (f" ({why})" if why else "")
                 + f"; worst peak contact force {s['worst_peak_contact_force_N']:.4g} N")
 

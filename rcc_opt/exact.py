@@ -503,29 +503,44 @@ class _Model:
         """Solve active set S starting from state prev; returns a _State or None.
 
         With ``robust``, further starting guesses are tried when Newton fails from prev's
-        pose: the pose translated horizontally so that the first new contact just touches,
-        and the same from the rest tilt th0."""
+        pose, or converges to a root that is not a valid state (a negative contact force or a
+        penetration): the pose translated horizontally so that the first new contact just
+        touches, and the same from the rest tilt th0, then (one contact) a scan of the tilt.
+        The first valid state is returned, else the first converged one.  (Before, only a
+        failed Newton tried the others: at the chamfer bottom of a random case Newton from the
+        chamfer's tilt -0.026 reached a line-contact root with normal forces 9096 / -8743 N,
+        and the run stopped 'wedged', while the valid root at tilt 0, 110 / 220 N, matches the
+        closed forms.)"""
         x0 = [prev.x[0], prev.x[1]]
         for i in S:
             x0.append(prev.x[2 + prev.S.index(i)] if i in prev.S else 0.0)
-        x, conv = self.newton(S, zC, x0)
-        if not conv and robust and S:
-            new = [i for i in S if i not in prev.S] or list(S)
-            for th_try in (prev.x[1], self.th0):
-                U1 = self._touch_U(new[0], zC, prev.x[0], th_try)
-                if U1 is None:
-                    continue
-                x1 = [U1, th_try] + [v if i in prev.S else 0.0 for i, v in zip(S, x0[2:])]
-                x, conv = self.newton(S, zC, x1)
-                if conv:
-                    break
-        if not conv and robust and len(S) == 1:
+        first = None
+
+        def attempt(start):
+            nonlocal first
+            x, conv = self.newton(S, zC, start)
+            if not conv:
+                return None
+            st = self.evaluate(S, x, zC, travel)
+            first = first or st
+            return st if st.ok else None
+
+        st = attempt(x0)
+        if st is not None or not robust or not S:
+            return st or first
+        new = [i for i in S if i not in prev.S] or list(S)
+        for th_try in (prev.x[1], self.th0):
+            U1 = self._touch_U(new[0], zC, prev.x[0], th_try)
+            if U1 is None:
+                continue
+            st = attempt([U1, th_try] + [v if i in prev.S else 0.0 for i, v in zip(S, x0[2:])])
+            if st is not None:
+                return st
+        if len(S) == 1:
             x1 = self._scan_one(S[0], zC, prev)
-            if x1 is not None:
-                x, conv = self.newton(S, zC, x1)
-        if not conv:
-            return None
-        return self.evaluate(S, x, zC, travel)
+            if x1 is not None and (st := attempt(x1)) is not None:
+                return st
+        return first
 
     def _scan_one(self, i, zC, prev, half=0.02, npts=101):
         """Robust start for a one-contact set: scan th around prev's tilt; at each th place

@@ -582,6 +582,25 @@ def _interval(tbl: Mapping, key: str, tbl_path: str, spec: _Key) -> Interval | N
     return Interval(x, x)
 
 
+NAME_MAX = 100  #: characters of a spec name (it names the default folder reports/<name>/)
+
+
+def _check_name(name: str) -> None:
+    """The spec name is the default output folder's name (reports/<name>/): one folder name,
+    so that a design never writes outside reports/ (a name "../x" or "/tmp/x" did) or fails
+    after the work (a NUL or 300 characters did, exit 1)."""
+    bad = ("is empty" if not name.strip() else
+           "contains a path separator" if "/" in name or "\\" in name else
+           "contains a control character" if any(ord(ch) < 32 for ch in name) else
+           "is '.' or '..'" if name.strip() in (".", "..") else
+           f"is longer than {NAME_MAX} characters" if len(name) > NAME_MAX else None)
+    if bad:
+        raise SpecError("name", name, f"{bad}; it names the default output folder "
+                        f"reports/<name>/", "give a short name of letters, digits, '_' or '-', "
+                        "e.g. name = \"press_fit_a\"",
+                        show_value=True)
+
+
 def _string(tbl: Mapping, key: str, path: str) -> str | None:
     if key not in tbl:
         return None
@@ -654,6 +673,8 @@ def _parse_spec(raw: dict, *, name, source, sha256) -> Spec:
     _check_unknown(raw, "", _TOP_KEYS, "top-level key or table")
 
     disp = _string(raw, "name", "")
+    if disp is not None:
+        _check_name(disp)
     if disp is None:
         disp = name if name is not None else (Path(str(source)).stem if source else "spec")
     description = _string(raw, "description", "") or ""

@@ -303,6 +303,10 @@ def _fast_to_base(text: str, kind: str) -> float | None:
     return out if math.isfinite(out) else None
 
 
+# numbers written without digits ("nan mm", "inf mm"): refused later, as not finite
+_NON_FINITE = re.compile(r"^[+-]?(nan|inf(inity)?)\b", re.I)
+
+
 def to_base(value: Any, kind: str, key: str) -> float:
     """Convert ``value`` (number or pint string) of quantity ``kind`` to a float in base units.
 
@@ -335,6 +339,10 @@ def to_base(value: Any, kind: str, key: str) -> float:
         return hit
     if not text:
         raise SpecError(key, value, "empty quantity string", fix, show_value=True)
+    if not any(ch.isdigit() for ch in text) and not _NON_FINITE.match(text):
+        # pint reads a unit alone as 1 of it: "mm" would be 1 mm, "kN" 1000 N
+        raise SpecError(key, value, "has no number (a unit alone would be read as 1 of it)", fix,
+                        show_value=True)
     if _too_complex(text):
         raise SpecError(key, value, "cannot parse quantity (expression too long or complex)", fix,
                         show_value=True)

@@ -250,10 +250,10 @@ def test_evaluate_prints_a_verdict_and_check_exits_3_when_a_case_fails(tmp_path)
     assert c.returncode == 3, c.stderr
     doc = json.loads(c.stdout)
     assert doc["summary"] == json.loads((tmp_path / "c" / "evaluation.json").read_text())["summary"]
-    assert {k: doc["summary"][k] for k in ("cases", "failing", "chamfer_not_crossed", "wedging",
-                                            "jamming")} == {"cases": 18, "failing": 8,
-                                                            "chamfer_not_crossed": 0,
-                                                            "wedging": 8, "jamming": 6}
+    keys = ("cases", "failing", "chamfer_not_crossed", "wedging", "model_invalid", "jamming")
+    assert {k: doc["summary"][k] for k in keys} == {
+        "cases": 18, "failing": 8, "chamfer_not_crossed": 0, "wedging": 8, "jamming": 6,
+        "model_invalid": 0}
     ok = cli("evaluate", str(paths["loose"]), "--format", "none", "--out", "l", "--check",
              cwd=tmp_path)
     assert ok.returncode == 0, ok.stderr
@@ -421,3 +421,14 @@ def test_out_where_no_file_can_be_created_names_the_folder_tried(tmp_path):
     assert p.stderr.startswith('error: --out = "/proc/forbidden": no file can be created in its '
                                'nearest existing folder /proc (the system says: '), p.stderr
     assert "fix: give a folder you can write to" in p.stderr
+
+
+@pytest.mark.parametrize("cmd", ["design", "trade"])
+def test_a_huge_grid_is_refused_before_any_work(cmd, tmp_path):
+    """--grid 10000000 ran out of memory with a numpy traceback (exit 1)."""
+    spec = ROOT / "problems" / ("study_sweep.toml" if cmd == "trade" else "design_paper.toml")
+    p = cli(cmd, str(spec), "--grid", "10000000", "--out", "o", cwd=tmp_path)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert p.stderr.startswith("error: --grid = 10000000: the certification grid must be 41 to "
+                               "801 per axis"), p.stderr
+    assert not (tmp_path / "o").exists()

@@ -577,6 +577,7 @@ def _perturbed_problems(pb):
         ("payload_force", {"payload_force": 2.0}),
         ("payload_arm", {"payload_force": 2.0, "payload_arm": 40.0}),
         ("notes", {"notes": ("another note",)}),
+        ("tilt_rows", {"tilt_rows": True}),
     ]
     fields = {f.name for f in dataclasses.fields(pb) if f.init} - {"spec"}
     assert fields <= {k for _, kw in out for k in kw}, "a field of RobustProblem is not perturbed"
@@ -612,7 +613,7 @@ def test_every_problem_field_shares_an_nlp_only_when_it_is_the_same():
     assert shared_with["lateral"] and shared_with["angular"] and shared_with["notes"]
     for name in ("w", "alpha", "depth", "max_insertion_force", "max_contact_force", "objective",
                  "payload_force", "payload_arm", "bounds Lg", "bounds Kx", "bounds Kt fixed",
-                 "mu both", "radii r"):
+                 "mu both", "radii r", "tilt_rows"):
         assert not shared_with[name], name  # each of these is a constant of the graph
 
 

@@ -233,10 +233,11 @@ def test_infeasible_verdict_judges_the_reached_designs_on_the_box_scenarios_foun
 
 
 # rich seed 4, case 83: theta0 = 3.7 deg against c = 0.0046 and mu = 0.054 (theta0/mu = 1.2).
-# The closed forms certify 202 N; the exact geometry at that worst case meets an unnamed
-# contact pair (the far corner still on the far chamfer) and wedges at 4e8 N.  Outside the
-# small-angle model: the design stays "optimal" by the closed forms, but design.json, the
-# summary and the report must say that the exact geometry disagrees
+# The closed forms had certified 202 N at a support where the peg tilts beyond theta_m; the
+# exact geometry at that worst case met an unnamed contact pair (the far corner still on the
+# far chamfer) and wedged at 4e8 N.  With the tilt test of the model's validity (max_tilt <
+# theta_m, in the NLP and the certification) the design avoids that region, and the exact
+# geometry agrees with it
 LARGE_TILT_SPEC = """
 name = "large_tilt_tight_fit"
 [peg]
@@ -259,19 +260,38 @@ orientation = "35.454651154932144 deg"
 """
 
 
-def test_exact_disagreement_is_flagged_in_the_record_and_the_summary(capsys):
-    from rcc_opt.cli import print_design_summary
+def test_a_large_tilt_spec_is_designed_inside_the_model_validity():
     from rcc_opt.design.record import design_record
+    from rcc_opt.model import insertion as ins
 
     r = design_toml(LARGE_TILT_SPEC)
     assert r.status == "optimal", r.message
-    doc = design_record(r)
+    assert r.solver["tilt_rows"] and r.problem.tilt_rows  # found by the second search
+    res = r.problem.evaluate(r.support, r.problem.grid_scenarios(41))
+    assert np.all(res.max_tilt < ins.wobble_limit(res.frame.c)) and res.model_valid.all()
+    xc = design_record(r)["exact_check"]
+    assert xc["stop_reason"] == "depth" and xc["warning"] is None
+    assert xc["peak_insertion_force_rel"] < 0.05 and xc["peak_contact_force_rel"] < 0.05
+
+
+def test_exact_disagreement_is_flagged_in_the_record_and_the_summary(capsys):
+    """The warning path, with the exact check of the design's worst case run at a support
+    outside the model's validity (a corner of the support box, K_x = 100 N/mm, K_theta =
+    5000 N mm/rad, L_g = 0: the peg tilts 0.2 rad by the closed forms), where the exact geometry
+    disagrees: design.json, the summary and the report must say so."""
+    from dataclasses import replace
+
+    from rcc_opt.cli import print_design_summary
+    from rcc_opt.design.record import design_record, exact_check_record
+
+    r = design_toml(LARGE_TILT_SPEC)
+    assert r.status == "optimal", r.message
+    corner = {"Kx": 100.0, "Kt": 5000.0, "Lg": 0.0}
+    doc = design_record(r, exact=lambda res: exact_check_record(replace(res, support=corner)))
     xc = doc["exact_check"]
-    assert xc["peak_insertion_force_exact_N"] > 100 * xc["peak_insertion_force_closed_N"]
-    assert xc["warning"].startswith("the closed forms and the exact geometry differ in the peak "
-                                    "contact force by")
-    assert "needs more than the machine's 100 N" in xc["warning"]
-    assert "2e+06 times the closed value" in xc["warning"]  # not only "by 100 %"
+    assert xc["warning"] is not None
+    assert xc["warning"].startswith("the closed forms and the exact geometry differ in the peak ") \
+        or xc["warning"].startswith("the exact geometry disagrees (it stops")
     from rcc_opt.report.content import design_document
     from rcc_opt.report.doc import Para
 

@@ -323,3 +323,20 @@ def test_lip_first_when_tip_misses_chamfer(eps0, theta0, expected):
     # first contact: the lip the peg leans toward touches the side face at height l_c > 0
     first = res.segments[1][1]
     assert first > 0
+
+
+def test_a_converged_but_invalid_root_does_not_stop_the_run_as_wedged():
+    """At the chamfer bottom of this random case Newton, started from the chamfer's tilt
+    (-0.026 rad), converged to a line-contact root with normal forces 9096 / -8743 N; the run
+    stopped 'wedged' there (helper audit), while the valid root at tilt 0 exists and the closed
+    forms insert.  The other starting guesses are now tried on an invalid root too."""
+    from rcc_opt.model.cases import evaluate_cases
+
+    k = dict(r=5.458357, R=5.468357, chamfer_width=2.216045, chamfer_angle=0.998041, depth=30.0,
+             mu=0.104728, Kx=178.687195, Kt=48987.132969, Lg=0.57164, eps0=1.857666,
+             theta0=0.000646)
+    ex = simulate_exact(**k, max_step=0.05)
+    closed = evaluate_cases(**k)
+    assert ex.stop_reason == "depth" and closed.success()[0]
+    assert ex.peak_insertion_force == pytest.approx(float(closed.peak_insertion_force[0]), rel=2e-3)
+    assert ex.peak_contact_force == pytest.approx(float(closed.peak_contact_force[0]), rel=2e-3)

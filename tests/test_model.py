@@ -154,8 +154,25 @@ def test_jamming_angle_paper_example():
     beta = 10 * l / r + mu
     phi = ins.jamming_angle(beta * r, r, mu)
     assert np.degrees(phi) == pytest.approx(14.74, abs=0.005)
-    # compliance centre at the tip: the force line meets the vertical sides, tan(phi) = 1/mu [61]
-    assert np.tan(ins.jamming_angle(0.0, r, mu)) == pytest.approx(1 / mu)
+    # L_g = mu r ... 3 mu r: the force line meets the vertical sides, tan(phi) = 1/mu [61]
+    assert np.tan(ins.jamming_angle(np.array([1.0, 2.0, 3.0]) * mu * r, r, mu)) == \
+        pytest.approx(1 / mu)
+    # compliance centre at the tip: the other branch of [60]'s +-, tan(phi) = 1/(2 mu) (the
+    # horizontal line M = 0 leaves the parallelogram before its vertical sides); it had been 1/mu
+    assert np.degrees(ins.jamming_angle(0.0, r, mu)) == pytest.approx(68.20, abs=0.005)
+
+
+def test_jamming_angle_is_where_the_force_line_leaves_the_parallelogram():
+    """Brute force over the jamming diagram (Fig. 11): march along the line M/(r F_z) =
+    -beta F_x/F_z [59] from the origin until it leaves |y + mu (1 + lam) x| <= lam, |x| <= 1/mu."""
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        mu, lam, beta = rng.uniform(0.05, 0.6), rng.uniform(0.2, 1.0), rng.uniform(0.0, 3.0)
+        x = np.linspace(0, 1 / mu, 200001)
+        inside = (np.abs(-beta * x + mu * (1 + lam) * x) <= lam) & (x <= 1 / mu)
+        x_exit = x[np.argmin(inside)] if not inside.all() else 1 / mu
+        t = np.tan(ins.jamming_angle(beta * 5.0, 5.0, mu, lam))
+        assert t == pytest.approx(x_exit, abs=2 / mu / 200000), (mu, lam, beta)
 
 
 def test_two_point_forces_lie_on_the_jamming_parallelogram():
@@ -523,3 +540,56 @@ def test_template_graphs_built_fast_equal_the_operator_built_ones():
             assert fast.serialize() == slow.serialize() and names == names_slow, (path.stem, t)
             n += 1
     assert n >= 40
+
+
+def test_max_tilt_of_the_configuration_ends_decides_the_tilt_test_of_the_dense_history():
+    """max_tilt (the configurations' ends) against |theta| on a dense depth grid, chamfer phase
+    included: below theta_m at the ends, below it everywhere (an interior one-point peak may
+    exceed the ends, but under cD/l); random cases of every sign family, supports down to a
+    soft K_theta (where the chamfer tilt grows large)."""
+    from rcc_opt.model.cases import default_depths
+
+    rng = np.random.default_rng(21)
+    N = 600
+    kw = _random_cases(rng, N)
+    kw["Kt"] = 10 ** rng.uniform(1.5, 6, N)
+    res = evaluate_cases(**kw, eps0=rng.uniform(-1.5, 1.5, N), theta0=rng.uniform(-0.03, 0.03, N))
+    p = res.frame
+    theta_m = ins.wobble_limit(p.c)
+    from rcc_opt.model.cases import max_tilt  # the peaks' by-product is the function's value
+
+    assert np.array_equal(max_tilt(p, res.segments), res.max_tilt)
+    low = 0
+    for i in range(N):
+        if not res.chamfer_crossed[i]:
+            continue
+        h = history(res, i, default_depths(res, i, 1201))
+        dense = float(np.nanmax(np.abs(h["theta"])))
+        if res.max_tilt[i] < theta_m[i]:
+            low += 1
+            assert dense < theta_m[i], i
+            assert dense >= res.max_tilt[i] * (1 - 1e-12), i  # the ends are in the history
+        else:
+            assert not res.model_valid[i]
+    assert 200 < low < N  # both kinds drawn
+    assert (~res.model_valid & (res.max_tilt >= theta_m)).sum() > 20
+
+
+def test_a_tilt_beyond_the_wobble_limit_makes_the_model_invalid():
+    """K_x = 7 N/mm, K_theta = 50 N mm/rad, L_g = 1 mm (helper audit): the closed forms tilt the
+    peg by -16.6 rad at the chamfer bottom and passed every success test, while the exact
+    solver wedges; a corner of the built-in design box (K_x = 100, K_theta = 5000, L_g 0-2 mm)
+    tilts 0.2 rad against theta_m = 0.072 rad.  Both are now outside the model's validity."""
+    r, R = 0.4989 * 25.4 / 2, 0.5002 * 25.4 / 2
+    kw = dict(r=r, R=R, chamfer_width=2.0, chamfer_angle=np.pi / 4, depth=42.0, mu=0.1,
+              max_insertion_force=100.0)
+    soft = evaluate_cases(**{**kw, "max_insertion_force": 1000.0}, Kx=7, Kt=50, Lg=1, eps0=1.0,
+                          theta0=0.002)  # peak F_z 150.7 N
+    assert soft.max_tilt[0] == pytest.approx(16.63, abs=0.01)
+    assert soft.chamfer_crossed[0] and not soft.wedging[0] and not soft.jamming[0]
+    assert not soft.model_valid[0] and not soft.success()[0]
+    corner = evaluate_cases(**kw, Kx=100, Kt=5000, Lg=np.array([0.0, 1.0, 2.0]), eps0=1.35,
+                            theta0=0.0)
+    assert np.all(corner.max_tilt > 0.19) and not corner.model_valid.any()
+    paper = evaluate_cases(**kw, Kx=7, Kt=53000, Lg=45, eps0=1.35, theta0=0.0)  # Draper 4B
+    assert paper.model_valid[0] and paper.max_tilt[0] < 0.1 * ins.wobble_limit(paper.frame.c[0])

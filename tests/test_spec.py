@@ -409,6 +409,18 @@ def test_to_base_is_the_same_with_and_without_the_fast_path(monkeypatch):
     units._CONVERTED.clear()
 
 
+@pytest.mark.parametrize("text,kind", [("mm", "length"), ("kN", "force"), (" N/mm ", "lateral_stiffness"),
+                                       ("deg", "angle")])
+def test_a_unit_without_a_number_is_refused(text, kind):
+    """pint reads a unit alone as 1 of it ("mm" -> 1 mm, "kN" -> 1000 N): refused, naming it."""
+    from rcc_opt import units
+
+    with pytest.raises(units.SpecError, match=r"has no number \(a unit alone would be read as 1 "
+                                              r"of it\); fix: give "):
+        units.to_base(text, kind, "hole.depth")
+    assert units.to_base("1 mm", "length", "k") == 1.0
+
+
 def test_an_integer_with_leading_zeros_is_refused():
     from rcc_opt import units
 
@@ -948,3 +960,21 @@ def test_spec_error_of_a_file_names_the_file(tmp_path):
     import pickle
 
     assert pickle.loads(pickle.dumps(ei.value)).located() == ei.value.located()
+
+
+@pytest.mark.parametrize("name,rule", [("/tmp/x", "contains a path separator"),
+                                       ("../../escape", "contains a path separator"),
+                                       ("a\\b", "contains a path separator"),
+                                       ("", "is empty"), ("..", "is '.' or '..'"),
+                                       ("a\x00b", "contains a control character"),
+                                       ("x" * 101, "is longer than 100 characters")])
+def test_a_name_that_is_not_one_folder_name_is_refused(name, rule):
+    """The name is the default output folder reports/<name>/: a path escaped reports/, a NUL or
+    300 characters failed after the whole design (exit 1)."""
+    from rcc_opt import units
+
+    raw = {**MINIMAL, "name": name}
+    with pytest.raises(units.SpecError, match=re.escape(f"{rule}; it names the default output "
+                                                        f"folder reports/<name>/; fix: give a")):
+        parse_spec(raw)
+    assert parse_spec({**MINIMAL, "name": "press fit, 12 mm (v2)"}).name == "press fit, 12 mm (v2)"

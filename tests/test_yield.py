@@ -147,8 +147,13 @@ def test_cli_yield_fixed_support(tmp_path, capsys):
     assert "yield" in capsys.readouterr().out
 
 
-def test_cli_yield_bad_samples(tmp_path):
+def test_cli_yield_bad_samples(tmp_path, capsys):
     assert main(["yield", "--samples", "0", "--out", str(tmp_path)]) == 2
+    # 10^12 samples ran out of memory with a numpy traceback (exit 1)
+    assert main(["yield", "--samples", "1000000000000", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "--samples = 1000000000000: must be 1 to 2000000" in err and "fix:" in err
+    assert not (tmp_path / "o").exists()
 
 
 def test_negative_seed_is_a_clear_error_not_a_traceback(tmp_path, capsys):

@@ -37,7 +37,8 @@ import numpy as np
 
 from ..caches import PerThread, remember
 from ..model import configurations as cf
-from ..model.configurations import CHAMFER, FORCE_KEYS, FREE, LIP, TWO, TWO_REV, Frame
+from ..model.configurations import (CHAMFER, FORCE_KEYS, FREE, LINE, LINE_FAR, LIP, TWO, TWO_REV,
+                                    Frame)
 from .problem import RobustProblem, Scenarios, VARIABLES
 
 NONZERO_FORCES = {
@@ -125,7 +126,19 @@ def scenario_terms(problem: RobustProblem, data, tpl: Template, Kx, Kt, Lg):
     for k in range(1, len(codes)):
         starts.append(X.fmin(_boundary(X, codes[k - 1], codes[k], tpl.roots[k - 1], p), depth))
     ends = starts[1:] + [depth + 0.0 * p.e]
+    theta_m2 = 2 * p.c  # theta_m^2 [15]
     for k, c in enumerate(codes):
+        # the tilt test of model_valid (rcc_opt/model/cases.py, max_tilt): |theta| < theta_m at
+        # the ends of the configurations, as 1 - theta^2/theta_m^2 >= TILT_MARGIN (smooth).  The
+        # rows that can bind: both ends of the chamfer (theta linear in its travel, a jump at its
+        # bottom) and the start of every contact state after it; a free state's tilt is its
+        # successor's start, a line's is 0, and the end of a one- or two-point state is either
+        # the next state's start or the hole depth, where l |theta| <= cD keeps it below theta_m
+        ls = (() if not problem.tilt_rows or c in (FREE, cf.BLOCKED, LINE, LINE_FAR) else
+              (starts[k], ends[k]) if c == CHAMFER else (starts[k],))
+        for l in ls:
+            th = cf.evaluate(c, l, p)["theta"]
+            other.append(("tilt_validity", 1 - th * th / theta_m2 - TILT_MARGIN))
         if c in (FREE, cf.BLOCKED):
             continue
         a, b = starts[k], ends[k]
@@ -152,6 +165,9 @@ def scenario_terms(problem: RobustProblem, data, tpl: Template, Kx, Kt, Lg):
     return Fz, fc, wedge, other
 
 
+# |theta| <= sqrt(1 - TILT_MARGIN) theta_m in the NLP, so that the certification's strict
+# max_tilt < theta_m holds in floating point where the optimum lies on it
+TILT_MARGIN = 0.01
 _CACHE: dict = {}
 NLP_CACHE_SIZE = 64  # template sets whose solutions are kept per problem (RobustProblem._nlps)
 # (nlp_structure, templates) -> a built DesignNLP's graph, functions and IPOPT solvers, one cache
@@ -189,7 +205,7 @@ def nlp_structure(problem: RobustProblem) -> tuple:
     return (problem.w, problem.alpha, problem.depth, problem.payload_force, problem.payload_arm,
             tuple((v, tuple(problem.bounds[v])) for v in VARIABLES), problem.objective,
             problem.max_insertion_force, problem.max_contact_force, max(problem.mu),
-            max(r for r, _ in problem.radii), problem.lg_max_force_direction)
+            max(r for r, _ in problem.radii), problem.lg_max_force_direction, problem.tilt_rows)
 
 
 def clear_nlp_cache() -> None:
@@ -217,7 +233,8 @@ def template_function(problem: RobustProblem, tpl: Template):
     """CasADi Function (Kx, Kt, Lg, scenario data) -> (F_z candidates, contact-force candidates,
     wedging margins, other margins) of one template, built once and cached: the symbolic model
     graph of a configuration sequence does not depend on the scenario's numbers."""
-    key = (tpl, problem.w, problem.alpha, problem.depth, problem.payload_force, problem.payload_arm)
+    key = (tpl, problem.w, problem.alpha, problem.depth, problem.payload_force, problem.payload_arm,
+           problem.tilt_rows)
     if key not in _CACHE:
         return remember(_CACHE, key, build_template(problem, tpl), 512)
     return _CACHE[key]
@@ -241,7 +258,7 @@ def rows_function(problem: RobustProblem, tpl: Template):
     most of the 8-10 ms of a new DesignNLP."""
     key = ("rows", tpl, problem.w, problem.alpha, problem.depth, problem.payload_force,
            problem.payload_arm, problem.objective, problem.max_insertion_force,
-           problem.max_contact_force)
+           problem.max_contact_force, problem.tilt_rows)
     if key in _CACHE:
         return _CACHE[key]
     import casadi as ca
@@ -470,7 +487,9 @@ class DesignNLP:
             g.append(v[perm])
         # model validity of the one-point formulas: K_theta > K_x (mu r)^2/4 [10]-[11]
         mur = max(problem.mu) * max(r for r, _ in problem.radii)
-        add(Kt / (Kx * mur**2 / 4) - 1.01 + 0 * t, 0.0, ca.inf, "model_validity")
+        # (without friction the condition holds for every support: the row would divide by 0)
+        add((Kt / (Kx * mur**2 / 4) - 1.01 if mur > 0 else 1.0) + 0 * t, 0.0, ca.inf,
+            "model_validity")
         Lmax = problem.lg_max_force_direction
         if Lmax is not None:
             # [69] with lambda = 1: tan(phi) = 1/(L_g/r - 2 mu) >= tan(phi_err) unless 1/mu binds

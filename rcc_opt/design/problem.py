@@ -81,6 +81,10 @@ class RobustProblem:
     payload_force: float = 0.0
     payload_arm: float = 0.0
     notes: tuple[str, ...] = field(default=())
+    # the NLP carries the tilt test of the model's validity (design/nlp.py, scenario_terms):
+    # off at first (it costs 20-30 % of a design, and no problems/ design comes near it), on
+    # for a second search when the certification finds it violated (design/solve.py, design)
+    tilt_rows: bool = False
     # the last few evaluations of one support on a scenario set: the exchange loop asks for the
     # worst value, the margins and the templates of the same point in turn
     _memo: dict = field(default_factory=dict, init=False, repr=False, compare=False, hash=False)
@@ -112,7 +116,10 @@ class RobustProblem:
         [69] with lambda = 1: tan(phi) = 1/(L_g/r - 2 mu) >= tan(phi_err), i.e. L_g <= r (2 mu +
         cot phi_err); the smallest peg radius and the least friction bind (tan(phi) falls with
         L_g/r and rises with mu).  Where 1/mu binds instead ([61]) the bound is not needed; the
-        precheck rejects phi_err >= atan(1/mu_max) outright."""
+        precheck rejects phi_err >= atan(1/mu_max) outright.  [60]'s other branch also bounds
+        L_g below, L_g >= r (2 mu - cot phi_err), for phi_err > atan(1/(2 mu)) (68 deg at
+        mu = 0.2): the NLP does not carry that bound, the certification does (force_direction
+        margin from jamming_angle), so a design below it is reported failed, never optimal."""
         phi = self.force_direction_error
         if phi is None or phi <= 0:
             return None
@@ -236,8 +243,8 @@ UNIT_OF = {"chamfer_crossed": "mm", "no_wedging": "mm", "insertion_force": "N",
            "model_validity": "-", "contact_force_limit": "N", "force_direction": "rad"}
 
 
-def build_problem(spec: Spec) -> RobustProblem:
-    """The robust problem of a spec."""
+def build_problem(spec: Spec, tilt_rows: bool = False) -> RobustProblem:
+    """The robust problem of a spec (tilt_rows: see RobustProblem.tilt_rows)."""
     bounds = {v: (getattr(spec, SPEC_KEY[v]).lo, getattr(spec, SPEC_KEY[v]).hi) for v in VARIABLES}
     radii = spec.clearance_radii  # smallest, largest clearance
     F = a = 0.0
@@ -253,4 +260,4 @@ def build_problem(spec: Spec) -> RobustProblem:
         w=spec.chamfer_width, alpha=spec.chamfer_angle, depth=spec.depth,
         max_insertion_force=spec.max_insertion_force, max_contact_force=spec.max_contact_force,
         force_direction_error=spec.force_direction_error, objective=spec.objective,
-        payload_force=float(F), payload_arm=float(a))
+        payload_force=float(F), payload_arm=float(a), tilt_rows=tilt_rows)

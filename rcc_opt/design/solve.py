@@ -33,6 +33,7 @@ from .problem import SPEC_KEY, UNIT_OF, UNITS, VARIABLES, RobustProblem, Scenari
 
 SCREEN_GRID = 7  # per axis: the coarse support grid screened for starts
 REL_TOL = 1e-3  # exchange-loop tolerance on the worst case (relative)
+ABS_TOL_N = 1e-6  # and its absolute floor (N): a worst case of 0 N (no contact) is consistent
 MARGIN_TOL = {"mm": 1e-6, "N": 1e-6, "rad": 1e-9, "-": 0.0}
 
 
@@ -175,7 +176,7 @@ def precheck(problem: RobustProblem) -> list[tuple[str, str]]:
                         f"the compliance centre or align the insertion force better"))
     c_min = min((R - r) / R for r, R in problem.radii)
     t_max = max(abs(a) for a in problem.angular)
-    if t_max >= c_min / mu_hi:
+    if mu_hi > 0 and t_max >= c_min / mu_hi:  # without friction nothing wedges [50]
         # [53] at eps0 = 0: the paper's simplified condition is independent of the support; in
         # the full model a very soft K_theta can escape, so confirm it over the support bounds.
         sup = support_grid(problem, SCREEN_GRID)
@@ -395,7 +396,9 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
         entry["objective_grid"] = w.value
         log.append(entry)
         last = (xn, sol, sc, w, {"outer": outer, "iterations": total_iter})
-        consistent = abs(sol.objective - fxn) <= REL_TOL * max(fxn, 1e-9)
+        # an absolute floor too: where no case touches (worst case 0 N) IPOPT's value is -1e-8,
+        # and a relative test alone called such a design 'not converged' (exit 4)
+        consistent = abs(sol.objective - fxn) <= REL_TOL * max(fxn, 1e-9) + ABS_TOL_N
         # a solve that ended on its trust region is the best point of the region, not an
         # optimum: the loop goes on from it without the region (a review found random specs
         # called optimal 0.002-0.08 % above the optimum this way)
@@ -603,15 +606,26 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
     """
     res = _design(spec, n_grid=n_grid, progress=progress, warm_start=warm_start,
                   use_seed=use_seed)
+    if res.worst is not None and "model_validity" in violated(res.worst.margins):
+        # the certification found the tilt test of the model's validity violated (max_tilt >=
+        # theta_m, model/cases.py), which the NLP leaves out by default: search again with it
+        # (on tests/test_design_fuzzed.py's large-tilt spec the first search ended 'failed' on
+        # it; the second finds a design inside the model, where the exact geometry agrees)
+        say = progress or (lambda msg: None)
+        say("the design leaves the model's validity (tilt): searching again with the tilt rows")
+        again = _design(spec, n_grid=n_grid, progress=progress, warm_start=warm_start,
+                        use_seed=use_seed, tilt_rows=True)
+        res = replace(again, solver={**again.solver, "tilt_rows": True,
+                                     "time_s": again.solver["time_s"] + res.solver["time_s"]})
     if explain and res.status == "infeasible" and res.support is None and res.worst is not None:
         res = _explain_force_limit(spec, res, n_grid=n_grid, progress=progress,
                                    use_seed=use_seed)
     return res
 
 
-def _design(spec, *, n_grid, progress, warm_start, use_seed) -> DesignResult:
+def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) -> DesignResult:
     t0 = time.perf_counter()
-    problem = build_problem(spec)
+    problem = build_problem(spec, tilt_rows=tilt_rows)
     say = progress or (lambda msg: None)
     reasons = precheck(problem)
     seed = {"support": None, "objective": None, "status": "not run", "time_s": 0.0}

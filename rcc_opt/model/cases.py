@@ -31,8 +31,11 @@ class CaseResults:
       (False where no machine force is given).
     wobble_ok: |theta2| < theta_m = sqrt(2c) [15] (small-angle two-point geometry exists).
     jamming_angle: largest insertion-force direction error that still slides [69].
-    model_valid: the one-point denominator of [10]-[11] stays positive (K_theta > K_x (mu r)^2/4)
-      and the sequence closed within the segment budget.
+    max_tilt: largest |theta| at the ends of the configurations (first contact, the chamfer
+      bottom, every transition, the hole depth), rad: see :func:`max_tilt`.
+    model_valid: the one-point denominator of [10]-[11] stays positive (K_theta > K_x (mu r)^2/4),
+      the sequence closed within the segment budget, and max_tilt < theta_m = sqrt(2c) [15]
+      (a departure from the paper, see :func:`max_tilt`).
     """
 
     frame: Frame
@@ -54,6 +57,7 @@ class CaseResults:
     jamming: np.ndarray
     wobble_ok: np.ndarray
     jamming_angle: np.ndarray
+    max_tilt: np.ndarray
     model_valid: np.ndarray
 
     def __len__(self):
@@ -93,6 +97,37 @@ def cone_wedge(l2, theta2, D, mu):
     Fig. 12, the far contact on its cone's edge and the lip inside, gives this one.)
     """
     return np.arctan(l2 / D) + np.abs(theta2) < np.arctan(mu)
+
+
+def max_tilt(p, seg: ins.Segments) -> np.ndarray:
+    """Largest |theta| (rad) of each case at the ends of its configurations.
+
+    Not in the paper: its closed forms are small-angle, and a support soft in rotation for its
+    lateral stiffness (the chamfer denominator of [7], [8], [74] near zero) can give tilts far
+    outside that range while every success test passes: K_x = 7 N/mm, K_theta = 50 N mm/rad,
+    L_g = 1 mm gave -16.6 rad at the chamfer bottom and 'success', while the exact-geometry
+    solver wedges at 0.67 rad.  A peg tilted by theta >= theta_m = sqrt(2c) [15] cannot lie in
+    the hole with both sides crossing the hole top (exact geometry: l sin(theta) + d =
+    D cos(theta) has no solution beyond acos(d/D) = theta_m (1 + O(c))), so the closed forms'
+    contact states do not exist there: ``model_valid`` requires max_tilt < theta_m.  theta is
+    linear in the chamfer travel and monotone in two-point contact (cD/l [14]), constant in tip
+    contact and zero in line contact; inside a one-point lip state it can peak between the ends
+    (a ratio of a linear to a quadratic in l, [10]), but there l |theta| <= cD holds (else
+    two-point contact begins), so it stays below theta_m beyond l = cD/theta_m = R sqrt(2c)
+    (0.2-1 mm): the ends decide the test (tests/test_model.py checks that against dense depth
+    grids), though an interior peak may exceed max_tilt itself.
+    """
+    N, K = seg.code.shape
+    out = np.zeros(N)
+    for k in range(K):
+        ck = seg.code[:, k]
+        rows = np.flatnonzero((ck >= 0) & (ck != cf.BLOCKED))
+        if rows.size == 0:
+            continue
+        for l in (seg.start[rows, k], seg.end[rows, k]):
+            th = ins.evaluate_codes(ck[rows], l, p, rows)["theta"]
+            out[rows] = np.fmax(out[rows], np.abs(th))
+    return out
 
 
 def _first_two_point(seg: ins.Segments):
@@ -138,7 +173,8 @@ def evaluate_cases(*, r, R, chamfer_width, chamfer_angle, depth, mu, Kx, Kt, Lg,
     crossed = ins.chamfer_crossable(p) | (p.e <= p.cR)
     jamming = np.where(np.isfinite(Fmax), pk.insertion_force > Fmax, False)
     wobble_ok = ~has2 | (np.abs(theta2) < ins.wobble_limit(p.c))
-    valid = (p.Kt > p.Kx * (p.mu * p.r) ** 2 / 4) & seg.complete
+    tilt = pk.end_tilt  # = max_tilt(p, seg), from the peaks' own evaluations
+    valid = (p.Kt > p.Kx * (p.mu * p.r) ** 2 / 4) & seg.complete & (tilt < ins.wobble_limit(p.c))
     return CaseResults(
         frame=p, sigma=sigma, depth=depth, max_insertion_force=Fmax, segments=seg, l2=l2, l2p=l2p,
         theta2=theta2, lstar=lstar,
@@ -148,7 +184,7 @@ def evaluate_cases(*, r, R, chamfer_width, chamfer_angle, depth, mu, Kx, Kt, Lg,
         peak_contact_depth=np.where(crossed, pk.contact_depth, np.nan),
         chamfer_crossed=crossed, wedging=wedging & crossed, wedging_exact=wedging_exact & crossed,
         jamming=jamming & crossed, wobble_ok=wobble_ok,
-        jamming_angle=ins.jamming_angle(p.Lg, p.r, p.mu), model_valid=valid)
+        jamming_angle=ins.jamming_angle(p.Lg, p.r, p.mu), max_tilt=tilt, model_valid=valid)
 
 
 def default_depths(res: CaseResults, i: int, n: int = 401) -> np.ndarray:
@@ -243,6 +279,7 @@ def case_record(res: CaseResults, i: int) -> dict:
         "chamfer_crossed": bool(res.chamfer_crossed[i]),
         "wobble_ok": bool(res.wobble_ok[i]),
         "jamming_angle_rad": _num(res.jamming_angle[i]),
+        "max_tilt_rad": _num(res.max_tilt[i]),
         "model_valid": bool(res.model_valid[i]),
     }
 

@@ -267,16 +267,19 @@ class Peaks:
     insertion_depth: np.ndarray
     contact_force: np.ndarray
     contact_depth: np.ndarray
+    end_tilt: np.ndarray  # largest |theta| at the ends of the configurations (cases.max_tilt)
 
 
 def peaks(p: Frame, seg: Segments) -> Peaks:
-    """Exact peak insertion force and peak normal contact force of every case over its insertion."""
+    """Exact peak insertion force and peak normal contact force of every case over its
+    insertion; and, from the same evaluations, the largest |theta| at the configurations' ends."""
     N = seg.code.shape[0]
     K = int(np.count_nonzero((seg.code >= 0).any(axis=0)))  # columns in use (a prefix)
     best_F = np.full(N, -np.inf)
     best_Fl = np.full(N, np.nan)
     best_f = np.full(N, -np.inf)
     best_fl = np.full(N, np.nan)
+    tilt = np.zeros(N)
     for k in range(K):
         ck = seg.code[:, k]
         for c in codes_in(ck):
@@ -295,6 +298,8 @@ def peaks(p: Frame, seg: Segments) -> Peaks:
             with np.errstate(divide="ignore", invalid="ignore"):
                 st = cf.evaluate(int(c), L, q2)
             Fz, fc = st["Fz"], contact_force(st)
+            tilt[rows] = np.fmax(tilt[rows], np.fmax(np.abs(st["theta"][:, 0]),
+                                                     np.abs(st["theta"][:, 1])))  # at a, b
             # the first largest candidate of each case, nan ignored (np.nanargmax, without its
             # copies and checks: a tenth of an evaluation of 8 cases)
             iF, jf = (np.argmax(np.where(np.isnan(v), -np.inf, v), axis=1) for v in (Fz, fc))
@@ -307,7 +312,7 @@ def peaks(p: Frame, seg: Segments) -> Peaks:
     return Peaks(insertion_force=np.where(np.isfinite(best_F), best_F, np.nan),
                  insertion_depth=best_Fl,
                  contact_force=np.where(np.isfinite(best_f), best_f, np.nan),
-                 contact_depth=best_fl)
+                 contact_depth=best_fl, end_tilt=tilt)
 
 
 # --- paper formulas kept literally (tests compare them with the event-driven values) ---------
@@ -366,13 +371,20 @@ def wedging_angle(c, mu):
 def jamming_angle(Lg, r, mu, lam=1.0):
     """Largest insertion-force direction error phi that still slides, [60], [66], [69].
 
-    tan(phi) = lambda / (L_g/r - mu (1 + lambda)) [66] while that is below 1/mu; else the line of
-    slope -L_g/r meets the vertical sides of the parallelogram [61] and tan(phi) = 1/mu.
-    lambda = 1 (two-point contact at the wedging depth l = mu d) is the worst case [69].
+    The line M/(r F_z) = -(L_g/r) F_x/F_z [59] leaves the parallelogram |M/(r F_z) + mu (1 +
+    lambda) F_x/F_z| <= lambda, |F_x/F_z| <= 1/mu at |F_x/F_z| = lambda / |L_g/r - mu (1 + lambda)|
+    ([60], its +-) or on the vertical sides at 1/mu [61], whichever is nearer:
+    tan(phi) = min(1/mu, lambda / |L_g/r - mu (1 + lambda)|) [66].  The paper writes the branch
+    L_g/r > mu (1 + lambda); below L_g/r = mu the other branch of [60] binds (tan(phi) =
+    1/(2 mu - L_g/r) at lambda = 1), which an earlier version missed (it gave 1/mu there:
+    78.7 deg against 68.2 deg at L_g = 0, mu = 0.2).  lambda = 1 (two-point contact at the
+    wedging depth l = mu d) is the worst case [69].  Section 5 derives this for a support of
+    lateral stiffness alone (K_theta = 0, [57]-[58]); rcc_opt applies it to every support, as
+    the paper's RCC discussion does.
     """
     beta = np.asarray(Lg, float) / np.asarray(r, float)  # [67]
     mu = np.asarray(mu, float)
-    den = beta - mu * (1 + lam)
+    den = np.abs(beta - mu * (1 + lam))
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(den * 1.0 > lam * mu, lam / den, 1 / mu)
     return np.arctan(t)

@@ -485,7 +485,7 @@ def evaluate_document(evaluation) -> list:
     ], "The support evaluated"))
     b.append(Heading("Cases"))
     b.append(Para(f"Verdict: {evaluation.verdict()} (a case fails when it does not cross the "
-                  f"chamfer, wedges [49] or jams)."))
+                  f"chamfer, wedges [49], jams or leaves the model's validity)."))
     cases = rec["cases"]
     bands = len({c["clearance_ratio"] for c in cases}) > 1  # peg or hole diameter bands
     b.append(Table(["#", "eps0", "theta0", "mu", *(["c"] if bands else []), "configurations", "l2",
