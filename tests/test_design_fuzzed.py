@@ -378,3 +378,39 @@ def test_start_screen_is_one_evaluation_of_every_corner():
     ws, ms, _, _ = _screen(pb, grid, [], sc)
     assert np.array_equal(ms >= 0, m >= 0)
     assert np.array_equal(np.where(ms >= 0, ws, np.inf), np.where(m >= 0, w, np.inf))
+
+
+# fuzz seed 7, case 49 (helper fuzz): a force-direction error of 9.7 deg bounds L_g by
+# r (2 mu + cot phi) = 15.2 mm [69] on a 0-100 mm range; the start screen's 9 L_g values had 2
+# below it and the starts' spacing was a fifth of 100 mm, so every start ended at L_g = 0,
+# 1.712 N, while 1.662 N lies on the bound (brute force 1.663 N)
+FORCE_DIRECTION_SPEC = """
+name = "fuzz49"
+[peg]
+diameter = "4.99820917544596 mm"
+[hole]
+diameter = "5.010017059272891 mm"
+chamfer_width = "1.762983036523639 mm"
+chamfer_angle = "34.043254410773436 deg"
+depth = "10.309826340858184 mm"
+[contact]
+friction = {min = 0.12583298104632268, max = 0.16372028911679776}
+[errors]
+lateral = "0.732075023771723 mm"
+angular = "0.08990428056692089 deg"
+""" + PAPER_BOUNDS + """\
+force_direction_error = "9.716481560165144 deg"
+[limits]
+max_contact_force = "87.55972693090685 N"
+"""
+
+
+def test_starts_cover_the_l_g_range_the_force_direction_leaves():
+    from rcc_opt.design.solve import lg_range
+
+    r = design_toml(FORCE_DIRECTION_SPEC)
+    assert r.status == "optimal", r.message
+    lo, hi = lg_range(r.problem)
+    assert lo == 0.0 and hi == pytest.approx(r.problem.lg_max_force_direction) and hi < 16
+    assert support_grid(r.problem, 9)["Lg"].max() == pytest.approx(hi)
+    assert r.objective < 1.663 and r.support["Lg"] == pytest.approx(hi, rel=1e-6)

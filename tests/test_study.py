@@ -379,7 +379,10 @@ DRAINED = textwrap.dedent("""
     solve, prepare, out = run.solve_point, run.prepare_table, Path(sys.argv[2])
 
     def solve_point(base, p, *args):
-        if p["index"] == 3:
+        if p["index"] == 3:  # chunk 1's last point waits for chunk 0 (a 1.5 s sleep lost the
+            t0 = time.time()  # race on a loaded machine), then leaves the drain time to run
+            while not (out / "points" / "0001.json").exists() and time.time() - t0 < 120:
+                time.sleep(0.02)
             time.sleep(1.5)
         return solve(base, p, *args)
 

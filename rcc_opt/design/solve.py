@@ -198,10 +198,21 @@ def precheck(problem: RobustProblem) -> list[tuple[str, str]]:
     return out
 
 
+def lg_range(problem: RobustProblem) -> tuple[float, float]:
+    """The L_g bounds, the top lowered to the force direction's bound [69] when that binds
+    (above it every support fails force_direction, so grids and start spacing stop there)."""
+    lo, hi = problem.bounds["Lg"]
+    lmax = problem.lg_max_force_direction
+    return (lo, hi) if lmax is None else (lo, min(hi, max(lo, lmax)))
+
+
 def support_grid(problem: RobustProblem, n: int) -> dict:
+    """An n^3 grid over the support bounds: log-spaced stiffnesses, linear L_g over lg_range
+    (a random spec with a force-direction bound of 15.2 mm on a 0-100 mm range had 2 of 9 L_g
+    values below it, and every start ended at L_g = 0, 2.9 % above the optimum at 15.2 mm)."""
     axes = []
     for v in VARIABLES:
-        lo, hi = problem.bounds[v]
+        lo, hi = lg_range(problem) if v == "Lg" else problem.bounds[v]
         if lo == hi:
             axes.append(np.array([lo]))
         elif v == "Lg":
@@ -518,7 +529,7 @@ def _screen(problem: RobustProblem, sup: dict, extra: list, sc: Scenarios):
 
 def _distinct_lg(problem: RobustProblem, sup: dict, order, k: int, avoid=()) -> list[dict]:
     """The first k supports of grid ``sup`` in ``order`` whose L_g differ pairwise by more than
-    a fifth of the L_g range's top, skipping any at a support in ``avoid``."""
+    a fifth of the L_g range's top (lg_range), skipping any at a support in ``avoid``."""
     return [x for _, x in _distinct_lg_rows(problem, sup, order, k, avoid)]
 
 
@@ -529,7 +540,7 @@ def _distinct_lg_rows(problem: RobustProblem, sup: dict, order, k: int, avoid=()
         x = {v: float(sup[v][i]) for v in VARIABLES}
         if any(_same_support(problem, x, y) for y in avoid):
             continue
-        if all(abs(x["Lg"] - y["Lg"]) > 0.2 * max(problem.bounds["Lg"][1], 1e-9)
+        if all(abs(x["Lg"] - y["Lg"]) > 0.2 * max(lg_range(problem)[1], 1e-9)
                for _, y in picked):
             picked.append((int(i), x))
         if len(picked) == k:
