@@ -593,7 +593,9 @@ def _check_name(name: str) -> None:
            "contains a path separator" if "/" in name or "\\" in name else
            "contains a control character" if any(ord(ch) < 32 for ch in name) else
            "is '.' or '..'" if name.strip() in (".", "..") else
-           f"is longer than {NAME_MAX} characters" if len(name) > NAME_MAX else None)
+           f"is longer than {NAME_MAX} characters" if len(name) > NAME_MAX else
+           "is longer than 255 bytes in UTF-8 (a folder name's limit)"
+           if len(name.encode("utf-8", "surrogatepass")) > 255 else None)
     if bad:
         raise SpecError("name", name, f"{bad}; it names the default output folder "
                         f"reports/<name>/", "give a short name of letters, digits, '_' or '-', "

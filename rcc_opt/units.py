@@ -303,6 +303,8 @@ def _fast_to_base(text: str, kind: str) -> float | None:
     return out if math.isfinite(out) else None
 
 
+# a digit before any letter: "mm" or "mm**1" (a digit only in an exponent) is no number
+_LEADING_NUMBER = re.compile(r"^[^A-Za-z]*\d")
 # numbers written without digits ("nan mm", "inf mm"): refused later, as not finite
 _NON_FINITE = re.compile(r"^[+-]?(nan|inf(inity)?)\b", re.I)
 
@@ -339,7 +341,7 @@ def to_base(value: Any, kind: str, key: str) -> float:
         return hit
     if not text:
         raise SpecError(key, value, "empty quantity string", fix, show_value=True)
-    if not any(ch.isdigit() for ch in text) and not _NON_FINITE.match(text):
+    if not _LEADING_NUMBER.match(text) and not _NON_FINITE.match(text):
         # pint reads a unit alone as 1 of it: "mm" would be 1 mm, "kN" 1000 N
         raise SpecError(key, value, "has no number (a unit alone would be read as 1 of it)", fix,
                         show_value=True)

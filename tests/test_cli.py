@@ -432,3 +432,60 @@ def test_a_huge_grid_is_refused_before_any_work(cmd, tmp_path):
     assert p.stderr.startswith("error: --grid = 10000000: the certification grid must be 41 to "
                                "801 per axis"), p.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_frictionless_and_contact_free_designs_are_optimal(tmp_path):
+    """friction 0 (the documented range is [0, 2)) raised ZeroDivisionError in the precheck and
+    put an infinite model-validity row in the NLP; a peg that never touches (worst case 0 N)
+    was 'failed' by a relative-only consistency test (IPOPT's value -1e-8)."""
+    paper = (ROOT / "problems" / "design_paper.toml").read_text()
+    assert "friction = 0.1\n" in paper and 'diameter = "0.4989 in"' in paper
+    for name, text in (("mu0", paper.replace("friction = 0.1\n", "friction = 0\n")),
+                       ("free", paper.replace('diameter = "0.4989 in"', 'diameter = "12.0 mm"')
+                        .replace('lateral = "1.4 mm"', 'lateral = "0.2 mm"'))):
+        (tmp_path / f"{name}.toml").write_text(text)
+        p = cli("design", f"{name}.toml", "--format", "none", "--out", name, "--quiet",
+                cwd=tmp_path)
+        assert p.returncode == 0 and "Traceback" not in p.stderr, p.stdout + p.stderr
+        doc = json.loads((tmp_path / name / "design.json").read_text())
+        assert doc["status"] == "optimal" and doc["solver"]["status"] == "Solve_Succeeded"
+        if name == "free":
+            assert doc["objective"]["value"] == 0.0
+
+
+def test_a_case_outside_the_model_fails_the_evaluate_verdict(tmp_path):
+    """A support soft in rotation (K_theta = 50 N mm/rad, L_g = 1 mm) tilts the peg by radians
+    by the closed forms: the case crosses, does not wedge or jam, and still fails (outside the
+    model)."""
+    paper = (ROOT / "problems" / "whitney1982_lg45.toml").read_text()
+    assert 'angular_stiffness = "53000 N*mm/rad"' in paper
+    (tmp_path / "soft.toml").write_text(
+        paper.replace('angular_stiffness = "53000 N*mm/rad"', 'angular_stiffness = "50 N*mm/rad"')
+        .replace('compliance_center = "45 mm"', 'compliance_center = "1 mm"')
+        .replace('max_insertion_force = "100 N"', 'max_insertion_force = "100000 N"'))
+    p = cli("evaluate", "soft.toml", "--json", "--format", "none", "--out", "o", "--check",
+            cwd=tmp_path)
+    assert p.returncode == 3, p.stdout + p.stderr
+    doc = json.loads(p.stdout)
+    assert doc["summary"]["model_invalid"] >= 1 and doc["summary"]["failing"] >= 1
+    c = [c for c in doc["cases"] if not c["model_valid"]][0]
+    assert c["chamfer_crossed"] and not c["wedging"] and not c["jamming"]
+    assert c["max_tilt_rad"] > 1.0
+    t = cli("evaluate", "soft.toml", "--format", "none", "--out", "o", cwd=tmp_path)
+    assert "outside the model's validity" in t.stdout
+    row = [ln for ln in t.stdout.splitlines() if ln.lstrip().startswith("1.35")][0]
+    assert re.search(r"\s(yes|no)\s+chamfer >", row).group(1) == "no"  # the ok column
+
+
+def test_an_angular_error_beyond_the_wobble_limit_is_infeasible_at_once(tmp_path):
+    """Every case starts at the box's largest tilt, so with theta0 >= theta_m no support is
+    inside the model; both searches ran (3 s) and the message said 'model_validity by 1 -'."""
+    paper = (ROOT / "problems" / "design_paper.toml").read_text()
+    assert 'angular = "0.1 deg"' in paper
+    (tmp_path / "tilt.toml").write_text(paper.replace('angular = "0.1 deg"', 'angular = "5 deg"'))
+    p = cli("design", "tilt.toml", "--format", "none", "--out", "o", "--quiet", cwd=tmp_path)
+    assert p.returncode == 3, p.stdout + p.stderr
+    assert ("angular error 5 deg is not below the wobble limit theta_m = sqrt(2c) = 4.131 deg "
+            "[15]") in p.stdout
+    doc = json.loads((tmp_path / "o" / "design.json").read_text())
+    assert doc["solver"]["status"] == "not run" and doc["constraints"][0]["name"] == "model_validity"

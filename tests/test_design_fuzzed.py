@@ -289,9 +289,12 @@ def test_exact_disagreement_is_flagged_in_the_record_and_the_summary(capsys):
     corner = {"Kx": 100.0, "Kt": 5000.0, "Lg": 0.0}
     doc = design_record(r, exact=lambda res: exact_check_record(replace(res, support=corner)))
     xc = doc["exact_check"]
-    assert xc["warning"] is not None
-    assert xc["warning"].startswith("the closed forms and the exact geometry differ in the peak ") \
-        or xc["warning"].startswith("the exact geometry disagrees (it stops")
+    assert xc["stop_reason"] == "depth"
+    assert xc["peak_insertion_force_exact_N"] > 100 * xc["peak_insertion_force_closed_N"]
+    assert xc["warning"].startswith("the closed forms and the exact geometry differ in the peak "
+                                    "contact force by")
+    assert "needs more than the machine's 100 N" in xc["warning"]
+    assert "times the closed value" in xc["warning"]  # not only "by 100 %"
     from rcc_opt.report.content import design_document
     from rcc_opt.report.doc import Para
 
@@ -414,3 +417,41 @@ def test_starts_cover_the_l_g_range_the_force_direction_leaves():
     assert lo == 0.0 and hi == pytest.approx(r.problem.lg_max_force_direction) and hi < 16
     assert support_grid(r.problem, 9)["Lg"].max() == pytest.approx(hi)
     assert r.objective < 1.663 and r.support["Lg"] == pytest.approx(hi, rel=1e-6)
+
+
+# review of ee22dcb: with jamming_angle's second branch, a force-direction error of 70 deg at
+# mu = 0.2 needs L_g >= r (2 mu - cot phi) = 0.229 mm [60]; the NLP did not carry that bound,
+# drifted to L_g = 0 and the spec was called infeasible, while L_g = 0.5 mm certifies 2.448 N
+STEEP_FORCE_SPEC = """
+name = "fdir70"
+[peg]
+diameter = "0.4989 in"
+[hole]
+diameter = "0.5002 in"
+chamfer_width = "2 mm"
+chamfer_angle = "45 deg"
+depth = "42 mm"
+[contact]
+friction = 0.2
+[errors]
+lateral = "1.4 mm"
+angular = "0.1 deg"
+""" + PAPER_BOUNDS + """\
+force_direction_error = "70 deg"
+"""
+
+
+@pytest.mark.parametrize("lg_max", [None, "0.1 mm"])
+def test_a_steep_force_direction_bounds_l_g_below(lg_max):
+    text = STEEP_FORCE_SPEC if lg_max is None else STEEP_FORCE_SPEC.replace(
+        'compliance_center = {min = "0 mm", max = "100 mm"}',
+        f'compliance_center = {{min = "0 mm", max = "{lg_max}"}}')
+    r = design_toml(text)
+    lmin = r.problem.lg_min_force_direction
+    assert lmin == pytest.approx(6.33603 * (0.4 - 1 / np.tan(np.radians(70))), rel=1e-4)
+    if lg_max is None:
+        assert r.status == "optimal", r.message
+        assert r.support["Lg"] >= lmin and r.worst.margins["force_direction"][0] >= 0
+        assert r.objective < 2.448
+    else:  # the bounds leave no L_g that slides: the precheck says so
+        assert r.status == "infeasible" and "needs L_g >= r (2 mu - cot phi)" in r.message

@@ -544,9 +544,10 @@ def test_template_graphs_built_fast_equal_the_operator_built_ones():
 
 def test_max_tilt_of_the_configuration_ends_decides_the_tilt_test_of_the_dense_history():
     """max_tilt (the configurations' ends) against |theta| on a dense depth grid, chamfer phase
-    included: below theta_m at the ends, below it everywhere (an interior one-point peak may
-    exceed the ends, but under cD/l); random cases of every sign family, supports down to a
-    soft K_theta (where the chamfer tilt grows large)."""
+    included, at |theta0| <= 0.03 rad (the error boxes of problems/ are 0.1-0.6 deg): below
+    theta_m at the ends, below it everywhere (an interior one-point peak may exceed the ends,
+    but under cD/l).  Larger initial tilts have rare counterexamples (cases.max_tilt's
+    docstring); random cases of every sign family, supports down to a soft K_theta."""
     from rcc_opt.model.cases import default_depths
 
     rng = np.random.default_rng(21)

@@ -410,7 +410,8 @@ def test_to_base_is_the_same_with_and_without_the_fast_path(monkeypatch):
 
 
 @pytest.mark.parametrize("text,kind", [("mm", "length"), ("kN", "force"), (" N/mm ", "lateral_stiffness"),
-                                       ("deg", "angle")])
+                                       ("deg", "angle"), ("mm**1", "length"),
+                                       ("N*mm/mm^2", "lateral_stiffness")])
 def test_a_unit_without_a_number_is_refused(text, kind):
     """pint reads a unit alone as 1 of it ("mm" -> 1 mm, "kN" -> 1000 N): refused, naming it."""
     from rcc_opt import units
@@ -419,6 +420,7 @@ def test_a_unit_without_a_number_is_refused(text, kind):
                                               r"of it\); fix: give "):
         units.to_base(text, kind, "hole.depth")
     assert units.to_base("1 mm", "length", "k") == 1.0
+    assert units.to_base("(1/2) in", "length", "k") == 12.7 and units.to_base("-3 deg", "angle", "k")
 
 
 def test_an_integer_with_leading_zeros_is_refused():
@@ -967,7 +969,8 @@ def test_spec_error_of_a_file_names_the_file(tmp_path):
                                        ("a\\b", "contains a path separator"),
                                        ("", "is empty"), ("..", "is '.' or '..'"),
                                        ("a\x00b", "contains a control character"),
-                                       ("x" * 101, "is longer than 100 characters")])
+                                       ("x" * 101, "is longer than 100 characters"),
+                                       ("\U0001F600" * 70, "is longer than 255 bytes in UTF-8 (a folder name's limit)")])
 def test_a_name_that_is_not_one_folder_name_is_refused(name, rule):
     """The name is the default output folder reports/<name>/: a path escaped reports/, a NUL or
     300 characters failed after the whole design (exit 1)."""

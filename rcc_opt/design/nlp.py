@@ -205,7 +205,8 @@ def nlp_structure(problem: RobustProblem) -> tuple:
     return (problem.w, problem.alpha, problem.depth, problem.payload_force, problem.payload_arm,
             tuple((v, tuple(problem.bounds[v])) for v in VARIABLES), problem.objective,
             problem.max_insertion_force, problem.max_contact_force, max(problem.mu),
-            max(r for r, _ in problem.radii), problem.lg_max_force_direction, problem.tilt_rows)
+            max(r for r, _ in problem.radii), problem.lg_max_force_direction,
+            problem.lg_min_force_direction, problem.tilt_rows)
 
 
 def clear_nlp_cache() -> None:
@@ -494,6 +495,9 @@ class DesignNLP:
         if Lmax is not None:
             # [69] with lambda = 1: tan(phi) = 1/(L_g/r - 2 mu) >= tan(phi_err) unless 1/mu binds
             add(Lg / Lmax + 0 * t, -ca.inf, 1.0, "force_direction")
+        Lmin = problem.lg_min_force_direction
+        if Lmin is not None:  # [60]'s other branch: L_g >= r (2 mu - cot phi_err)
+            add(Lg / Lmin + 0 * t, 1.0, ca.inf, "force_direction")
         self.gname = gname
         self.gscen = np.array(gscen)
         self.isobj = np.array(gname) == "objective"  # rows t - F / scale >= 0, the only ones with t
@@ -553,11 +557,13 @@ class DesignNLP:
                 out[v] = lo
             else:
                 x = float(z[self.names.index(v)])
-                if v == "Lg" and self.problem.lg_max_force_direction is not None:
-                    # IPOPT meets the force_direction row to its tolerance (1e-9 rad over, on a
-                    # random spec, where it binds); the row is a bound on L_g alone, so the
-                    # support is clipped onto it and the numeric check sees it met
-                    hi = min(hi, max(lo, self.problem.lg_max_force_direction))
+                if v == "Lg":
+                    # IPOPT meets the force_direction rows to its tolerance (1e-9 rad over, on a
+                    # random spec, where it binds); the rows are bounds on L_g alone, so the
+                    # support is clipped onto them and the numeric check sees them met
+                    from .solve import lg_range
+
+                    lo, hi = lg_range(self.problem)
                 out[v] = float(np.clip(x * self.Lref if v == "Lg" else np.exp(x), lo, hi))
         return out
 

@@ -116,15 +116,27 @@ class RobustProblem:
         [69] with lambda = 1: tan(phi) = 1/(L_g/r - 2 mu) >= tan(phi_err), i.e. L_g <= r (2 mu +
         cot phi_err); the smallest peg radius and the least friction bind (tan(phi) falls with
         L_g/r and rises with mu).  Where 1/mu binds instead ([61]) the bound is not needed; the
-        precheck rejects phi_err >= atan(1/mu_max) outright.  [60]'s other branch also bounds
-        L_g below, L_g >= r (2 mu - cot phi_err), for phi_err > atan(1/(2 mu)) (68 deg at
-        mu = 0.2): the NLP does not carry that bound, the certification does (force_direction
-        margin from jamming_angle), so a design below it is reported failed, never optimal."""
+        precheck rejects phi_err >= atan(1/mu_max) outright.  [60]'s other branch bounds L_g
+        below: :attr:`lg_min_force_direction`."""
         phi = self.force_direction_error
         if phi is None or phi <= 0:
             return None
         r_min = min(r for r, _ in self.radii)
         return r_min * (2 * min(self.mu) + 1 / np.tan(phi))
+
+    @property
+    def lg_min_force_direction(self) -> float | None:
+        """Smallest L_g at which the force-direction error still slides, or None (no bound).
+
+        [60]'s other branch (jamming_angle): below L_g = mu r, tan(phi) = 1/(2 mu - L_g/r) at
+        lambda = 1, so sliding needs L_g >= r (2 mu - cot phi_err); it binds for phi_err >
+        atan(1/(2 mu)) (68 deg at mu = 0.2).  The largest peg radius and the largest friction
+        bind.  None where the bound is <= 0 (every L_g >= 0 meets it)."""
+        phi = self.force_direction_error
+        if phi is None or phi <= 0:
+            return None
+        lmin = max(r for r, _ in self.radii) * (2 * max(self.mu) - 1 / np.tan(phi))
+        return float(lmin) if lmin > 0 else None
 
     # -- payload sag ---------------------------------------------------------------------------
     def sag(self, Kx, Kt, Lg):

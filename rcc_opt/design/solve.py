@@ -174,8 +174,24 @@ def precheck(problem: RobustProblem) -> list[tuple[str, str]]:
                         f"r (2 mu + cot phi) = {lmax:.4g} mm ([66], [69]), but "
                         f"support.compliance_center.min = {problem.bounds['Lg'][0]:.4g} mm; lower "
                         f"the compliance centre or align the insertion force better"))
+    lmin = problem.lg_min_force_direction
+    if lmin is not None and problem.bounds["Lg"][1] < lmin:
+        out.append(("force_direction",
+                    f"force direction error {np.degrees(phi):.4g} deg needs L_g >= "
+                    f"r (2 mu - cot phi) = {lmin:.4g} mm ([60], [66]), but "
+                    f"support.compliance_center.max = {problem.bounds['Lg'][1]:.4g} mm; raise "
+                    f"the compliance centre or align the insertion force better"))
     c_min = min((R - r) / R for r, R in problem.radii)
     t_max = max(abs(a) for a in problem.angular)
+    if problem.payload_force == 0 and t_max >= np.sqrt(2 * c_min):
+        # the tilt test of model_valid (model/cases.py, max_tilt) at the box's largest angular
+        # error, which every case starts from whatever the support (no payload sag)
+        out.append(("model_validity",
+                    f"angular error {np.degrees(t_max):.4g} deg is not below the wobble limit "
+                    f"theta_m = sqrt(2c) = {np.degrees(np.sqrt(2 * c_min)):.4g} deg [15] at the "
+                    f"smallest clearance c = {c_min:.4g}: a peg tilted so far is outside the "
+                    f"closed forms' range for every support; reduce the angular error or "
+                    f"increase the clearance"))
     if mu_hi > 0 and t_max >= c_min / mu_hi:  # without friction nothing wedges [50]
         # [53] at eps0 = 0: the paper's simplified condition is independent of the support; in
         # the full model a very soft K_theta can escape, so confirm it over the support bounds.
@@ -199,11 +215,16 @@ def precheck(problem: RobustProblem) -> list[tuple[str, str]]:
 
 
 def lg_range(problem: RobustProblem) -> tuple[float, float]:
-    """The L_g bounds, the top lowered to the force direction's bound [69] when that binds
-    (above it every support fails force_direction, so grids and start spacing stop there)."""
+    """The L_g bounds narrowed to the force direction's bounds [60], [69] where they bind
+    (outside them every support fails force_direction, so grids, start spacing and the NLP's
+    clipping stop there); an empty intersection gives the nearer bound (the precheck says so)."""
     lo, hi = problem.bounds["Lg"]
-    lmax = problem.lg_max_force_direction
-    return (lo, hi) if lmax is None else (lo, min(hi, max(lo, lmax)))
+    lmax, lmin = problem.lg_max_force_direction, problem.lg_min_force_direction
+    if lmax is not None:
+        hi = min(hi, max(lo, lmax))
+    if lmin is not None:
+        lo = max(lo, min(hi, lmin))
+    return lo, hi
 
 
 def support_grid(problem: RobustProblem, n: int) -> dict:
@@ -623,9 +644,10 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
         # (on tests/test_design_fuzzed.py's large-tilt spec the first search ended 'failed' on
         # it; the second finds a design inside the model, where the exact geometry agrees)
         say = progress or (lambda msg: None)
-        say("the design leaves the model's validity (tilt): searching again with the tilt rows")
+        say("the design breaks model_validity: searching again with the tilt rows in the NLP")
         again = _design(spec, n_grid=n_grid, progress=progress, warm_start=warm_start,
                         use_seed=use_seed, tilt_rows=True)
+        # time_s covers both searches; iterations, scenarios and the history are the second's
         res = replace(again, solver={**again.solver, "tilt_rows": True,
                                      "time_s": again.solver["time_s"] + res.solver["time_s"]})
     if explain and res.status == "infeasible" and res.support is None and res.worst is not None:

@@ -108,14 +108,18 @@ def max_tilt(p, seg: ins.Segments) -> np.ndarray:
     L_g = 1 mm gave -16.6 rad at the chamfer bottom and 'success', while the exact-geometry
     solver wedges at 0.67 rad.  A peg tilted by theta >= theta_m = sqrt(2c) [15] cannot lie in
     the hole with both sides crossing the hole top (exact geometry: l sin(theta) + d =
-    D cos(theta) has no solution beyond acos(d/D) = theta_m (1 + O(c))), so the closed forms'
-    contact states do not exist there: ``model_valid`` requires max_tilt < theta_m.  theta is
-    linear in the chamfer travel and monotone in two-point contact (cD/l [14]), constant in tip
-    contact and zero in line contact; inside a one-point lip state it can peak between the ends
-    (a ratio of a linear to a quadratic in l, [10]), but there l |theta| <= cD holds (else
-    two-point contact begins), so it stays below theta_m beyond l = cD/theta_m = R sqrt(2c)
-    (0.2-1 mm): the ends decide the test (tests/test_model.py checks that against dense depth
-    grids), though an interior peak may exceed max_tilt itself.
+    D cos(theta) has no solution beyond acos(d/D) = theta_m (1 + O(c))); at shallow depth, with
+    the far bottom corner still above the top, a one-point state can (l < about d tan(theta)).
+    So ``model_valid`` requiring max_tilt < theta_m is a conservative proxy for the closed
+    forms' range, not a proof: of 25 random cases failing on tilt alone at 1-1.5 theta_m, the
+    exact solver inserted within 5 % in 8 (review of ee22dcb); it catches disagreements of up
+    to 130x.  theta is linear in the chamfer travel and monotone in two-point contact (cD/l
+    [14]), constant in tip contact and zero in line contact; inside a one-point lip state it
+    can peak between the ends ([10], a ratio of a linear to a quadratic in l), above theta_m
+    only where l < R sqrt(2c) (beyond, l |theta| <= cD keeps it below).  Such an interior peak
+    above theta_m with both ends below occurred in about 30 of 800,000 random cases, all with
+    |theta0| > theta_m / 2, and the exact solver agreed with 30 of 32 of them within 2 % (the
+    review): the ends are what is tested.
     """
     N, K = seg.code.shape
     out = np.zeros(N)
