@@ -8,7 +8,7 @@ import pytest
 
 from rcc_opt.design.problem import RobustProblem
 from rcc_opt.design.solve import certify, robust_value, support_grid, violated
-from specs import PAPER_BOUNDS, design_toml
+from specs import PAPER_BOUNDS, WHITNEY_PARTS, design_toml
 
 
 def grid_best(problem, n: int, n_box: int = 9):
@@ -422,17 +422,7 @@ def test_starts_cover_the_l_g_range_the_force_direction_leaves():
 # review of ee22dcb: with jamming_angle's second branch, a force-direction error of 70 deg at
 # mu = 0.2 needs L_g >= r (2 mu - cot phi) = 0.229 mm [60]; the NLP did not carry that bound,
 # drifted to L_g = 0 and the spec was called infeasible, while L_g = 0.5 mm certifies 2.448 N
-STEEP_FORCE_SPEC = """
-name = "fdir70"
-[peg]
-diameter = "0.4989 in"
-[hole]
-diameter = "0.5002 in"
-chamfer_width = "2 mm"
-chamfer_angle = "45 deg"
-depth = "42 mm"
-[contact]
-friction = 0.2
+STEEP_FORCE_SPEC = 'name = "fdir70"\n' + WHITNEY_PARTS.replace("friction = 0.1", "friction = 0.2") + """\
 [errors]
 lateral = "1.4 mm"
 angular = "0.1 deg"
