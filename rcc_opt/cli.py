@@ -149,7 +149,8 @@ def _run_evaluate(args):
                      "ok": (c["chamfer_crossed"] and not c["wedging"] and not c["jamming"]
                             and c["model_valid"])})
     print_table(rows, [("eps0_mm", "eps0 mm"), ("theta0_deg", "theta0 deg"), ("mu", "mu"),
-                       *_clearance_column(rows), ("l2_mm", "l2 mm"), ("l2p_mm", "l2' mm"), ("lstar_mm", "l* mm"),
+                       *_clearance_column(rows), ("l2_mm", "l2 mm"), ("l2p_mm", "l2' mm"),
+                       ("lstar_mm", "l* mm"),
                        ("peak_insertion_force_N", "Fz peak N"), ("peak_insertion_depth_mm", "at mm"),
                        ("peak_contact_force_N", "f peak N"), ("peak_contact_depth_mm", "at mm"),
                        ("chamfer_crossed", "chamfer"), ("wedging", "wedge"), ("jamming", "jam"),
@@ -165,7 +166,9 @@ def _run_evaluate(args):
 def _clearance_column(rows) -> list:
     """The clearance-ratio column of a case table, when the cases have more than one (peg or
     hole diameter bands)."""
-    return [("clearance_ratio", "c")] if len({r["clearance_ratio"] for r in rows}) > 1 else []
+    from .evaluate import clearance_varies
+
+    return [("clearance_ratio", "c")] if clearance_varies(rows) else []
 
 
 # ---------------------------------------------------------------- verify
@@ -194,7 +197,8 @@ def _run_verify(args):
         print("note:", n)
     rows = [{**r, "theta0_deg": math.degrees(r["theta0_rad"])} for r in rows]
     print_table(rows, [("eps0_mm", "eps0 mm"), ("theta0_deg", "theta0 deg"), ("mu", "mu"),
-                       *_clearance_column(rows), ("same_sequence", "same seq"), ("l2_rel", "l2 rel"), ("l2p_rel", "l2' rel"),
+                       *_clearance_column(rows), ("same_sequence", "same seq"),
+                       ("l2_rel", "l2 rel"), ("l2p_rel", "l2' rel"),
                        ("peak_Fz_closed_N", "Fz closed"), ("peak_Fz_exact_N", "Fz exact"),
                        ("peak_Fz_rel", "Fz rel"), ("peak_f_closed_N", "f closed"),
                        ("peak_f_exact_N", "f exact"), ("peak_f_rel", "f rel"),
@@ -207,7 +211,8 @@ def _run_verify(args):
 def _setup_design(p):
     p.add_argument("spec", nargs="?", help="TOML spec (default: the built-in design problem)")
     _add_report_options(p, "design.json")
-    p.add_argument("--grid", type=int, default=41, help="certification grid per axis (default and least 41, at most 801)")
+    p.add_argument("--grid", type=int, default=41,
+                   help=f"certification grid per axis (default and least 41, at most {MAX_GRID})")
     p.add_argument("--quiet", action="store_true", help="print only the summary")
 
 
@@ -345,7 +350,8 @@ def _setup_trade(p):
                    help="run on an existing Dask cluster, e.g. tcp://host:8786")
     p.add_argument("--resume", action="store_true",
                    help="keep the finished points of an interrupted study in --out, solve the rest")
-    p.add_argument("--grid", type=int, default=41, help="certification grid per axis (default and least 41, at most 801)")
+    p.add_argument("--grid", type=int, default=41,
+                   help=f"certification grid per axis (default and least 41, at most {MAX_GRID})")
 
 
 MAX_GRID = 801  # certification grid per axis: 801 x 801 took 1 GB and 7 s on design_paper
@@ -355,7 +361,7 @@ MAX_SAMPLES = 2_000_000  # yield samples in one run: 10^6 took 1.5 GB and 8.5 s
 def _grid_error(grid):
     return _arg_error("--grid", grid, f"the certification grid must be 41 to {MAX_GRID} per axis "
                       f"({MAX_GRID} x {MAX_GRID} takes about 1 GB of memory)",
-                      "omit --grid or give 41 to 801")
+                      f"omit --grid or give 41 to {MAX_GRID}")
 
 
 def _run_trade(args):

@@ -72,6 +72,12 @@ class Evaluation:
                 "notes": list(self.notes)}
 
 
+def clearance_varies(cases) -> bool:
+    """Whether case records (evaluate's or verify's rows) have more than one clearance ratio
+    (peg or hole diameter bands): then tables show a c column."""
+    return len({c["clearance_ratio"] for c in cases}) > 1
+
+
 def spec_support(spec: Spec) -> tuple[Support, list[str]]:
     """The spec's support; a range is replaced by its geometric (stiffness) or arithmetic (L_g)
     midpoint, with a note saying so."""

@@ -677,7 +677,7 @@ def _parse_spec(raw: dict, *, name, source, sha256) -> Spec:
     disp = _string(raw, "name", "")
     if disp is not None:
         _check_name(disp)
-    if disp is None:
+    else:
         disp = name if name is not None else (Path(str(source)).stem if source else "spec")
     description = _string(raw, "description", "") or ""
 

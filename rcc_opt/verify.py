@@ -34,7 +34,7 @@ def compare_case(res, i, exact) -> dict:
     return {
         "eps0_mm": float(res.eps0[i]), "theta0_rad": float(res.theta0[i]),
         "mu": float(res.frame.mu[i]),
-        "clearance_ratio": float((res.frame.R[i] - res.frame.r[i]) / res.frame.R[i]),  # [4]
+        "clearance_ratio": float(res.frame.c[i]),  # [4]
         "same_sequence": closed == ex,
         "sequence": " > ".join(closed) + " | " + " > ".join(ex),
         "l2_rel": _rel(None if np.isnan(l2c) else float(l2c), exact.l2),
@@ -57,9 +57,9 @@ def verify_spec(spec: Spec, ev=None) -> list[dict]:
     res, s = ev.cases, ev.support
     rows = []
     for i in range(len(res)):
-        ex = simulate_exact(r=float(res.frame.r[i]), R=float(res.frame.R[i]), chamfer_width=spec.chamfer_width,
-                            chamfer_angle=spec.chamfer_angle, depth=spec.depth,
-                            mu=float(res.frame.mu[i]), Kx=s.Kx, Kt=s.Kt, Lg=s.Lg,
+        ex = simulate_exact(r=float(res.frame.r[i]), R=float(res.frame.R[i]),
+                            chamfer_width=spec.chamfer_width, chamfer_angle=spec.chamfer_angle,
+                            depth=spec.depth, mu=float(res.frame.mu[i]), Kx=s.Kx, Kt=s.Kt, Lg=s.Lg,
                             eps0=float(res.eps0[i]), theta0=float(res.theta0[i]))
         rows.append(compare_case(res, i, ex))
     return rows

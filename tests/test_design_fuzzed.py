@@ -409,11 +409,9 @@ max_contact_force = "87.55972693090685 N"
 
 
 def test_starts_cover_the_l_g_range_the_force_direction_leaves():
-    from rcc_opt.design.solve import lg_range
-
     r = design_toml(FORCE_DIRECTION_SPEC)
     assert r.status == "optimal", r.message
-    lo, hi = lg_range(r.problem)
+    lo, hi = r.problem.lg_range()
     assert lo == 0.0 and hi == pytest.approx(r.problem.lg_max_force_direction) and hi < 16
     assert support_grid(r.problem, 9)["Lg"].max() == pytest.approx(hi)
     assert r.objective < 1.663 and r.support["Lg"] == pytest.approx(hi, rel=1e-6)

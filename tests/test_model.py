@@ -542,12 +542,26 @@ def test_template_graphs_built_fast_equal_the_operator_built_ones():
     assert n >= 40
 
 
+def _end_tilt(p, seg) -> np.ndarray:
+    """Largest |theta| at the start and end of every configuration, evaluated anew (the
+    reference for Peaks.end_tilt)."""
+    out = np.zeros(seg.code.shape[0])
+    for k in range(seg.code.shape[1]):
+        ck = seg.code[:, k]
+        rows = np.flatnonzero((ck >= 0) & (ck != cf.BLOCKED))
+        for l in (seg.start[rows, k], seg.end[rows, k]):
+            if rows.size:
+                th = ins.evaluate_codes(ck[rows], l, p, rows)["theta"]
+                out[rows] = np.fmax(out[rows], np.abs(th))
+    return out
+
+
 def test_max_tilt_of_the_configuration_ends_decides_the_tilt_test_of_the_dense_history():
     """max_tilt (the configurations' ends) against |theta| on a dense depth grid, chamfer phase
     included, at |theta0| <= 0.03 rad (the error boxes of problems/ are 0.1-0.6 deg): below
     theta_m at the ends, below it everywhere (an interior one-point peak may exceed the ends,
-    but under cD/l).  Larger initial tilts have rare counterexamples (cases.max_tilt's
-    docstring); random cases of every sign family, supports down to a soft K_theta."""
+    but under cD/l).  Larger initial tilts have rare counterexamples (the tilt note in
+    rcc_opt/model/cases.py); random cases of every sign family, supports down to a soft K_theta."""
     from rcc_opt.model.cases import default_depths
 
     rng = np.random.default_rng(21)
@@ -557,9 +571,7 @@ def test_max_tilt_of_the_configuration_ends_decides_the_tilt_test_of_the_dense_h
     res = evaluate_cases(**kw, eps0=rng.uniform(-1.5, 1.5, N), theta0=rng.uniform(-0.03, 0.03, N))
     p = res.frame
     theta_m = ins.wobble_limit(p.c)
-    from rcc_opt.model.cases import max_tilt  # the peaks' by-product is the function's value
-
-    assert np.array_equal(max_tilt(p, res.segments), res.max_tilt)
+    assert np.array_equal(_end_tilt(p, res.segments), res.max_tilt)  # the peaks' by-product
     low = 0
     for i in range(N):
         if not res.chamfer_crossed[i]:

@@ -561,9 +561,7 @@ class DesignNLP:
                     # IPOPT meets the force_direction rows to its tolerance (1e-9 rad over, on a
                     # random spec, where it binds); the rows are bounds on L_g alone, so the
                     # support is clipped onto them and the numeric check sees them met
-                    from .solve import lg_range
-
-                    lo, hi = lg_range(self.problem)
+                    lo, hi = self.problem.lg_range()
                 out[v] = float(np.clip(x * self.Lref if v == "Lg" else np.exp(x), lo, hi))
         return out
 

@@ -138,6 +138,19 @@ class RobustProblem:
         lmin = max(r for r, _ in self.radii) * (2 * max(self.mu) - 1 / np.tan(phi))
         return float(lmin) if lmin > 0 else None
 
+    def lg_range(self) -> tuple[float, float]:
+        """The L_g bounds narrowed to the force direction's bounds [60], [69] where they bind
+        (outside them every support fails force_direction, so grids, start spacing and the
+        NLP's clipping stop there); an empty intersection gives the nearer bound (the precheck
+        says so)."""
+        lo, hi = self.bounds["Lg"]
+        lmax, lmin = self.lg_max_force_direction, self.lg_min_force_direction
+        if lmax is not None:
+            hi = min(hi, max(lo, lmax))
+        if lmin is not None:
+            lo = max(lo, min(hi, lmin))
+        return lo, hi
+
     # -- payload sag ---------------------------------------------------------------------------
     def sag(self, Kx, Kt, Lg):
         """Static deflection of the support under the payload: (tip shift mm, tilt rad).

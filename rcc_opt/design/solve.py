@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..model.insertion import wobble_limit
 from .nlp import MAX_ITER, PHASE1_MAX_ITER, DesignNLP, identify_templates
 from .problem import SPEC_KEY, UNIT_OF, UNITS, VARIABLES, RobustProblem, Scenarios, build_problem
 
@@ -183,12 +184,13 @@ def precheck(problem: RobustProblem) -> list[tuple[str, str]]:
                     f"the compliance centre or align the insertion force better"))
     c_min = min((R - r) / R for r, R in problem.radii)
     t_max = max(abs(a) for a in problem.angular)
-    if problem.payload_force == 0 and t_max >= np.sqrt(2 * c_min):
+    theta_m = float(wobble_limit(c_min))  # [15]
+    if problem.payload_force == 0 and t_max >= theta_m:
         # the tilt test of model_valid (model/cases.py, max_tilt) at the box's largest angular
         # error, which every case starts from whatever the support (no payload sag)
         out.append(("model_validity",
                     f"angular error {np.degrees(t_max):.4g} deg is not below the wobble limit "
-                    f"theta_m = sqrt(2c) = {np.degrees(np.sqrt(2 * c_min)):.4g} deg [15] at the "
+                    f"theta_m = sqrt(2c) = {np.degrees(theta_m):.4g} deg [15] at the "
                     f"smallest clearance c = {c_min:.4g}: a peg tilted so far is outside the "
                     f"closed forms' range for every support; reduce the angular error or "
                     f"increase the clearance"))
@@ -214,26 +216,14 @@ def precheck(problem: RobustProblem) -> list[tuple[str, str]]:
     return out
 
 
-def lg_range(problem: RobustProblem) -> tuple[float, float]:
-    """The L_g bounds narrowed to the force direction's bounds [60], [69] where they bind
-    (outside them every support fails force_direction, so grids, start spacing and the NLP's
-    clipping stop there); an empty intersection gives the nearer bound (the precheck says so)."""
-    lo, hi = problem.bounds["Lg"]
-    lmax, lmin = problem.lg_max_force_direction, problem.lg_min_force_direction
-    if lmax is not None:
-        hi = min(hi, max(lo, lmax))
-    if lmin is not None:
-        lo = max(lo, min(hi, lmin))
-    return lo, hi
-
-
 def support_grid(problem: RobustProblem, n: int) -> dict:
-    """An n^3 grid over the support bounds: log-spaced stiffnesses, linear L_g over lg_range
+    """An n^3 grid over the support bounds: log-spaced stiffnesses, linear L_g over
+    RobustProblem.lg_range
     (a random spec with a force-direction bound of 15.2 mm on a 0-100 mm range had 2 of 9 L_g
     values below it, and every start ended at L_g = 0, 2.9 % above the optimum at 15.2 mm)."""
     axes = []
     for v in VARIABLES:
-        lo, hi = lg_range(problem) if v == "Lg" else problem.bounds[v]
+        lo, hi = problem.lg_range() if v == "Lg" else problem.bounds[v]
         if lo == hi:
             axes.append(np.array([lo]))
         elif v == "Lg":
@@ -550,19 +540,20 @@ def _screen(problem: RobustProblem, sup: dict, extra: list, sc: Scenarios):
 
 def _distinct_lg(problem: RobustProblem, sup: dict, order, k: int, avoid=()) -> list[dict]:
     """The first k supports of grid ``sup`` in ``order`` whose L_g differ pairwise by more than
-    a fifth of the L_g range's top (lg_range), skipping any at a support in ``avoid``."""
+    a fifth of the L_g range's top (RobustProblem.lg_range), skipping any at a support in
+    ``avoid``."""
     return [x for _, x in _distinct_lg_rows(problem, sup, order, k, avoid)]
 
 
 def _distinct_lg_rows(problem: RobustProblem, sup: dict, order, k: int, avoid=()) -> list:
     """:func:`_distinct_lg` as (grid index, support) pairs."""
     picked: list = []
+    spacing = 0.2 * max(problem.lg_range()[1], 1e-9)
     for i in order:
         x = {v: float(sup[v][i]) for v in VARIABLES}
         if any(_same_support(problem, x, y) for y in avoid):
             continue
-        if all(abs(x["Lg"] - y["Lg"]) > 0.2 * max(lg_range(problem)[1], 1e-9)
-               for _, y in picked):
+        if all(abs(x["Lg"] - y["Lg"]) > spacing for _, y in picked):
             picked.append((int(i), x))
         if len(picked) == k:
             break

@@ -32,10 +32,10 @@ class CaseResults:
     wobble_ok: |theta2| < theta_m = sqrt(2c) [15] (small-angle two-point geometry exists).
     jamming_angle: largest insertion-force direction error that still slides [69].
     max_tilt: largest |theta| at the ends of the configurations (first contact, the chamfer
-      bottom, every transition, the hole depth), rad: see :func:`max_tilt`.
+      bottom, every transition, the hole depth), rad: see the tilt note above _first_two_point.
     model_valid: the one-point denominator of [10]-[11] stays positive (K_theta > K_x (mu r)^2/4),
       the sequence closed within the segment budget, and max_tilt < theta_m = sqrt(2c) [15]
-      (a departure from the paper, see :func:`max_tilt`).
+      (a departure from the paper, see the tilt note).
     """
 
     frame: Frame
@@ -99,39 +99,26 @@ def cone_wedge(l2, theta2, D, mu):
     return np.arctan(l2 / D) + np.abs(theta2) < np.arctan(mu)
 
 
-def max_tilt(p, seg: ins.Segments) -> np.ndarray:
-    """Largest |theta| (rad) of each case at the ends of its configurations.
-
-    Not in the paper: its closed forms are small-angle, and a support soft in rotation for its
-    lateral stiffness (the chamfer denominator of [7], [8], [74] near zero) can give tilts far
-    outside that range while every success test passes: K_x = 7 N/mm, K_theta = 50 N mm/rad,
-    L_g = 1 mm gave -16.6 rad at the chamfer bottom and 'success', while the exact-geometry
-    solver wedges at 0.67 rad.  A peg tilted by theta >= theta_m = sqrt(2c) [15] cannot lie in
-    the hole with both sides crossing the hole top (exact geometry: l sin(theta) + d =
-    D cos(theta) has no solution beyond acos(d/D) = theta_m (1 + O(c))); at shallow depth, with
-    the far bottom corner still above the top, a one-point state can (l < about d tan(theta)).
-    So ``model_valid`` requiring max_tilt < theta_m is a conservative proxy for the closed
-    forms' range, not a proof: of 25 random cases failing on tilt alone at 1-1.5 theta_m, the
-    exact solver inserted within 5 % in 8 (review of ee22dcb); it catches disagreements of up
-    to 130x.  theta is linear in the chamfer travel and monotone in two-point contact (cD/l
-    [14]), constant in tip contact and zero in line contact; inside a one-point lip state it
-    can peak between the ends ([10], a ratio of a linear to a quadratic in l), above theta_m
-    only where l < R sqrt(2c) (beyond, l |theta| <= cD keeps it below).  Such an interior peak
-    above theta_m with both ends below occurred in about 30 of 800,000 random cases, all with
-    |theta0| > theta_m / 2, and the exact solver agreed with 30 of 32 of them within 2 % (the
-    review): the ends are what is tested.
-    """
-    N, K = seg.code.shape
-    out = np.zeros(N)
-    for k in range(K):
-        ck = seg.code[:, k]
-        rows = np.flatnonzero((ck >= 0) & (ck != cf.BLOCKED))
-        if rows.size == 0:
-            continue
-        for l in (seg.start[rows, k], seg.end[rows, k]):
-            th = ins.evaluate_codes(ck[rows], l, p, rows)["theta"]
-            out[rows] = np.fmax(out[rows], np.abs(th))
-    return out
+# The tilt test of model_valid: max_tilt, the largest |theta| (rad) of each case at the ends of
+# its configurations, below theta_m.  It comes from the peaks' own evaluations (Peaks.end_tilt).
+# Not in the paper: its closed forms are small-angle, and a support soft in rotation for its
+# lateral stiffness (the chamfer denominator of [7], [8], [74] near zero) can give tilts far
+# outside that range while every success test passes: K_x = 7 N/mm, K_theta = 50 N mm/rad,
+# L_g = 1 mm gave -16.6 rad at the chamfer bottom and 'success', while the exact-geometry
+# solver wedges at 0.67 rad.  A peg tilted by theta >= theta_m = sqrt(2c) [15] cannot lie in
+# the hole with both sides crossing the hole top (exact geometry: l sin(theta) + d =
+# D cos(theta) has no solution beyond acos(d/D) = theta_m (1 + O(c))); at shallow depth, with
+# the far bottom corner still above the top, a one-point state can (l < about d tan(theta)).
+# So ``model_valid`` requiring max_tilt < theta_m is a conservative proxy for the closed
+# forms' range, not a proof: of 25 random cases failing on tilt alone at 1-1.5 theta_m, the
+# exact solver inserted within 5 % in 8 (review of ee22dcb); it catches disagreements of up
+# to 130x.  theta is linear in the chamfer travel and monotone in two-point contact (cD/l
+# [14]), constant in tip contact and zero in line contact; inside a one-point lip state it
+# can peak between the ends ([10], a ratio of a linear to a quadratic in l), above theta_m
+# only where l < R sqrt(2c) (beyond, l |theta| <= cD keeps it below).  Such an interior peak
+# above theta_m with both ends below occurred in about 30 of 800,000 random cases, all with
+# |theta0| > theta_m / 2, and the exact solver agreed with 30 of 32 of them within 2 % (the
+# review): the ends are what is tested.
 
 
 def _first_two_point(seg: ins.Segments):
@@ -176,9 +163,10 @@ def evaluate_cases(*, r, R, chamfer_width, chamfer_angle, depth, mu, Kx, Kt, Lg,
                                       (2 * p.R)[:, None], p.mu[:, None])).any(axis=1)
     crossed = ins.chamfer_crossable(p) | (p.e <= p.cR)
     jamming = np.where(np.isfinite(Fmax), pk.insertion_force > Fmax, False)
-    wobble_ok = ~has2 | (np.abs(theta2) < ins.wobble_limit(p.c))
-    tilt = pk.end_tilt  # = max_tilt(p, seg), from the peaks' own evaluations
-    valid = (p.Kt > p.Kx * (p.mu * p.r) ** 2 / 4) & seg.complete & (tilt < ins.wobble_limit(p.c))
+    theta_m = ins.wobble_limit(p.c)  # [15]
+    wobble_ok = ~has2 | (np.abs(theta2) < theta_m)
+    tilt = pk.end_tilt  # the tilt note above
+    valid = (p.Kt > p.Kx * (p.mu * p.r) ** 2 / 4) & seg.complete & (tilt < theta_m)
     return CaseResults(
         frame=p, sigma=sigma, depth=depth, max_insertion_force=Fmax, segments=seg, l2=l2, l2p=l2p,
         theta2=theta2, lstar=lstar,
@@ -267,7 +255,7 @@ def case_record(res: CaseResults, i: int) -> dict:
         "eps0_mm": _num(res.eps0[i]),
         "theta0_rad": _num(res.theta0[i]),
         "mu": _num(res.frame.mu[i]),
-        "clearance_ratio": _num((res.frame.R[i] - res.frame.r[i]) / res.frame.R[i]),  # [4]
+        "clearance_ratio": _num(res.frame.c[i]),  # [4]
         "configurations": res.configurations(i),
         "l2_mm": _num(res.l2[i]),
         "l2p_mm": _num(res.l2p[i]),

@@ -16,6 +16,7 @@ from .. import __version__
 from ..design.record import status_detail
 from ..design.seed import LG_FLOOR_MM
 from ..design.solve import cost_verb
+from ..evaluate import clearance_varies
 from . import figures as F
 from . import physics as P
 from .doc import Bullets, Drawing, Equation, Equations, Figure, Heading, Para, Table, Title
@@ -487,7 +488,7 @@ def evaluate_document(evaluation) -> list:
     b.append(Para(f"Verdict: {evaluation.verdict()} (a case fails when it does not cross the "
                   f"chamfer, wedges [49], jams or leaves the model's validity)."))
     cases = rec["cases"]
-    bands = len({c["clearance_ratio"] for c in cases}) > 1  # peg or hole diameter bands
+    bands = clearance_varies(cases)  # peg or hole diameter bands
     b.append(Table(["#", "eps0", "theta0", "mu", *(["c"] if bands else []), "configurations", "l2",
                     "l2'", "theta2", "l*"], [
         [str(k + 1), fmt(c["eps0_mm"], "mm"), deg(c["theta0_rad"]), num(c["mu"]),
