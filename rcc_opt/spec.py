@@ -301,7 +301,9 @@ class _Range:
 
 
 def _num(x: float | None) -> str:
-    return "" if x is None else f"{x:g}"
+    """x as %g with a plain exponent: 1e9, 1e-6 (not 1e+09, 1e-06)."""
+    return "" if x is None else re.sub(r"e([+-])0*(\d)", lambda m: "e" + m.group(1).lstrip("+")
+                                        + m.group(2), f"{x:g}")
 
 
 _ANY = _Range()
@@ -318,17 +320,26 @@ class _Key:
     required: bool = True
 
 
-_POS_MM = _Range(lo=0, lo_open=True, unit="mm")
-_NONNEG_MM = _Range(lo=0, unit="mm")
+# Plausibility bounds: every length at most 10 m, every force at most 1e9 N, stiffnesses within
+# windows of 15 orders of magnitude.  Nothing physical lies outside them, and values far outside
+# (a fuzz review's K_x = 1e-300 N/mm, 1e300 mm diameters, a 1e300 m/s^2 acceleration) overflowed
+# deep in the model (NaN in design.json, exit 4) instead of failing here, at the key.  The
+# corners of these windows evaluate and design with finite results (tests/test_spec.py).
+LEN_MAX_MM = 1e4
+_POS_MM = _Range(lo=0, lo_open=True, hi=LEN_MAX_MM, unit="mm")
+_NONNEG_MM = _Range(lo=0, hi=LEN_MAX_MM, unit="mm")
+_SIGNED_MM = _Range(lo=-LEN_MAX_MM, hi=LEN_MAX_MM, unit="mm")
+_DIAMETER_MM = _Range(lo=0.01, hi=LEN_MAX_MM, unit="mm")
+_FORCE_N = _Range(0, True, 1e9, unit="N")
 
 _SCHEMA: dict[str, dict[str, _Key]] = {
     "peg": {
-        "diameter": _Key("length", '"12.672 mm"', 'give the peg diameter, e.g. "12.672 mm"',
-                         _POS_MM, "yes"),
+        "diameter": _Key("length", '"12.672 mm"', 'give the peg diameter, 0.01 mm to 10 m, e.g. "12.672 mm"',
+                         _DIAMETER_MM, "yes"),
     },
     "hole": {
-        "diameter": _Key("length", '"0.5002 in"', 'give the hole diameter, e.g. "0.5002 in"',
-                         _POS_MM, "yes"),
+        "diameter": _Key("length", '"0.5002 in"', 'give the hole diameter, 0.01 mm to 10 m, e.g. "0.5002 in"',
+                         _DIAMETER_MM, "yes"),
         "chamfer_width": _Key("length", '"2 mm"',
                               'give the chamfer width (0 for no chamfer), e.g. "2 mm"', _NONNEG_MM),
         "chamfer_angle": _Key("angle", '"45 deg"',
@@ -346,7 +357,7 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
         "lateral": _Key("length", '"1.35 mm"',
                         'give the half-width h of the lateral error box [-h, h], e.g. "1.35 mm", '
                         'or signed bounds {min = "-1 mm", max = "1 mm"}',
-                        _NONNEG_MM, "halfwidth", _ANY),
+                        _NONNEG_MM, "halfwidth", _SIGNED_MM),
         "angular": _Key("angle", '"0.5 deg"',
                         'give the half-width h of the angular error box [-h, h], e.g. "0.5 deg", '
                         'or signed bounds {min = "-0.5 deg", max = "0.5 deg"}',
@@ -355,28 +366,32 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
     },
     "support": {
         "lateral_stiffness": _Key("lateral_stiffness", '"7 N/mm"',
-                                  'give a positive stiffness, e.g. "7 N/mm" or {min = "1 N/mm", max = "50 N/mm"}',
-                                  _Range(0, True, unit="N/mm"), "yes"),
+                                  'give a stiffness of 1e-6 to 1e9 N/mm, e.g. "7 N/mm" or '
+                                  '{min = "1 N/mm", max = "50 N/mm"}',
+                                  _Range(1e-6, False, 1e9, unit="N/mm"), "yes"),
         "angular_stiffness": _Key("angular_stiffness", '"53000 N*mm/rad"',
-                                  'give a positive stiffness, e.g. "53000 N*mm/rad" or "53 N*m/rad"',
-                                  _Range(0, True, unit="N*mm/rad"), "yes"),
+                                  'give a stiffness of 1e-3 to 1e12 N*mm/rad, e.g. "53000 N*mm/rad" '
+                                  'or "53 N*m/rad"',
+                                  _Range(1e-3, False, 1e12, unit="N*mm/rad"), "yes"),
         "compliance_center": _Key("length", '"45 mm"',
                                   'give the compliance centre height above the peg tip, e.g. "45 mm"',
                                   _NONNEG_MM, "yes"),
     },
     "machine": {
-        "max_insertion_force": _Key("force", '"100 N"', 'give a positive force, e.g. "100 N"',
-                                    _Range(0, True, unit="N")),
+        "max_insertion_force": _Key("force", '"100 N"',
+                                    'give a positive force up to 1e9 N, e.g. "100 N"', _FORCE_N),
         "force_direction_error": _Key("angle", '"2 deg"',
                                       'give the angle between applied force and insertion axis, e.g. "2 deg"',
                                       _Range(0, False, 90, True, "deg", _DEG), required=False),
     },
     "limits": {
-        "max_contact_force": _Key("force", '"50 N"', 'give a positive force, e.g. "50 N"',
-                                  _Range(0, True, unit="N"), required=False),
+        "max_contact_force": _Key("force", '"50 N"',
+                                  'give a positive force up to 1e9 N, e.g. "50 N"', _FORCE_N,
+                                  required=False),
     },
     "payload": {
-        "mass": _Key("mass", '"0.5 kg"', 'give a positive mass, e.g. "0.5 kg"', _Range(0, True, unit="kg")),
+        "mass": _Key("mass", '"0.5 kg"', 'give a positive mass up to 1e5 kg, e.g. "0.5 kg"',
+                     _Range(0, True, 1e5, unit="kg")),
         "com_distance": _Key("length", '"30 mm"',
                              "give the distance of the centre of mass from the compliance centre "
                              'toward the robot, e.g. "30 mm"', _NONNEG_MM),
@@ -384,15 +399,17 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
                             'give the angle between insertion axis and gravity, e.g. "90 deg"',
                             _Range(0, False, 180, False, "deg", _DEG), required=False),
         "lateral_acceleration": _Key("acceleration", '"2 m/s^2"',
-                                     'give a finite acceleration, e.g. "2 m/s^2"', required=False),
+                                     'give an acceleration of at most 1000 m/s^2 either way, e.g. "2 m/s^2"',
+                                     _Range(-1000, False, 1000, False, "m/s^2", 1000.0),
+                                     required=False),
     },
     "distribution": {
         "lateral_sigma": _Key("length", '"0.3 mm"', 'give a standard deviation >= 0, e.g. "0.3 mm"',
                               _NONNEG_MM, required=False),
         "angular_sigma": _Key("angle", '"0.1 deg"', 'give a standard deviation >= 0, e.g. "0.1 deg"',
-                              _Range(0, unit="deg", scale=_DEG), required=False),
-        "friction_sigma": _Key("dimensionless", "0.02", "give a standard deviation >= 0, e.g. 0.02",
-                               _Range(0), required=False),
+                              _Range(0, False, 90, False, "deg", _DEG), required=False),
+        "friction_sigma": _Key("dimensionless", "0.02", "give a standard deviation in [0, 2], e.g. 0.02",
+                               _Range(0, False, 2), required=False),
         "clearance_sigma": _Key("length", '"5 um"',
                                 'give the standard deviation of the diametral clearance, e.g. "5 um"',
                                 _NONNEG_MM, required=False),
@@ -400,7 +417,8 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
 }
 
 _CASE_KEYS = {
-    "lateral": _Key("length", '"1.35 mm"', 'give the signed lateral error, e.g. "1.35 mm"'),
+    "lateral": _Key("length", '"1.35 mm"', 'give the signed lateral error, e.g. "1.35 mm"',
+                    _SIGNED_MM),
     "angular": _Key("angle", '"0 deg"', 'give the signed angular error, e.g. "0.5 deg"',
                     _Range(-90, True, 90, True, "deg", _DEG)),
 }

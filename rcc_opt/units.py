@@ -237,7 +237,9 @@ def _new_registry():
 # to evaluate with Python integers.
 _MAX_STRING = 200
 _DIGIT_COMMA = re.compile(r"\d\s*,\s*\d")
-_LEADING_ZERO = re.compile(r"(?<![\w.])0+[1-9]\d*(?![\d.eEjJ])", re.ASCII)
+# not after an exponent's sign: "9.84e-05" is one float token (Python's repr writes small floats
+# so; a fuzz spec's "9.842212737896375e-05 deg" was refused as a leading-zero integer)
+_LEADING_ZERO = re.compile(r"(?<![\w.])(?<![eE][+-])0+[1-9]\d*(?![\d.eEjJ])", re.ASCII)
 _POWER = re.compile(r"\*\*|\^")
 _SMALL_EXPONENT = re.compile(r"\s*\(?\s*[+-]?\s*(\d+(?:\.\d*)?(?:[eE][+-]?\d+)?)\s*\)?\s*")
 

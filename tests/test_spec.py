@@ -248,6 +248,12 @@ def test_spec_is_frozen_and_hashable():
         ("support.angular_stiffness", 53000, "angular_stiffness", 53000.0),
         ("machine.max_insertion_force", "3 lbf", "max_insertion_force", 13.3446648),
         ("machine.max_insertion_force", "0.1 kN", "max_insertion_force", 100.0),
+        # an exponent with a leading zero, as Python's repr writes small floats: once refused
+        # as a leading-zero integer (a fuzz spec's angular error)
+        ("hole.chamfer_angle", "9.842212737896375e-05 deg", "chamfer_angle",
+         9.842212737896375e-05 * DEG),
+        ("hole.depth", "1e-05 m", "depth", 0.01),
+        ("hole.depth", "2.5E+01 mm", "depth", 25.0),
     ],
 )
 def test_conversions(key, value, field, expected):
@@ -509,20 +515,20 @@ ERROR_CASES = [
     # out of range
     ("hole.chamfer_angle", "0 deg", r"^hole\.chamfer_angle = \"0 deg\": must be strictly between 0 and 90 deg"),
     ("hole.chamfer_angle", 2, r"^hole\.chamfer_angle = 2: must be strictly between 0 and 90 deg \(got 114\.592 deg\)"),
-    ("hole.chamfer_width", "-1 mm", r"^hole\.chamfer_width = \"-1 mm\": must be >= 0 mm"),
-    ("hole.depth", 0, r"^hole\.depth = 0: must be > 0 mm"),
-    ("peg.diameter", "-1 mm", r"^peg\.diameter = \"-1 mm\": must be > 0 mm"),
+    ("hole.chamfer_width", "-1 mm", r"^hole\.chamfer_width = \"-1 mm\": must be between 0 and 10000 mm \(inclusive\)"),
+    ("hole.depth", 0, r"^hole\.depth = 0: must be in \(0, 10000\] mm"),
+    ("peg.diameter", "-1 mm", r"^peg\.diameter = \"-1 mm\": must be between 0\.01 and 10000 mm \(inclusive\)"),
     ("contact.friction", 2, r"^contact\.friction = 2: must be in \[0, 2\)"),
     ("contact.friction", {"min": -0.1, "max": 0.1}, r"^contact\.friction\.min = -0\.1: must be in \[0, 2\)"),
-    ("errors.lateral", "-1 mm", r"^errors\.lateral = \"-1 mm\": as a half-width h of the box \[-h, h\], must be >= 0 mm"),
+    ("errors.lateral", "-1 mm", r"^errors\.lateral = \"-1 mm\": as a half-width h of the box \[-h, h\], must be between 0 and 10000 mm \(inclusive\)"),
     ("errors.angular", "90 deg", r"^errors\.angular = \"90 deg\": as a half-width .*must be in \[0, 90\) deg"),
     ("errors.angular", {"min": "-91 deg", "max": 0}, r"^errors\.angular\.min = \"-91 deg\": must be strictly between -90 and 90 deg"),
-    ("support.lateral_stiffness", "0 N/mm", r"^support\.lateral_stiffness = \"0 N/mm\": must be > 0 N/mm"),
-    ("support.angular_stiffness", {"min": 0, "max": 1}, r"^support\.angular_stiffness\.min = 0: must be > 0 N\*mm/rad"),
-    ("support.compliance_center", "-1 mm", r"^support\.compliance_center = \"-1 mm\": must be >= 0 mm"),
-    ("machine.max_insertion_force", "0 N", r"^machine\.max_insertion_force = \"0 N\": must be > 0 N"),
+    ("support.lateral_stiffness", "0 N/mm", r"^support\.lateral_stiffness = \"0 N/mm\": must be between 1e-6 and 1e9 N/mm \(inclusive\)"),
+    ("support.angular_stiffness", {"min": 0, "max": 1}, r"^support\.angular_stiffness\.min = 0: must be between 0\.001 and 1e12 N\*mm/rad \(inclusive\)"),
+    ("support.compliance_center", "-1 mm", r"^support\.compliance_center = \"-1 mm\": must be between 0 and 10000 mm \(inclusive\)"),
+    ("machine.max_insertion_force", "0 N", r"^machine\.max_insertion_force = \"0 N\": must be in \(0, 1e9\] N"),
     ("machine.force_direction_error", "90 deg", r"^machine\.force_direction_error = \"90 deg\": must be in \[0, 90\) deg"),
-    ("limits.max_contact_force", "-5 N", r"^limits\.max_contact_force = \"-5 N\": must be > 0 N"),
+    ("limits.max_contact_force", "-5 N", r"^limits\.max_contact_force = \"-5 N\": must be in \(0, 1e9\] N"),
     ("errors.case[0].angular", "90 deg", r"^errors\.case\[0\]\.angular = \"90 deg\": must be strictly between -90 and 90 deg"),
     # min > max
     ("support.lateral_stiffness", {"min": 10, "max": 5},
@@ -570,15 +576,15 @@ ERROR_CASES = [
     ("errors.distribution", {"kind": "uniform", "lateral_sigma": 0.1},
      r"^errors\.distribution\.lateral_sigma = 0\.1: only used with kind = \"normal\""),
     ("errors.distribution", {"kind": "normal", "lateral_sigma": "-1 mm", "angular_sigma": 0},
-     r"^errors\.distribution\.lateral_sigma = \"-1 mm\": must be >= 0 mm"),
+     r"^errors\.distribution\.lateral_sigma = \"-1 mm\": must be between 0 and 10000 mm \(inclusive\)"),
     # payload
     ("payload", {"mass": 1, "com_distance": 1},
      r"^payload: give exactly one of orientation and lateral_acceleration \(neither is given\)"),
     ("payload", {"mass": 1, "com_distance": 1, "orientation": 0, "lateral_acceleration": 0},
      r"^payload = .*give exactly one of orientation and lateral_acceleration \(both are given\)"),
     ("payload", {"com_distance": 1, "orientation": 0}, r"^payload\.mass: missing required key"),
-    ("payload", {"mass": "0 kg", "com_distance": 1, "orientation": 0}, r"^payload\.mass = \"0 kg\": must be > 0 kg"),
-    ("payload", {"mass": 1, "com_distance": "-1 mm", "orientation": 0}, r"^payload\.com_distance = .*must be >= 0 mm"),
+    ("payload", {"mass": "0 kg", "com_distance": 1, "orientation": 0}, r"^payload\.mass = \"0 kg\": must be in \(0, 100000\] kg"),
+    ("payload", {"mass": 1, "com_distance": "-1 mm", "orientation": 0}, r"^payload\.com_distance = .*must be between 0 and 10000 mm \(inclusive\)"),
     ("payload", {"mass": 1, "com_distance": 1, "orientation": "181 deg"},
      r"^payload\.orientation = \"181 deg\": must be between 0 and 180 deg \(inclusive\)"),
     ("payload", {"mass": "1 N", "com_distance": 1, "orientation": 0}, r"^payload\.mass = \"1 N\": wrong dimension: expected a mass"),
@@ -685,7 +691,7 @@ def test_with_value_replaces_and_revalidates():
     assert s.raw["errors"]["lateral"] == "1.35 mm"
     assert s2.name == "base" and s2.source == "base.toml"
     assert s2.sha256 != s.sha256
-    with pytest.raises(SpecError, match=r"^hole\.depth = \"-3 mm\": must be > 0 mm"):
+    with pytest.raises(SpecError, match=r"^hole\.depth = \"-3 mm\": must be in \(0, 10000\] mm"):
         with_value(s, "hole.depth", "-3 mm")
     assert s.with_value("hole.depth", 10).depth == 10.0
 
@@ -981,3 +987,89 @@ def test_a_name_that_is_not_one_folder_name_is_refused(name, rule):
                                                         f"folder reports/<name>/; fix: give a")):
         parse_spec(raw)
     assert parse_spec({**MINIMAL, "name": "press fit, 12 mm (v2)"}).name == "press fit, 12 mm (v2)"
+
+
+# ---------------------------------------------------------------------------
+# Plausibility windows: absurd magnitudes fail at their key, the windows' corners compute
+# ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize("key, value, rule", [
+    ("peg.diameter", "1e300 mm", r"must be between 0\.01 and 10000 mm"),
+    ("hole.diameter", "0.001 mm", r"must be between 0\.01 and 10000 mm"),
+    ("hole.depth", "1e300 mm", r"must be in \(0, 10000\] mm"),
+    ("hole.chamfer_width", "11 m", r"must be between 0 and 10000 mm"),
+    ("errors.lateral", {"min": "-1e300 mm", "max": "1 mm"}, r"must be between -10000 and 10000 mm"),
+    ("support.lateral_stiffness", "1e-300 N/mm", r"must be between 1e-6 and 1e9 N/mm"),
+    ("support.lateral_stiffness", {"min": "1 N/mm", "max": "1e300 N/mm"}, r"1e-6 and 1e9 N/mm"),
+    ("support.angular_stiffness", "1e13 N*mm/rad", r"must be between 0\.001 and 1e12 N\*mm/rad"),
+    ("support.compliance_center", {"min": 0, "max": "1e300 mm"}, r"must be between 0 and 10000 mm"),
+    ("machine.max_insertion_force", "1e300 N", r"must be in \(0, 1e9\] N"),
+    ("limits.max_contact_force", "2e9 N", r"must be in \(0, 1e9\] N"),
+    ("payload", {"mass": "1e6 kg", "com_distance": 1, "orientation": 0}, r"must be in \(0, 100000\] kg"),
+    ("payload", {"mass": 1, "com_distance": 1, "lateral_acceleration": "1e300 m/s^2"},
+     r"must be between -1000 and 1000 m/s\^2"),
+])
+def test_values_beyond_the_plausibility_windows_are_refused_at_their_key(key, value, rule):
+    # before, K_x = 1e-300 N/mm or 1e300 mm diameters passed the spec and overflowed in the
+    # model: NaN in design.json or exit 4 after the search
+    with pytest.raises(SpecError) as ei:
+        parse_spec(edit(MINIMAL, key, value))
+    msg = str(ei.value)
+    head = key if key != "payload" else "payload."
+    assert msg.startswith(head) and re.search(rule, msg), msg
+    assert "fix:" in msg
+
+
+WINDOW_CORNERS = {
+    "Kx low": {"support.lateral_stiffness": "1e-6 N/mm"},
+    "Kx high": {"support.lateral_stiffness": "1e9 N/mm"},
+    "Kt low": {"support.angular_stiffness": "1e-3 N*mm/rad"},
+    "Kt high": {"support.angular_stiffness": "1e12 N*mm/rad"},
+    "Lg high": {"support.compliance_center": "10 m"},
+    "small parts": {"peg.diameter": "0.01 mm", "hole.diameter": "0.01002 mm",
+                    "hole.chamfer_width": "0.002 mm", "errors.lateral": "0.001 mm",
+                    "hole.depth": "0.03 mm"},
+    "large parts": {"peg.diameter": "9990 mm", "hole.diameter": "10 m",
+                    "hole.chamfer_width": "200 mm", "errors.lateral": "100 mm",
+                    "hole.depth": "10 m"},
+    "forces high": {"machine.max_insertion_force": "1e9 N", "limits.max_contact_force": "1e9 N"},
+    "payload high": {"payload": {"mass": "1e5 kg", "com_distance": "10 m",
+                                 "lateral_acceleration": "1000 m/s^2"}},
+}
+
+
+def _finite_json(doc) -> dict:
+    """doc through JSON as the CLI writes it (allow_nan=False: NaN or inf raise)."""
+    return json.loads(json.dumps(doc, allow_nan=False))
+
+
+@pytest.mark.parametrize("corner", WINDOW_CORNERS)
+def test_the_corners_of_the_windows_evaluate_to_finite_results(corner):
+    from rcc_opt.evaluate import evaluate_spec
+
+    raw = MINIMAL
+    for key, value in WINDOW_CORNERS[corner].items():
+        raw = edit(raw, key, value)
+    doc = _finite_json(evaluate_spec(parse_spec(raw)).record())
+    assert doc["cases"] and all(c["peak_contact_force_N"] is None
+                                or math.isfinite(c["peak_contact_force_N"]) for c in doc["cases"])
+
+
+@pytest.mark.parametrize("corner", ["small parts", "payload high"])
+def test_designs_at_the_corners_of_the_windows_are_finite(corner):
+    from rcc_opt.design.record import design_record
+    from rcc_opt.design.solve import design
+
+    raw = edit(MINIMAL, "support", {"lateral_stiffness": {"min": "1 N/mm", "max": "100 N/mm"},
+                                    "angular_stiffness": {"min": "5000 N*mm/rad",
+                                                          "max": "1000000 N*mm/rad"},
+                                    "compliance_center": {"min": "0 mm", "max": "100 mm"}})
+    for key, value in WINDOW_CORNERS[corner].items():
+        raw = edit(raw, key, value)
+    doc = _finite_json(design_record(design(parse_spec(raw))))
+    # the small parts design; the 100-tonne payload sags past the chamfer: infeasible with its
+    # constraint named, not a crash or NaN
+    want = "optimal" if corner == "small parts" else "infeasible"
+    assert doc["status"] == want, doc["message"]
+    if want == "infeasible":
+        assert "chamfer_crossed" in doc["message"]
