@@ -109,7 +109,7 @@ def _note_other_run(out: Path, other: str, what: str) -> None:
 
 
 def _run_evaluate(args):
-    from .evaluate import evaluate_spec
+    from .evaluate import PAST_DEPTH, evaluate_spec, l2p_text
     from .io import check_output_dir, write_json_atomic, write_text_atomic
     from .model.cases import history
 
@@ -146,15 +146,19 @@ def _run_evaluate(args):
     for c in doc["cases"]:
         rows.append({**c, "theta0_deg": None if c["theta0_rad"] is None else math.degrees(c["theta0_rad"]),
                      "configurations": " > ".join(c["configurations"]),
+                     "l2p_text": l2p_text(c, spec.depth, _fmt(c["l2p_mm"])),
                      "ok": (c["chamfer_crossed"] and not c["wedging"] and not c["jamming"]
                             and c["model_valid"])})
     print_table(rows, [("eps0_mm", "eps0 mm"), ("theta0_deg", "theta0 deg"), ("mu", "mu"),
-                       *_clearance_column(rows), ("l2_mm", "l2 mm"), ("l2p_mm", "l2' mm"),
+                       *_clearance_column(rows), ("l2_mm", "l2 mm"), ("l2p_text", "l2' mm"),
                        ("lstar_mm", "l* mm"),
                        ("peak_insertion_force_N", "Fz peak N"), ("peak_insertion_depth_mm", "at mm"),
                        ("peak_contact_force_N", "f peak N"), ("peak_contact_depth_mm", "at mm"),
                        ("chamfer_crossed", "chamfer"), ("wedging", "wedge"), ("jamming", "jam"),
                        ("ok", "ok"), ("configurations", "configurations")])
+    if any(r["l2p_text"].endswith(PAST_DEPTH) for r in rows):
+        print(f"l2' past depth: the two-point contact lasts to the hole depth "
+              f"{_fmt(spec.depth)} mm; l2' is where it would end in a deeper hole")
     print(f"{spec.name}: {ev.verdict()}")
     if args.history:
         print(f"histories written to {args.history}/case_NN.csv")

@@ -78,6 +78,17 @@ def clearance_varies(cases) -> bool:
     return len({c["clearance_ratio"] for c in cases}) > 1
 
 
+PAST_DEPTH = " (past depth)"  # marks an l2' cell past the hole depth (console and report)
+
+
+def l2p_text(case: dict, depth: float, text: str) -> str:
+    """A table cell ``text`` of a case record's l2' [24], marked when it lies past the hole
+    depth: the two-point contact then lasts to the end of the insertion, and l2' is only where
+    it would end in a deeper hole (a review found "869" printed for a 30 mm hole)."""
+    v = case.get("l2p_mm")
+    return text + PAST_DEPTH if v is not None and v > depth else text
+
+
 def spec_support(spec: Spec) -> tuple[Support, list[str]]:
     """The spec's support; a range is replaced by its geometric (stiffness) or arithmetic (L_g)
     midpoint, with a note saying so."""

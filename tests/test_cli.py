@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from rcc_opt.units import format_value
-from specs import DRAPER_4B_SUPPORT
+from specs import DRAPER_4B_SUPPORT, WHITNEY_PARTS
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = sorted((ROOT / "problems").glob("*.toml"))
@@ -489,3 +489,33 @@ def test_an_angular_error_beyond_the_wobble_limit_is_infeasible_at_once(tmp_path
             "[15]") in p.stdout
     doc = json.loads((tmp_path / "o" / "design.json").read_text())
     assert doc["solver"]["status"] == "not run" and doc["constraints"][0]["name"] == "model_validity"
+
+
+WHITNEY_EVALUATE = 'name = "w"\n' + WHITNEY_PARTS + """\
+[errors]
+lateral = "1.35 mm"
+angular = "0 deg"
+""" + DRAPER_4B_SUPPORT
+
+
+def test_evaluate_marks_an_l2_prime_past_the_hole_depth(tmp_path):
+    """l2' [24] past the hole depth is where the two-point contact would end in a deeper hole:
+    the console and the report mark it (a review found 869 mm printed for a 30 mm hole), the
+    JSON keeps the closed-form value; the paper's 42 mm hole has no mark."""
+    from rcc_opt.evaluate import evaluate_spec
+    from rcc_opt.spec import load_spec
+
+    text = WHITNEY_EVALUATE.replace('depth = "42 mm"', 'depth = "10 mm"')
+    (tmp_path / "shallow.toml").write_text(text.replace('name = "w"', 'name = "shallow"'))
+    (tmp_path / "paper.toml").write_text(WHITNEY_EVALUATE)
+    p = cli("evaluate", "shallow.toml", "--format", "md", "--out", "s", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    l2p = [c["l2p_mm"] for c in evaluate_spec(load_spec(tmp_path / "shallow.toml")).record()["cases"]]
+    past = [v for v in l2p if v is not None and v > 10]
+    assert past and p.stdout.count("(past depth)") == len(past)
+    assert "l2' past depth: the two-point contact lasts to the hole depth 10 mm" in p.stdout
+    md = next((tmp_path / "s").glob("*.md")).read_text()
+    assert md.count("(past depth)") == len(past) and "l2' past depth" in md
+    q = cli("evaluate", "paper.toml", "--format", "md", "--out", "p", cwd=tmp_path)
+    assert q.returncode == 0 and "past depth" not in q.stdout
+    assert "past depth" not in next((tmp_path / "p").glob("*.md")).read_text()
