@@ -47,11 +47,11 @@ max_insertion_force = "100 N"
 """
 
 
-def design_toml(text: str):
-    """Design a spec given as TOML text."""
+def design_toml(text: str, **kw):
+    """Design a spec given as TOML text (kw: design's keywords)."""
     import tomllib
 
     from rcc_opt.design.solve import design
     from rcc_opt.spec import parse_spec
 
-    return design(parse_spec(tomllib.loads(text)))
+    return design(parse_spec(tomllib.loads(text)), **kw)

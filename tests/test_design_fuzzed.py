@@ -3,12 +3,14 @@
 Each test names the seed and case that exposed the defect, what went wrong and checks the
 design now ends as it must; where it claims a status the test checks it independently (a
 support grid over the box) rather than trusting the search."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from rcc_opt.design.problem import RobustProblem
 from rcc_opt.design.solve import certify, robust_value, support_grid, violated
-from specs import PAPER_BOUNDS, WHITNEY_PARTS, design_toml
+from specs import FREE_SUPPORT, PAPER_BOUNDS, WHITNEY_PARTS, design_toml
 
 
 def grid_best(problem, n: int, n_box: int = 9):
@@ -443,3 +445,61 @@ def test_a_steep_force_direction_bounds_l_g_below(lg_max):
         assert r.objective < 2.448
     else:  # the bounds leave no L_g that slides: the precheck says so
         assert r.status == "infeasible" and "needs L_g >= r (2 mu - cot phi)" in r.message
+
+
+# rich seed 7, case 48, K_x fixed at 27.5 N/mm.  A warm start outside the bounds (K_x = 21.5
+# N/mm, as a study's neighbour can be when a bound or a fixed K_x is swept) was run as given:
+# its run stopped at the start, unconverged, and that out-of-bounds support (22.7 N on the
+# certification) beat every in-bounds design, so the design ended "failed" at K_x = 21.5 N/mm
+FIXED_KX_SPEC = """
+name = "fixed_kx_warm_start"
+[peg]
+diameter = {min = "5.103874291793164 mm", max = "5.104370478906996 mm"}
+[hole]
+diameter = {min = "5.107106381399513 mm", max = "5.107602568513345 mm"}
+chamfer_width = "2.0827211857461885 mm"
+chamfer_angle = "43.90238879409253 deg"
+depth = "7.424169638162746 mm"
+[contact]
+friction = 0.06701200772057628
+[errors]
+lateral = {min = "-0.6182085345869903 mm", max = "0.6818586605322323 mm"}
+angular = {min = "-0.030040349811026188 deg", max = "0.028841182758940296 deg"}
+""" + FREE_SUPPORT.replace('"2 N/mm"', '"27.53782204122537 N/mm"') + """\
+[limits]
+max_contact_force = "81.29503963865807 N"
+"""
+
+
+def test_a_warm_start_outside_the_bounds_starts_on_them():
+    r = design_toml(FIXED_KX_SPEC, warm_start={"Kx": 21.5, "Kt": 12000.0, "Lg": 2.78})
+    assert r.status == "optimal", r.message
+    assert r.support["Kx"] == pytest.approx(27.53782204122537, rel=1e-12)
+    lo, hi = r.problem.bounds["Kt"]
+    assert lo <= r.support["Kt"] <= hi
+    assert not violated(certify(r.problem, r.support).margins)
+    assert r.problem.clip({"Kx": 1e3, "Kt": 1.0, "Lg": 50.0}) == {
+        "Kx": 27.53782204122537, "Kt": 5000.0, "Lg": 50.0}
+
+
+def test_a_narrow_feasible_l_g_band_is_screened_again_for_starts():
+    """The same spec without a warm start: feasible only below L_g ~ 10 mm of 0-100 mm, so the
+    start screen's L_g levels (0, 16.7, ...) left one feasible level, and every start ended in
+    the L_g = 0 basin at 29.05 N, 0.66 % above brute force (28.857 N at L_g = 4.6 mm).  The
+    zoomed screen's starts reach the basin at L_g = 6.1 mm."""
+    from rcc_opt.design.solve import design_starts
+
+    r = design_toml(FIXED_KX_SPEC)
+    assert r.status == "optimal", r.message
+    assert any(n.startswith("zoomed grid point") for n, _ in design_starts(r.problem))
+    assert r.objective < 28.857 and 4 < r.support["Lg"] < 8  # brute force's 28.857 N beaten
+    # the L_g = 0 basin the search ended in before, certified: worse
+    lg0 = certify(r.problem, {"Kx": r.support["Kx"], "Kt": 14146.97, "Lg": 0.0})
+    assert lg0.value == pytest.approx(29.046, abs=1e-3) and lg0.value > r.objective * 1.007
+    # where the first screen's feasible supports span the L_g range there is no second screen
+    from rcc_opt.design.problem import build_problem
+    from rcc_opt.spec import load_spec
+
+    root = Path(__file__).resolve().parents[1]
+    paper = build_problem(load_spec(root / "problems" / "design_paper.toml"))
+    assert not any(n.startswith("zoomed") for n, _ in design_starts(paper))

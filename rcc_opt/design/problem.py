@@ -109,6 +109,10 @@ class RobustProblem:
         lo, hi = self.bounds[v]
         return lo if lo == hi else None
 
+    def clip(self, support: dict) -> dict:
+        """``support`` moved onto the support bounds (a fixed parameter to its value)."""
+        return {v: float(np.clip(support[v], *self.bounds[v])) for v in VARIABLES}
+
     @property
     def lg_max_force_direction(self) -> float | None:
         """Largest L_g at which the force-direction error still slides, or None (no error given).

@@ -216,14 +216,14 @@ def precheck(problem: RobustProblem) -> list[tuple[str, str]]:
     return out
 
 
-def support_grid(problem: RobustProblem, n: int) -> dict:
+def support_grid(problem: RobustProblem, n: int, lg: tuple | None = None) -> dict:
     """An n^3 grid over the support bounds: log-spaced stiffnesses, linear L_g over
     RobustProblem.lg_range
     (a random spec with a force-direction bound of 15.2 mm on a 0-100 mm range had 2 of 9 L_g
     values below it, and every start ended at L_g = 0, 2.9 % above the optimum at 15.2 mm)."""
     axes = []
     for v in VARIABLES:
-        lo, hi = problem.lg_range() if v == "Lg" else problem.bounds[v]
+        lo, hi = (lg or problem.lg_range()) if v == "Lg" else problem.bounds[v]
         if lo == hi:
             axes.append(np.array([lo]))
         elif v == "Lg":
@@ -454,7 +454,10 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
                   evaluated: dict | None = None) -> list[tuple[str, dict]]:
     """The multi-start list, in order: warm start, GP seed, bound midpoint, and the best points
     of distinct L_g regions of a coarse support grid screened on the corner scenarios (the
-    robust objective is not convex in (K_x, K_theta, L_g); the best certified design wins).
+    robust objective is not convex in (K_x, K_theta, L_g); the best certified design wins),
+    and, where that grid's feasible supports cover at most half the L_g range, the best points
+    of a second grid over their L_g band (:func:`_zoomed_starts`).  A warm start is moved onto
+    the support bounds first.
 
     evaluated: if given, filled with start name -> CaseResults of that start on the corner
     scenarios.  The named starts are evaluated in the screen's vectorised call, and each run's
@@ -462,7 +465,11 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     whose fixed cost (about 5 ms for 8 scenarios) is most of an evaluation this small."""
     starts = []
     if warm_start is not None:
-        starts.append(("warm start", dict(warm_start)))
+        # onto the bounds: a study's neighbour may lie outside this point's bounds (a sweep of
+        # a bound, or of a fixed K_x), and a run that stops at its start kept it there: a fuzz
+        # spec with K_x fixed at 27.5 N/mm, warm-started at 21.5 N/mm, ended 'failed' at the
+        # out-of-bounds start, which beat every in-bounds design on the certification
+        starts.append(("warm start", problem.clip(warm_start)))
     if seed_support:
         starts.append(("seed", dict(seed_support)))
     starts.append(("bound midpoint", {v: float(x) for v, x in midpoint(problem).items()}))
@@ -473,6 +480,8 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     order = np.argsort(np.where(feas, worst, np.inf)) if feas.any() else np.argsort(-marg)
     picked = _distinct_lg_rows(problem, sup, order, 2)
     grid = [(f"grid point {k + 1}", x) for k, (_, x) in enumerate(picked)]
+    zoom = _zoomed_starts(problem, sup, feas, corners, [x for _, x in starts + grid])
+    grid += [(f"zoomed grid point {k + 1}", x) for k, x in enumerate(zoom)]
     if evaluated is not None:
         m = len(corners)
         rows = [row[("start", j)] for j in range(len(starts))] + [row.get(i) for i, _ in picked]
@@ -481,6 +490,30 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
                 # an index array, not a slice: copies, so the screen's arrays are not kept
                 evaluated[name] = res.take(np.arange(i * m, (i + 1) * m))
     return starts + grid
+
+
+def _zoomed_starts(problem: RobustProblem, sup: dict, feas, corners: Scenarios,
+                   avoid: list) -> list[dict]:
+    """Up to two more starts from a second screen whose L_g axis spans only the L_g levels of
+    the first screen's feasible supports (one level more each way), when those cover at most
+    half the L_g range: the first screen's L_g steps (a sixth of the range) can step over a
+    basin as narrow as the feasible band.  On a fuzz spec feasible only at L_g < 10 mm of
+    0-100 mm every start ended at L_g = 0 (29.05 N), while 28.82 N lies at L_g = 6.1 mm."""
+    lv = np.unique(sup["Lg"])
+    if not feas.any() or len(lv) < 3:
+        return []
+    step = lv[1] - lv[0]
+    fl = sup["Lg"][feas]
+    a, b = max(lv[0], fl.min() - step), min(lv[-1], fl.max() + step)
+    if b - a > 0.5 * (lv[-1] - lv[0]):
+        return []
+    zs = support_grid(problem, SCREEN_GRID, (a, b))
+    worst, marg = robust_value(problem, zs, corners)
+    ok = marg >= 0
+    if not ok.any():
+        return []
+    order = np.argsort(np.where(ok, worst, np.inf))
+    return _distinct_lg(problem, zs, order[ok[order]], 2, avoid, spacing=0.2 * (b - a))
 
 
 # a screen on more corner scenarios than this first evaluates the grid on those at the largest
@@ -538,17 +571,20 @@ def _screen(problem: RobustProblem, sup: dict, extra: list, sc: Scenarios):
     return on_all(np.arange(n))
 
 
-def _distinct_lg(problem: RobustProblem, sup: dict, order, k: int, avoid=()) -> list[dict]:
+def _distinct_lg(problem: RobustProblem, sup: dict, order, k: int, avoid=(),
+                 spacing: float | None = None) -> list[dict]:
     """The first k supports of grid ``sup`` in ``order`` whose L_g differ pairwise by more than
-    a fifth of the L_g range's top (RobustProblem.lg_range), skipping any at a support in
-    ``avoid``."""
-    return [x for _, x in _distinct_lg_rows(problem, sup, order, k, avoid)]
+    ``spacing`` (default: a fifth of the L_g range's top, RobustProblem.lg_range), skipping any
+    at a support in ``avoid``."""
+    return [x for _, x in _distinct_lg_rows(problem, sup, order, k, avoid, spacing)]
 
 
-def _distinct_lg_rows(problem: RobustProblem, sup: dict, order, k: int, avoid=()) -> list:
+def _distinct_lg_rows(problem: RobustProblem, sup: dict, order, k: int, avoid=(),
+                      spacing: float | None = None) -> list:
     """:func:`_distinct_lg` as (grid index, support) pairs."""
     picked: list = []
-    spacing = 0.2 * max(problem.lg_range()[1], 1e-9)
+    if spacing is None:
+        spacing = 0.2 * max(problem.lg_range()[1], 1e-9)
     for i in order:
         x = {v: float(sup[v][i]) for v in VARIABLES}
         if any(_same_support(problem, x, y) for y in avoid):
