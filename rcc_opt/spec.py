@@ -75,7 +75,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from rcc_opt.units import SpecError, base_unit, format_value, to_base
+from rcc_opt.units import MINUS_SIGN, SpecError, base_unit, format_value, to_base
 
 # notes collected while one spec is parsed (parse_spec sets a fresh list; per thread/task)
 _NOTES: contextvars.ContextVar = contextvars.ContextVar("rcc_opt_spec_notes", default=None)
@@ -320,25 +320,27 @@ class _Key:
     required: bool = True
 
 
-# Plausibility bounds: every length at most 10 m, every force at most 1e9 N, stiffnesses within
-# windows of 15 orders of magnitude.  Nothing physical lies outside them, and values far outside
-# (a fuzz review's K_x = 1e-300 N/mm, 1e300 mm diameters, a 1e300 m/s^2 acceleration) overflowed
-# deep in the model (NaN in design.json, exit 4) instead of failing here, at the key.  The
-# corners of these windows evaluate and design with finite results (tests/test_spec.py).
-LEN_MAX_MM = 1e4
-_POS_MM = _Range(lo=0, lo_open=True, hi=LEN_MAX_MM, unit="mm")
+# Plausibility windows, wide enough for a 0.1 mm pin on a 1 N/m flexure (K_theta ~ 1e-4 N mm/rad)
+# and for an 11 m pile stabbed into a sleeve from a crane (L_g 20 m, 800 t): lengths up to 100 m
+# (diameters from 0.1 um), K_x 1e-9 to 1e12 N/mm, K_theta 1e-9 to 1e15 N mm/rad, forces 1e-9 to
+# 1e12 N, a payload up to 1e7 kg and 1e4 m/s^2.  Values far outside (a fuzz review's K_x =
+# 1e-300 N/mm, 1e300 mm diameters, a 1e300 m/s^2 acceleration) overflowed deep in the model (NaN
+# in design.json, exit 4) instead of failing here, at the key.  The corners of these windows
+# evaluate and design with finite results (tests/test_spec.py).
+LEN_MAX_MM = 1e5
+_DEPTH_MM = _Range(lo=1e-6, hi=LEN_MAX_MM, unit="mm")
 _NONNEG_MM = _Range(lo=0, hi=LEN_MAX_MM, unit="mm")
 _SIGNED_MM = _Range(lo=-LEN_MAX_MM, hi=LEN_MAX_MM, unit="mm")
-_DIAMETER_MM = _Range(lo=0.01, hi=LEN_MAX_MM, unit="mm")
-_FORCE_N = _Range(0, True, 1e9, unit="N")
+_DIAMETER_MM = _Range(lo=1e-4, hi=LEN_MAX_MM, unit="mm")
+_FORCE_N = _Range(1e-9, False, 1e12, unit="N")
 
 _SCHEMA: dict[str, dict[str, _Key]] = {
     "peg": {
-        "diameter": _Key("length", '"12.672 mm"', 'give the peg diameter, 0.01 mm to 10 m, e.g. "12.672 mm"',
+        "diameter": _Key("length", '"12.672 mm"', 'give the peg diameter, 0.1 um to 100 m, e.g. "12.672 mm"',
                          _DIAMETER_MM, "yes"),
     },
     "hole": {
-        "diameter": _Key("length", '"0.5002 in"', 'give the hole diameter, 0.01 mm to 10 m, e.g. "0.5002 in"',
+        "diameter": _Key("length", '"0.5002 in"', 'give the hole diameter, 0.1 um to 100 m, e.g. "0.5002 in"',
                          _DIAMETER_MM, "yes"),
         "chamfer_width": _Key("length", '"2 mm"',
                               'give the chamfer width (0 for no chamfer), e.g. "2 mm"', _NONNEG_MM),
@@ -346,7 +348,7 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
                               'give the chamfer angle measured from the horizontal, e.g. "45 deg"',
                               _Range(0, True, 90, True, "deg", _DEG)),
         "depth": _Key("length", '"42 mm"',
-                      'give how far the peg must go in past the chamfer bottom, e.g. "42 mm"', _POS_MM),
+                      'give how far the peg must go in past the chamfer bottom, e.g. "42 mm"', _DEPTH_MM),
     },
     "contact": {
         "friction": _Key("dimensionless", "0.1",
@@ -366,32 +368,32 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
     },
     "support": {
         "lateral_stiffness": _Key("lateral_stiffness", '"7 N/mm"',
-                                  'give a stiffness of 1e-6 to 1e9 N/mm, e.g. "7 N/mm" or '
+                                  'give a stiffness of 1e-9 to 1e12 N/mm, e.g. "7 N/mm" or '
                                   '{min = "1 N/mm", max = "50 N/mm"}',
-                                  _Range(1e-6, False, 1e9, unit="N/mm"), "yes"),
+                                  _Range(1e-9, False, 1e12, unit="N/mm"), "yes"),
         "angular_stiffness": _Key("angular_stiffness", '"53000 N*mm/rad"',
-                                  'give a stiffness of 1e-3 to 1e12 N*mm/rad, e.g. "53000 N*mm/rad" '
+                                  'give a stiffness of 1e-9 to 1e15 N*mm/rad, e.g. "53000 N*mm/rad" '
                                   'or "53 N*m/rad"',
-                                  _Range(1e-3, False, 1e12, unit="N*mm/rad"), "yes"),
+                                  _Range(1e-9, False, 1e15, unit="N*mm/rad"), "yes"),
         "compliance_center": _Key("length", '"45 mm"',
                                   'give the compliance centre height above the peg tip, e.g. "45 mm"',
                                   _NONNEG_MM, "yes"),
     },
     "machine": {
         "max_insertion_force": _Key("force", '"100 N"',
-                                    'give a positive force up to 1e9 N, e.g. "100 N"', _FORCE_N),
+                                    'give a force of 1e-9 to 1e12 N, e.g. "100 N"', _FORCE_N),
         "force_direction_error": _Key("angle", '"2 deg"',
                                       'give the angle between applied force and insertion axis, e.g. "2 deg"',
                                       _Range(0, False, 90, True, "deg", _DEG), required=False),
     },
     "limits": {
         "max_contact_force": _Key("force", '"50 N"',
-                                  'give a positive force up to 1e9 N, e.g. "50 N"', _FORCE_N,
+                                  'give a force of 1e-9 to 1e12 N, e.g. "50 N"', _FORCE_N,
                                   required=False),
     },
     "payload": {
-        "mass": _Key("mass", '"0.5 kg"', 'give a positive mass up to 1e5 kg, e.g. "0.5 kg"',
-                     _Range(0, True, 1e5, unit="kg")),
+        "mass": _Key("mass", '"0.5 kg"', 'give a positive mass up to 1e7 kg, e.g. "0.5 kg"',
+                     _Range(0, True, 1e7, unit="kg")),
         "com_distance": _Key("length", '"30 mm"',
                              "give the distance of the centre of mass from the compliance centre "
                              'toward the robot, e.g. "30 mm"', _NONNEG_MM),
@@ -399,8 +401,8 @@ _SCHEMA: dict[str, dict[str, _Key]] = {
                             'give the angle between insertion axis and gravity, e.g. "90 deg"',
                             _Range(0, False, 180, False, "deg", _DEG), required=False),
         "lateral_acceleration": _Key("acceleration", '"2 m/s^2"',
-                                     'give an acceleration of at most 1000 m/s^2 either way, e.g. "2 m/s^2"',
-                                     _Range(-1000, False, 1000, False, "m/s^2", 1000.0),
+                                     'give an acceleration of at most 1e4 m/s^2 either way, e.g. "2 m/s^2"',
+                                     _Range(-1e4, False, 1e4, False, "m/s^2", 1000.0),
                                      required=False),
     },
     "distribution": {
@@ -524,14 +526,23 @@ def _missing(path: str, tbl_path: str, key: str, spec: _Key) -> SpecError:
     return SpecError(path, None, "missing required key", f"add {key} = {spec.example} under [{tbl_path}]")
 
 
+def bare_angle_note(path: str, value: Any, kind: str, x: float) -> str | None:
+    """The note for an angle written without a unit (read in rad), or None."""
+    bare = not isinstance(value, str) or _unitless(value)
+    if kind != "angle" or x == 0 or not bare:
+        return None
+    return (f"{path} = {format_value(value)} has no unit: read as {x:.6g} rad "
+            f"({math.degrees(x):.6g} deg); write the unit, e.g. \"{value} deg\", "
+            f"if degrees were meant")
+
+
 def _checked(value: Any, spec: _Key, path: str, rng: _Range) -> float:
     x = to_base(value, spec.kind, path)
     bare = not isinstance(value, str) or _unitless(value)  # read in the base unit
     notes = _NOTES.get()
-    if notes is not None and spec.kind == "angle" and x != 0 and bare:
-        notes.append(f"{path} = {format_value(value)} has no unit: read as {x:.6g} rad "
-                     f"({math.degrees(x):.6g} deg); write the unit, e.g. \"{value} deg\", "
-                     f"if degrees were meant")
+    note = bare_angle_note(path, value, spec.kind, x)
+    if notes is not None and note:
+        notes.append(note)
     if not rng.ok(x):
         rule = rng.text()
         if rng.scale != 1.0 and bare:
@@ -545,7 +556,7 @@ def _checked(value: Any, spec: _Key, path: str, rng: _Range) -> float:
 
 def _unitless(text: str) -> bool:
     try:
-        float(text)
+        float(text.replace(MINUS_SIGN, "-"))
     except ValueError:
         return False
     return True

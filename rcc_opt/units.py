@@ -237,11 +237,48 @@ def _new_registry():
 # to evaluate with Python integers.
 _MAX_STRING = 200
 _DIGIT_COMMA = re.compile(r"\d\s*,\s*\d")
-# not after an exponent's sign: "9.84e-05" is one float token (Python's repr writes small floats
-# so; a fuzz spec's "9.842212737896375e-05 deg" was refused as a leading-zero integer)
-_LEADING_ZERO = re.compile(r"(?<![\w.])(?<![eE][+-])0+[1-9]\d*(?![\d.eEjJ])", re.ASCII)
+# not after a number's exponent sign: "9.84e-05" is one float token (Python's repr writes small
+# floats so; a fuzz spec's "9.842212737896375e-05 deg" was refused as a leading-zero integer),
+# while after a unit ending in e ("0.04 metre+02 mm") the "02" is an integer pint reads as 0
+_LEADING_ZERO = re.compile(r"(?<![\w.])(?<![\d.][eE][+-])0+[1-9]\d*(?![\d.eEjJ])", re.ASCII)
 _POWER = re.compile(r"\*\*|\^")
 _SMALL_EXPONENT = re.compile(r"\s*\(?\s*[+-]?\s*(\d+(?:\.\d*)?(?:[eE][+-]?\d+)?)\s*\)?\s*")
+
+
+# characters Python's tokenizer (pint's) cannot place, which pint's own preprocessing reads:
+# whitespace, the degree sign, the middle dots.  Any other is dropped without a word: "−0.1 mm"
+# with an en dash read as +0.1 mm, '1.5"' as 1.5 of the base unit, "0.5'" as 0.5 rad
+_PINT_READS = frozenset(" \t\xa0\u00b0\u00b7\u22c5")
+_DROPPED_HINT = {'"': 'for inches write "in"', "'": 'for minutes of arc write "arcmin", for feet "ft"',
+                 "\u2013": 'write the ASCII minus "-"', "\u2014": 'write the ASCII minus "-"'}
+MINUS_SIGN = "\u2212"  # typographic minus: unambiguous, read as "-"
+
+
+def _token_problem(text: str) -> tuple[str, str] | None:
+    """(rule, fix) when pint would misread ``text`` without an error, else None: a character
+    its tokenizer drops, or two numbers side by side, which it multiplies ("1 500 N" is 500 N,
+    "2 000 um" 0 um, "1 5/8 in" 0.625 in, "1..35 mm" 0.35 mm)."""
+    import io
+    import tokenize
+
+    try:
+        toks = [t for t in tokenize.generate_tokens(io.StringIO(text).readline)
+                if t.type not in (tokenize.NEWLINE, tokenize.NL, tokenize.ENDMARKER)]
+    except (tokenize.TokenError, SyntaxError, IndentationError):
+        return None  # pint raises on these itself
+    prev = None
+    for t in toks:
+        if t.type == tokenize.ERRORTOKEN and not set(t.string) <= _PINT_READS:
+            ch = t.string.strip()[:1]
+            hint = _DROPPED_HINT.get(ch, "write the quantity with ASCII characters and a unit name")
+            return (f"the character {ch!r} (U+{ord(ch):04X}) is not part of a quantity: pint "
+                    f"would drop it", hint)
+        if t.type == tokenize.NUMBER and prev is not None and prev.type == tokenize.NUMBER:
+            return (f"two numbers side by side ({prev.string!r} {t.string!r}): pint would "
+                    f"multiply them", "write one number, without spaces or thousands "
+                    "separators (1500, or 1_500), or a fraction as 1.625 or (13/8)")
+        prev = t
+    return None
 
 
 def _too_complex(text: str) -> bool:
@@ -337,7 +374,7 @@ def to_base(value: Any, kind: str, key: str) -> float:
             raise SpecError(key, value, "must be a finite number", fix, show_value=True)
         return out
 
-    text = value.strip()
+    text = value.strip().replace(MINUS_SIGN, "-")
     hit = _CONVERTED.get((text, kind))
     if hit is not None:
         return hit
@@ -361,6 +398,9 @@ def to_base(value: Any, kind: str, key: str) -> float:
         n = lead.group(0).lstrip("0")
         raise SpecError(key, value, f"an integer with leading zeros ({lead.group(0)!r}) is read by "
                         f"pint as 0", f"write {n} without the leading zeros", show_value=True)
+    bad = _token_problem(text)
+    if bad:
+        raise SpecError(key, value, bad[0], bad[1], show_value=True)
     fast = _fast_to_base(text, kind)
     if fast is not None:
         return remember(_CONVERTED, (text, kind), fast, _CONVERTED_SIZE)

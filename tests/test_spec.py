@@ -438,6 +438,13 @@ def test_an_integer_with_leading_zeros_is_refused():
     assert units.to_base("0007.5 mm", "length", "k") == 7.5  # a decimal: pint reads 7.5
     assert units.to_base("00 mm", "length", "k") == 0.0
     assert units.to_base("1e05 mm", "length", "k") == 1e5
+    # after a unit ending in e the zero-padded integer is one pint reads as 0 (the exponent
+    # exception must not let it through: "0.04 metre+02 mm" read as 40 mm)
+    for text, kind in (("0.04 metre+02 mm", "length"), ("0 degree+06 arcminute", "angle"),
+                       ("1 tonne+05 kg", "mass")):
+        with pytest.raises(units.SpecError, match="leading zeros .'0[256]'."):
+            units.to_base(text, kind, "k")
+    assert units.to_base("1.5e-010 mm", "length", "k") == 1.5e-10
 
 
 def test_every_problem_spec_loads_without_pint():
@@ -515,20 +522,20 @@ ERROR_CASES = [
     # out of range
     ("hole.chamfer_angle", "0 deg", r"^hole\.chamfer_angle = \"0 deg\": must be strictly between 0 and 90 deg"),
     ("hole.chamfer_angle", 2, r"^hole\.chamfer_angle = 2: must be strictly between 0 and 90 deg \(got 114\.592 deg\)"),
-    ("hole.chamfer_width", "-1 mm", r"^hole\.chamfer_width = \"-1 mm\": must be between 0 and 10000 mm \(inclusive\)"),
-    ("hole.depth", 0, r"^hole\.depth = 0: must be in \(0, 10000\] mm"),
-    ("peg.diameter", "-1 mm", r"^peg\.diameter = \"-1 mm\": must be between 0\.01 and 10000 mm \(inclusive\)"),
+    ("hole.chamfer_width", "-1 mm", r"^hole\.chamfer_width = \"-1 mm\": must be between 0 and 100000 mm \(inclusive\)"),
+    ("hole.depth", 0, r"^hole\.depth = 0: must be between 1e-6 and 100000 mm"),
+    ("peg.diameter", "-1 mm", r"^peg\.diameter = \"-1 mm\": must be between 0\.0001 and 100000 mm \(inclusive\)"),
     ("contact.friction", 2, r"^contact\.friction = 2: must be in \[0, 2\)"),
     ("contact.friction", {"min": -0.1, "max": 0.1}, r"^contact\.friction\.min = -0\.1: must be in \[0, 2\)"),
-    ("errors.lateral", "-1 mm", r"^errors\.lateral = \"-1 mm\": as a half-width h of the box \[-h, h\], must be between 0 and 10000 mm \(inclusive\)"),
+    ("errors.lateral", "-1 mm", r"^errors\.lateral = \"-1 mm\": as a half-width h of the box \[-h, h\], must be between 0 and 100000 mm \(inclusive\)"),
     ("errors.angular", "90 deg", r"^errors\.angular = \"90 deg\": as a half-width .*must be in \[0, 90\) deg"),
     ("errors.angular", {"min": "-91 deg", "max": 0}, r"^errors\.angular\.min = \"-91 deg\": must be strictly between -90 and 90 deg"),
-    ("support.lateral_stiffness", "0 N/mm", r"^support\.lateral_stiffness = \"0 N/mm\": must be between 1e-6 and 1e9 N/mm \(inclusive\)"),
-    ("support.angular_stiffness", {"min": 0, "max": 1}, r"^support\.angular_stiffness\.min = 0: must be between 0\.001 and 1e12 N\*mm/rad \(inclusive\)"),
-    ("support.compliance_center", "-1 mm", r"^support\.compliance_center = \"-1 mm\": must be between 0 and 10000 mm \(inclusive\)"),
-    ("machine.max_insertion_force", "0 N", r"^machine\.max_insertion_force = \"0 N\": must be in \(0, 1e9\] N"),
+    ("support.lateral_stiffness", "0 N/mm", r"^support\.lateral_stiffness = \"0 N/mm\": must be between 1e-9 and 1e12 N/mm \(inclusive\)"),
+    ("support.angular_stiffness", {"min": 0, "max": 1}, r"^support\.angular_stiffness\.min = 0: must be between 1e-9 and 1e15 N\*mm/rad \(inclusive\)"),
+    ("support.compliance_center", "-1 mm", r"^support\.compliance_center = \"-1 mm\": must be between 0 and 100000 mm \(inclusive\)"),
+    ("machine.max_insertion_force", "0 N", r"^machine\.max_insertion_force = \"0 N\": must be between 1e-9 and 1e12 N"),
     ("machine.force_direction_error", "90 deg", r"^machine\.force_direction_error = \"90 deg\": must be in \[0, 90\) deg"),
-    ("limits.max_contact_force", "-5 N", r"^limits\.max_contact_force = \"-5 N\": must be in \(0, 1e9\] N"),
+    ("limits.max_contact_force", "-5 N", r"^limits\.max_contact_force = \"-5 N\": must be between 1e-9 and 1e12 N"),
     ("errors.case[0].angular", "90 deg", r"^errors\.case\[0\]\.angular = \"90 deg\": must be strictly between -90 and 90 deg"),
     # min > max
     ("support.lateral_stiffness", {"min": 10, "max": 5},
@@ -576,15 +583,15 @@ ERROR_CASES = [
     ("errors.distribution", {"kind": "uniform", "lateral_sigma": 0.1},
      r"^errors\.distribution\.lateral_sigma = 0\.1: only used with kind = \"normal\""),
     ("errors.distribution", {"kind": "normal", "lateral_sigma": "-1 mm", "angular_sigma": 0},
-     r"^errors\.distribution\.lateral_sigma = \"-1 mm\": must be between 0 and 10000 mm \(inclusive\)"),
+     r"^errors\.distribution\.lateral_sigma = \"-1 mm\": must be between 0 and 100000 mm \(inclusive\)"),
     # payload
     ("payload", {"mass": 1, "com_distance": 1},
      r"^payload: give exactly one of orientation and lateral_acceleration \(neither is given\)"),
     ("payload", {"mass": 1, "com_distance": 1, "orientation": 0, "lateral_acceleration": 0},
      r"^payload = .*give exactly one of orientation and lateral_acceleration \(both are given\)"),
     ("payload", {"com_distance": 1, "orientation": 0}, r"^payload\.mass: missing required key"),
-    ("payload", {"mass": "0 kg", "com_distance": 1, "orientation": 0}, r"^payload\.mass = \"0 kg\": must be in \(0, 100000\] kg"),
-    ("payload", {"mass": 1, "com_distance": "-1 mm", "orientation": 0}, r"^payload\.com_distance = .*must be between 0 and 10000 mm \(inclusive\)"),
+    ("payload", {"mass": "0 kg", "com_distance": 1, "orientation": 0}, r"^payload\.mass = \"0 kg\": must be in \(0, 1e7\] kg"),
+    ("payload", {"mass": 1, "com_distance": "-1 mm", "orientation": 0}, r"^payload\.com_distance = .*must be between 0 and 100000 mm \(inclusive\)"),
     ("payload", {"mass": 1, "com_distance": 1, "orientation": "181 deg"},
      r"^payload\.orientation = \"181 deg\": must be between 0 and 180 deg \(inclusive\)"),
     ("payload", {"mass": "1 N", "com_distance": 1, "orientation": 0}, r"^payload\.mass = \"1 N\": wrong dimension: expected a mass"),
@@ -691,7 +698,7 @@ def test_with_value_replaces_and_revalidates():
     assert s.raw["errors"]["lateral"] == "1.35 mm"
     assert s2.name == "base" and s2.source == "base.toml"
     assert s2.sha256 != s.sha256
-    with pytest.raises(SpecError, match=r"^hole\.depth = \"-3 mm\": must be in \(0, 10000\] mm"):
+    with pytest.raises(SpecError, match=r"^hole\.depth = \"-3 mm\": must be between 1e-6 and 100000 mm"):
         with_value(s, "hole.depth", "-3 mm")
     assert s.with_value("hole.depth", 10).depth == 10.0
 
@@ -994,20 +1001,20 @@ def test_a_name_that_is_not_one_folder_name_is_refused(name, rule):
 # ---------------------------------------------------------------------------
 
 @pytest.mark.parametrize("key, value, rule", [
-    ("peg.diameter", "1e300 mm", r"must be between 0\.01 and 10000 mm"),
-    ("hole.diameter", "0.001 mm", r"must be between 0\.01 and 10000 mm"),
-    ("hole.depth", "1e300 mm", r"must be in \(0, 10000\] mm"),
-    ("hole.chamfer_width", "11 m", r"must be between 0 and 10000 mm"),
-    ("errors.lateral", {"min": "-1e300 mm", "max": "1 mm"}, r"must be between -10000 and 10000 mm"),
-    ("support.lateral_stiffness", "1e-300 N/mm", r"must be between 1e-6 and 1e9 N/mm"),
-    ("support.lateral_stiffness", {"min": "1 N/mm", "max": "1e300 N/mm"}, r"1e-6 and 1e9 N/mm"),
-    ("support.angular_stiffness", "1e13 N*mm/rad", r"must be between 0\.001 and 1e12 N\*mm/rad"),
-    ("support.compliance_center", {"min": 0, "max": "1e300 mm"}, r"must be between 0 and 10000 mm"),
-    ("machine.max_insertion_force", "1e300 N", r"must be in \(0, 1e9\] N"),
-    ("limits.max_contact_force", "2e9 N", r"must be in \(0, 1e9\] N"),
-    ("payload", {"mass": "1e6 kg", "com_distance": 1, "orientation": 0}, r"must be in \(0, 100000\] kg"),
+    ("peg.diameter", "1e300 mm", r"must be between 0\.0001 and 100000 mm"),
+    ("hole.diameter", "0.00001 mm", r"must be between 0\.0001 and 100000 mm"),
+    ("hole.depth", "1e300 mm", r"must be between 1e-6 and 100000 mm"),
+    ("hole.chamfer_width", "101 m", r"must be between 0 and 100000 mm"),
+    ("errors.lateral", {"min": "-1e300 mm", "max": "1 mm"}, r"must be between -100000 and 100000 mm"),
+    ("support.lateral_stiffness", "1e-300 N/mm", r"must be between 1e-9 and 1e12 N/mm"),
+    ("support.lateral_stiffness", {"min": "1 N/mm", "max": "1e300 N/mm"}, r"1e-9 and 1e12 N/mm"),
+    ("support.angular_stiffness", "1e16 N*mm/rad", r"must be between 1e-9 and 1e15 N\*mm/rad"),
+    ("support.compliance_center", {"min": 0, "max": "1e300 mm"}, r"must be between 0 and 100000 mm"),
+    ("machine.max_insertion_force", "1e300 N", r"must be between 1e-9 and 1e12 N"),
+    ("limits.max_contact_force", "2e12 N", r"must be between 1e-9 and 1e12 N"),
+    ("payload", {"mass": "1e8 kg", "com_distance": 1, "orientation": 0}, r"must be in \(0, 1e7\] kg"),
     ("payload", {"mass": 1, "com_distance": 1, "lateral_acceleration": "1e300 m/s^2"},
-     r"must be between -1000 and 1000 m/s\^2"),
+     r"must be between -10000 and 10000 m/s\^2"),
 ])
 def test_values_beyond_the_plausibility_windows_are_refused_at_their_key(key, value, rule):
     # before, K_x = 1e-300 N/mm or 1e300 mm diameters passed the spec and overflowed in the
@@ -1021,21 +1028,34 @@ def test_values_beyond_the_plausibility_windows_are_refused_at_their_key(key, va
 
 
 WINDOW_CORNERS = {
-    "Kx low": {"support.lateral_stiffness": "1e-6 N/mm"},
-    "Kx high": {"support.lateral_stiffness": "1e9 N/mm"},
-    "Kt low": {"support.angular_stiffness": "1e-3 N*mm/rad"},
-    "Kt high": {"support.angular_stiffness": "1e12 N*mm/rad"},
-    "Lg high": {"support.compliance_center": "10 m"},
-    "small parts": {"peg.diameter": "0.01 mm", "hole.diameter": "0.01002 mm",
-                    "hole.chamfer_width": "0.002 mm", "errors.lateral": "0.001 mm",
-                    "hole.depth": "0.03 mm"},
-    "large parts": {"peg.diameter": "9990 mm", "hole.diameter": "10 m",
-                    "hole.chamfer_width": "200 mm", "errors.lateral": "100 mm",
-                    "hole.depth": "10 m"},
-    "forces high": {"machine.max_insertion_force": "1e9 N", "limits.max_contact_force": "1e9 N"},
-    "payload high": {"payload": {"mass": "1e5 kg", "com_distance": "10 m",
-                                 "lateral_acceleration": "1000 m/s^2"}},
+    "Kx low": {"support.lateral_stiffness": "1e-9 N/mm"},
+    "Kx high": {"support.lateral_stiffness": "1e12 N/mm"},
+    "Kt low": {"support.angular_stiffness": "1e-9 N*mm/rad"},
+    "Kt high": {"support.angular_stiffness": "1e15 N*mm/rad"},
+    "Lg high": {"support.compliance_center": "100 m"},
+    "small parts": {"peg.diameter": "0.0001 mm", "hole.diameter": "0.0001002 mm",
+                    "hole.chamfer_width": "0.00002 mm", "errors.lateral": "0.00001 mm",
+                    "hole.depth": "0.0003 mm"},
+    "large parts": {"peg.diameter": "99.9 m", "hole.diameter": "100 m",
+                    "hole.chamfer_width": "2 m", "errors.lateral": "1 m", "hole.depth": "100 m"},
+    "forces high": {"machine.max_insertion_force": "1e12 N", "limits.max_contact_force": "1e12 N"},
+    "forces low": {"machine.max_insertion_force": "1e-9 N", "limits.max_contact_force": "1e-9 N"},
+    "payload high": {"payload": {"mass": "1e7 kg", "com_distance": "100 m",
+                                 "lateral_acceleration": "1e4 m/s^2"}},
+    # a review's two ends of the range of real insertions (both refused by a narrower window)
+    "micro pin": {"peg.diameter": "0.1 mm", "hole.diameter": "0.1002 mm",
+                  "hole.chamfer_width": "0.01 mm", "hole.depth": "0.3 mm", "contact.friction": 0.2,
+                  "errors.lateral": "5 um", "errors.angular": "0.1 deg",
+                  "support.lateral_stiffness": "1 N/m", "support.angular_stiffness": "0.09 uN*m/rad",
+                  "support.compliance_center": "0.3 mm", "machine.max_insertion_force": "10 mN"},
+    "pile": {"peg.diameter": "11 m", "hole.diameter": "11.05 m", "hole.chamfer_width": "300 mm",
+             "hole.chamfer_angle": "30 deg", "hole.depth": "12 m", "contact.friction": 0.3,
+             "errors.lateral": "100 mm", "errors.angular": "0.2 deg",
+             "support.lateral_stiffness": "500 N/mm", "support.angular_stiffness": "5e12 N*mm/rad",
+             "support.compliance_center": "20 m", "machine.max_insertion_force": "5 MN",
+             "payload": {"mass": "800 t", "com_distance": "15 m", "orientation": "0 deg"}},
 }
+
 
 
 def _finite_json(doc) -> dict:
@@ -1073,3 +1093,35 @@ def test_designs_at_the_corners_of_the_windows_are_finite(corner):
     assert doc["status"] == want, doc["message"]
     if want == "infeasible":
         assert "chamfer_crossed" in doc["message"]
+
+
+@pytest.mark.parametrize("text, kind, rule", [
+    ("\u20130.1 mm", "length", r"the character '\u2013' \(U\+2013\) is not part of a quantity"),
+    ('1.5"', "length", r"U\+0022.*; fix: for inches write \"in\""),
+    ("0.5'", "angle", r"U\+0027.*arcmin"),
+    ("1..35 mm", "length", r"two numbers side by side \('1\.' '\.35'\): pint would multiply"),
+    ("1 500 N", "force", r"two numbers side by side \('1' '500'\)"),
+    ("2 000 um", "length", r"two numbers side by side \('2' '000'\)"),
+    ("1 5/8 in", "length", r"two numbers side by side"),
+])
+def test_strings_pint_would_misread_without_an_error_are_refused(text, kind, rule):
+    """pint drops characters its tokenizer cannot place and multiplies adjacent numbers: a
+    review found "1 500 N" read as 500 N, "2 000 um" as 0, "1 5/8 in" as 0.625 in, '1.5"' as
+    1.5 mm and an en-dash minus dropped (the error box's lower half went missing)."""
+    from rcc_opt import units
+
+    with pytest.raises(units.SpecError, match=rule):
+        units.to_base(text, kind, "k")
+
+
+def test_the_typographic_minus_is_a_minus():
+    from rcc_opt import units
+
+    assert units.to_base("\u22120.1 mm", "length", "k") == -0.1
+    s = parse_spec(edit(MINIMAL, "errors.lateral", {"min": "\u22120.1 mm", "max": "0.2 mm"}))
+    assert s.lateral_error.as_tuple() == (-0.1, 0.2)
+    # what pint's preprocessing reads stays accepted
+    assert units.to_base("5 \u00b0", "angle", "k") == pytest.approx(5 * DEG)
+    assert units.to_base("2 N\u00b7m/rad", "angular_stiffness", "k") == 2000.0
+    assert units.to_base("0.5\u00a0mm", "length", "k") == 0.5
+    assert units.to_base("1_500 N", "force", "k") == 1500.0
