@@ -673,6 +673,10 @@ def simulate_exact(*, r, R, chamfer_width, chamfer_angle, depth, mu, Kx, Kt, Lg,
     sticks / wedges), "no_solution" (no valid active set of <= 2 contacts found) or "budget" (more than
     ``max_solves`` Newton solves, a guard against pathological cases).
     """
+    # the rounded edges need a chamfer wider than 4 rho (_Model); a narrower one, "0 for no
+    # chamfer" included, is modelled 5 rho wide (5e-5 mm by default, less than any machined
+    # edge): before, verify and the design's exact check crashed on it (ValueError, exit 1)
+    chamfer_width = max(chamfer_width, 5.0 * edge_radius)
     model = _Model(r, R, chamfer_width, chamfer_angle, mu, Kx, Kt, Lg, eps0, theta0, edge_radius)
     # start with the lowest peg corner max_step above the top surface: nothing can touch
     zC0 = model.h + max_step + r * abs(math.sin(theta0)) + Lg * math.cos(theta0)

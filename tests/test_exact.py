@@ -340,3 +340,26 @@ def test_a_converged_but_invalid_root_does_not_stop_the_run_as_wedged():
     assert ex.stop_reason == "depth" and closed.success()[0]
     assert ex.peak_insertion_force == pytest.approx(float(closed.peak_insertion_force[0]), rel=2e-3)
     assert ex.peak_contact_force == pytest.approx(float(closed.peak_contact_force[0]), rel=2e-3)
+
+
+def test_no_chamfer_is_modelled_with_a_chamfer_five_edge_radii_wide():
+    """chamfer_width = 0 ("0 for no chamfer", README) needs the rounded edges' 4 rho: it raised
+    ValueError in `verify` and after a whole design (the exact check).  It is run as a chamfer
+    5 rho wide; a peg landing inside the clearance does not see the difference."""
+    from rcc_opt.spec import parse_spec
+    from rcc_opt.verify import verify_spec
+
+    kw = dict(r=6.33603, R=6.35254, chamfer_angle=math.pi / 4, depth=20.0, mu=0.1, Kx=7.0,
+              Kt=53000.0, Lg=45.0, eps0=0.0, theta0=0.001)
+    zero, tiny = simulate_exact(chamfer_width=0.0, **kw), simulate_exact(chamfer_width=5e-5, **kw)
+    assert zero.stop_reason == "depth" and zero.peak_contact_force == tiny.peak_contact_force
+    raw = {"peg": {"diameter": "0.4989 in"},
+           "hole": {"diameter": "0.5002 in", "chamfer_width": "0 mm", "chamfer_angle": "45 deg",
+                    "depth": "42 mm"},
+           "contact": {"friction": 0.1}, "errors": {"lateral": "0 mm", "angular": "0.1 deg"},
+           "support": {"lateral_stiffness": "7 N/mm", "angular_stiffness": "53000 N*mm/rad",
+                       "compliance_center": "45 mm"},
+           "machine": {"max_insertion_force": "100 N"}}
+    rows = verify_spec(parse_spec(raw))
+    assert len(rows) == 3 and all(r["same_sequence"] for r in rows)
+    assert max(r["peak_f_rel"] for r in rows) < 1e-3
