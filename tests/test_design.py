@@ -11,6 +11,7 @@ import pytest
 
 from rcc_opt.design.brute import brute_force
 from rcc_opt.design.problem import build_problem
+from rcc_opt.design.nlp import FORCE_BACKOFF
 from rcc_opt.design.solve import certify, design, violated
 from rcc_opt.spec import load_spec
 from specs import PAPER_BOUNDS, design_toml
@@ -363,7 +364,8 @@ def test_nlp_rows_are_the_numeric_models_values(name, change):
         nlp = DesignNLP(pb, sc, identify_templates(pb, x, sc), scale=7.0)
         g, name_of = nlp.g_at(x), np.array(nlp.gname)
         assert set(name_of) >= {"objective", "insertion_force", "no_wedging", "model_validity"}
-        for kind, (lo, hi) in {"objective": (0, np.inf), "insertion_force": (-np.inf, 1),
+        for kind, (lo, hi) in {"objective": (0, np.inf),
+                               "insertion_force": (-np.inf, 1 - FORCE_BACKOFF),
                                "no_wedging": (0, np.inf)}.items():
             assert np.all(np.array(nlp.lbg)[name_of == kind] == lo), kind
             assert np.all(np.array(nlp.ubg)[name_of == kind] == hi), kind

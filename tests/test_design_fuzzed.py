@@ -503,3 +503,29 @@ def test_a_narrow_feasible_l_g_band_is_screened_again_for_starts():
     root = Path(__file__).resolve().parents[1]
     paper = build_problem(load_spec(root / "problems" / "design_paper.toml"))
     assert not any(n.startswith("zoomed") for n, _ in design_starts(paper))
+
+
+# a review's spec (K_x at least 90 N/mm, a payload): the insertion-force limit binds, the NLP
+# met F_z <= 100 N on the corner scenario where the numeric model's peak is 100.0000049 N, and
+# the design ended "failed: insertion_force by 4.927e-06 N" although brute force certifies a
+# feasible support (174.93 N); the NLP now meets the force limits with FORCE_BACKOFF
+BINDING_FORCE_SPEC = 'name = "binding_insertion_force"\n' + WHITNEY_PARTS + """\
+[errors]
+lateral = "1.0 mm"
+angular = "0.1 deg"
+""" + PAPER_BOUNDS.replace('min = "1 N/mm"', 'min = "90 N/mm"') + """\
+[payload]
+mass = "0.3 kg"
+com_distance = "40 mm"
+orientation = "90 deg"
+"""
+
+
+def test_a_binding_insertion_force_limit_is_met_by_the_certification():
+    from rcc_opt.design.nlp import FORCE_BACKOFF
+
+    r = design_toml(BINDING_FORCE_SPEC)
+    assert r.status == "optimal", r.message
+    margin = r.worst.margins["insertion_force"][0]
+    assert 0 <= margin <= 2 * FORCE_BACKOFF * 100.0  # it binds, met with the back-off
+    assert r.objective == pytest.approx(174.3168, rel=1e-5)  # brute force: 174.93 N

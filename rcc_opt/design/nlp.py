@@ -241,9 +241,15 @@ def template_function(problem: RobustProblem, tpl: Template):
     return _CACHE[key]
 
 
+# The NLP meets the force limits with this relative back-off.  The NLP's force candidates and
+# the numeric model's peaks differ by a few 1e-8 relative where a limit binds (a review's spec:
+# the NLP met F_z <= 100 N, the certification of the same corner found 100.0000049 N, and the
+# design ended "failed: insertion_force by 4.927e-06 N"); 1e-6 of the limit covers that and
+# is far below the 4 figures a report prints.
+FORCE_BACKOFF = 1e-6
 # the kinds of a template's NLP rows, in DesignNLP's order, with their bounds (normalised)
-ROW_BOUNDS = {"objective": (0.0, np.inf), "insertion_force": (-np.inf, 1.0),
-              "contact_force_limit": (-np.inf, 1.0), "no_wedging": (0.0, np.inf)}
+ROW_BOUNDS = {"objective": (0.0, np.inf), "insertion_force": (-np.inf, 1.0 - FORCE_BACKOFF),
+              "contact_force_limit": (-np.inf, 1.0 - FORCE_BACKOFF), "no_wedging": (0.0, np.inf)}
 
 
 def rows_function(problem: RobustProblem, tpl: Template):

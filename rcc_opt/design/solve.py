@@ -508,7 +508,7 @@ def _zoomed_starts(problem: RobustProblem, sup: dict, feas, corners: Scenarios,
     if b - a > 0.5 * (lv[-1] - lv[0]):
         return []
     zs = support_grid(problem, SCREEN_GRID, (a, b))
-    worst, marg = robust_value(problem, zs, corners)
+    worst, marg, _, _ = _screen(problem, zs, [], corners)  # with the first screen's prefilter
     ok = marg >= 0
     if not ok.any():
         return []
@@ -727,7 +727,10 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
                        info.get("solved")))
         say(f"start {name}: {'feasible' if ok else 'infeasible'} on the corners, "
             f"{w.value:.5g} N")
-    phase1.sort(key=lambda t: (t[0], t[1]))
+    # values equal to 6 figures keep the start order (warm start, seed, midpoint, grid points,
+    # zoomed grid points): a zoomed start that ties the others at 1e-9 N went first and its
+    # phase 2 took 0.5 s longer on a fuzz spec for the same design
+    phase1.sort(key=lambda t: (t[0], float(f"{t[1]:.6g}")))
     best = None
     tried = []  # (start, result) of the phase-2 runs
     for _, _, name, x1, known in phase1[:3]:
