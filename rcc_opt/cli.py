@@ -376,6 +376,10 @@ def _run_trade(args):
     if args.workers is not None and args.workers < 1:
         return _arg_error("--workers", args.workers, "must be at least 1", "e.g. --workers 2")
     spec = _load(args.spec, "design")
+    from .study.plan import plan_study
+
+    for n in plan_study(spec, args.grid).notes:  # as _load prints the spec's own
+        print(f"note: {n}", file=sys.stderr)
     res = run_study(spec, _out_dir(args, spec), workers=args.workers, scheduler=args.scheduler,
                     resume=args.resume, n_grid=args.grid, formats=args.format)
     df = res.table.copy()  # the console shows swept angles in deg; the table keeps rad
@@ -449,7 +453,7 @@ def _run_yield(args):
               f"{_fmt(f['p50'])}, p95 {_fmt(f['p95'])}, p99 {_fmt(f['p99'])}, max {_fmt(f['max'])}")
     box = doc["inside_box"]
     if box["peak_contact_force_max_N"] is not None:
-        print(f"  inside the spec's box and ranges: {_fmt(box['fraction'])} of the samples, peak "
+        print(f"  inside the spec's box and ranges: {_fmt(100 * box['fraction'])} % of the samples, peak "
               f"contact force max {_fmt(box['peak_contact_force_max_N'])} N"
               + (f" (certified worst case {_fmt(doc['design']['objective'])} N)"
                  if doc.get("design") and spec.objective == "peak_contact_force" else ""))

@@ -577,6 +577,12 @@ def test_pareto_mask():
     ok = np.array([True, True, True, True])
     assert pareto_mask(q, obj, ok, "maximize").tolist() == [False, True, False, True]
     assert pareto_mask(q, obj, ok, "minimize").tolist() == [True, True, False, False]
+    # objectives equal to solver precision are a tie, decided by q: a review's front kept an
+    # inactive 20 N limit over a 5 N one on a 6e-12 N lower objective (minimize: smaller q)
+    q, obj = np.array([5.0, 20.0]), np.array([3.2, 3.2 - 6e-12])
+    assert pareto_mask(q, obj, ok[:2], "minimize").tolist() == [True, False]
+    assert pareto_mask(q, obj + np.array([0.0, 1e-3]), ok[:2], "minimize").tolist() == [True, False]
+    assert pareto_mask(q, obj - np.array([0.0, 1e-3]), ok[:2], "minimize").tolist() == [True, True]
 
 
 def test_problem_study_specs_plan():
@@ -974,3 +980,39 @@ def test_pareto_log_axis_reads_as_the_tables_print_numbers():
     ax = pareto_figure(df, axis, "minimize", "peak_insertion_force").axes[0]
     assert ax.get_xscale() == "log"
     assert ax.xaxis.get_major_formatter()(10.0, 0) == "10"
+
+
+def test_a_swept_key_the_base_spec_gives_as_a_range_has_a_null_input(tmp_path):
+    """Two one-at-a-time sweeps, one over a key the base spec gives as a range (friction) or
+    not at all (a limit): the other sweep's points have no base value for it.  It was nan in
+    the point records, and `trade` died on JSON ("Out of range float values"), exit 1."""
+    base = BASE.replace("friction = 0.1", "friction = {min = 0.1, max = 0.3}")
+    spec = tmp_path / "ranges.toml"
+    spec.write_text(base + '\n[study]\n[[study.sweep]]\nkey = "errors.lateral"\n'
+                    'values = ["0.5 mm", "1 mm"]\n[[study.sweep]]\nkey = "contact.friction"\n'
+                    'values = [0.1, 0.2]\n[[study.sweep]]\nkey = "limits.max_contact_force"\n'
+                    'values = ["50 N"]\n')
+    out = tmp_path / "out"
+    assert main(["trade", str(spec), "--workers", "1", "--out", str(out), "--format", "none"]) == 0
+    df = pd.read_csv(out / "study.csv")
+    assert len(df) == 5 and (df["status"] == "optimal").all()
+    assert df["contact.friction"].isna().tolist() == [True, True, False, False, True]
+    assert df["limits.max_contact_force"].isna().tolist() == [True] * 4 + [False]
+    rec = json.loads((out / "points" / "0000.json").read_text())
+    assert rec["inputs"]["contact.friction"] is None and rec["inputs"]["errors.lateral"] == 0.5
+
+
+def test_a_swept_angle_without_a_unit_gets_the_spec_s_note(tmp_path, capsys):
+    """`evaluate` and `design` note an angle written without a unit (read in rad); a sweep's
+    values and range ends did not."""
+    spec = tmp_path / "bare_angle.toml"
+    spec.write_text(BASE + '\n[study]\n[[study.sweep]]\nkey = "errors.angular"\n'
+                    'values = [0.001, "0.1 deg"]\n[[study.sweep]]\nkey = "hole.chamfer_angle"\n'
+                    'range = {start = 0.6, stop = "50 deg", count = 2}\n')
+    assert main(["trade", str(spec), "--workers", "1", "--out", str(tmp_path / "o"),
+                 "--format", "none"]) == 0
+    err = capsys.readouterr().err
+    assert ("note: study.sweep[0].values[0] = 0.001 has no unit: read as 0.001 rad (0.0572958 "
+            "deg)") in err
+    assert "note: study.sweep[1].range.start = 0.6 has no unit" in err
+    assert "values[1]" not in err and "range.stop" not in err

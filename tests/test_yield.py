@@ -196,3 +196,20 @@ def test_report_yield_of_a_designed_spec_names_the_design(tmp_path):
     assert doc["support_source"] == "the robust design of the spec"
     assert doc["design"]["status"] == "optimal"
     assert doc["support"] == design_doc["support"]
+
+
+def test_a_clearance_draw_of_interference_fails_with_a_note(designed):
+    """clearance ~ N(mean, sigma): a draw <= 0 (the peg bigger than the hole) was clipped to
+    1e-6 of the diameter and inserted (a review saw a 2356 N peak); it fails, as in the
+    uniform branch, with the same note."""
+    from rcc_opt.study.mc import sample
+
+    s = spec_with({"kind": "normal", "lateral_sigma": "0.2 mm", "angular_sigma": "0.02 deg",
+                   "clearance_sigma": "15 um"})  # mean clearance 33 um: about 1.4 % <= 0
+    sc, _, notes = sample(s, 20000, 1)
+    bad = int((sc.R <= sc.r).sum())
+    assert 100 < bad < 600
+    assert f"{bad} samples had no clearance (hole <= peg) and count as failures" in notes
+    doc = estimate_yield(s, samples=20000, seed=1, support=designed, figure=False).doc
+    assert doc["yield"]["fraction"] <= 1 - bad / 20000
+    assert doc["peak_contact_force_N"]["n"] <= 20000 - bad

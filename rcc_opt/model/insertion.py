@@ -359,8 +359,10 @@ def wedge_slope(p: Frame):
 
 
 def wobble_limit(c):
-    """theta_m = sqrt(2c) [15]."""
-    return np.sqrt(2 * np.asarray(c, float))
+    """theta_m = sqrt(2c) [15]; nan where there is no clearance (c <= 0: a Monte Carlo draw of
+    interference, which fails), without numpy's warning."""
+    with np.errstate(invalid="ignore"):
+        return np.sqrt(2 * np.asarray(c, float))
 
 
 def wedging_angle(c, mu):

@@ -10,7 +10,7 @@ Sampling (base units mm, rad), from ``[errors.distribution]`` (``spec.distributi
 * friction: N(centre of contact.friction, friction_sigma) clipped at 0 when friction_sigma is
   given, else uniform over the contact.friction interval (constant when fixed);
 * clearance: when clearance_sigma is given the diametral clearance D - d ~ N(mean hole - mean
-  peg, clearance_sigma) (clipped to stay positive) around the mean peg diameter; else the peg
+  peg, clearance_sigma) around the mean peg diameter (a draw <= 0 is a failure, with a note); else the peg
   and the hole diameters uniform over their tolerance bands, independently.
 
 The support is the spec's when it is fixed, else the robust design of the spec.  Success is
@@ -78,8 +78,9 @@ def sample(spec, n: int, seed: int = 0):
     if cs is not None:
         peg = np.full(n, pd_.mid)
         cd_mean = hd.mid - pd_.mid
-        cd = np.clip(rng.normal(cd_mean, cs, n), 1e-6 * pd_.mid, None)
-        hole = peg + cd
+        # not clipped: a draw of no clearance (interference) is a failure, as in the uniform
+        # branch (it was clipped to 1e-6 of the diameter and inserted at up to 2356 N)
+        hole = peg + rng.normal(cd_mean, cs, n)
         desc["clearance"] = (f"diametral clearance normal, mean {cd_mean:.6g} mm, sigma "
                              f"{cs:.6g} mm (peg {pd_.mid:.6g} mm)")
     else:
@@ -89,10 +90,10 @@ def sample(spec, n: int, seed: int = 0):
             return f"{iv.lo:.6g} mm (fixed)" if iv.fixed else f"uniform on [{iv.lo:.6g}, {iv.hi:.6g}] mm"
 
         desc["clearance"] = f"peg diameter {band(pd_)}, hole diameter {band(hd)}"
-        bad = hole <= peg
-        if bad.any():
-            notes.append(f"{int(bad.sum())} samples had no clearance (hole <= peg) and count as "
-                         f"failures")
+    bad = hole <= peg
+    if bad.any():
+        notes.append(f"{int(bad.sum())} samples had no clearance (hole <= peg) and count as "
+                     f"failures")
     sc = Scenarios(eps0=eps0, theta0=theta0, mu=mu, r=peg / 2, R=hole / 2)
     return sc, {"kind": d["kind"], "description": desc}, notes
 

@@ -45,7 +45,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..spec import SpecError, Spec, with_value
+from ..spec import SpecError, Spec, bare_angle_note, with_value
 from ..units import base_unit, to_base
 
 MODES = ("sweep", "pareto")
@@ -70,6 +70,7 @@ class Axis:
     base: tuple  # floats, base units
     path: str  # "study.sweep[0]" or "study.pareto"
     from_range: bool = False
+    notes: tuple = ()  # an angle value without a unit, read in rad
 
     @property
     def shown(self) -> tuple[str, float]:
@@ -102,6 +103,7 @@ class Plan:
     sense: str | None  # pareto mode
     n_grid: int
     study_hash: str
+    notes: tuple = ()  # what planning assumed (an angle value without a unit)
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -244,13 +246,19 @@ def _axis(tbl, path, valid_keys) -> Axis:
                                                           "string", 'write e.g. "1 mm"', show_value=True)
             raw.append(v)
         base = [to_base(v, kind, f"{path}.values[{j}]") for j, v in enumerate(raw)]
+        notes = [bare_angle_note(f"{path}.values[{j}]", v, kind, x)
+                 for j, (v, x) in enumerate(zip(raw, base))]
     else:
         base = _range_values(tbl["range"], f"{path}.range", key, kind)
         raw = list(base)
+        rng = tbl["range"] if isinstance(tbl["range"], dict) else {}
+        notes = [bare_angle_note(f"{path}.range.{k}", rng[k], kind, to_base(rng[k], kind, k))
+                 for k in ("start", "stop") if k in rng]
     if len(set(base)) != len(base):
         raise SpecError(f"{path}.{'values' if has_v else 'range'}", tbl.get("values", tbl.get("range")),
                         "values must be distinct", "remove the repeated values", show_value=True)
-    return Axis(key=key, kind=kind, raw=tuple(raw), base=tuple(base), path=path, from_range=has_r)
+    return Axis(key=key, kind=kind, raw=tuple(raw), base=tuple(base), path=path, from_range=has_r,
+                notes=tuple(n for n in notes if n))
 
 
 def _split(n: int, size: int) -> list[tuple[int, int]]:
@@ -369,7 +377,8 @@ def _plan_study(spec: Spec, n_grid: int) -> Plan:
             chunks.append(tuple(chain[a:b]))
     return Plan(mode=mode, combine=combine, axes=tuple(axes), points=tuple(points),
                 chunks=tuple(chunks), chunk_size=chunk, sense=sense, n_grid=n_grid,
-                study_hash=study_hash(spec, n_grid, points))
+                study_hash=study_hash(spec, n_grid, points),
+                notes=tuple(n for a in axes for n in a.notes))
 
 
 def point_spec(base: Spec, point: Point | tuple, axes=None) -> Spec:

@@ -224,14 +224,24 @@ def study_table(plan: Plan, records: list[dict]):
     return df
 
 
+# objectives closer than this (relative, plus 1e-9 N) are equal for the Pareto front: a review
+# found a point with an inactive limit on the front over one with a tighter limit because its
+# objective was 6e-12 N lower, and a point off it by 2e-16
+PARETO_TIE = 1e-6
+
+
 def pareto_mask(q, obj, ok, sense: str):
-    """Non-dominated points: objective smaller is better; q better when larger ("maximize")."""
+    """Non-dominated points: objective smaller is better (by more than PARETO_TIE); q better
+    when larger ("maximize")."""
     import numpy as np
 
     q = np.asarray(q, float) * (1.0 if sense == "maximize" else -1.0)
+    obj = np.asarray(obj, float)
     out = np.zeros(len(q), bool)
     for i in np.flatnonzero(ok):
-        dom = ok & (obj <= obj[i]) & (q >= q[i]) & ((obj < obj[i]) | (q > q[i]))
+        tol = PARETO_TIE * abs(obj[i]) + 1e-9
+        dom = (ok & (obj <= obj[i] + tol) & (q >= q[i])
+               & ((obj < obj[i] - tol) | (q > q[i])))
         out[i] = not dom.any()
     return out
 
@@ -247,7 +257,11 @@ def _jobs(spec: Spec, plan: Plan, known: dict, points_dir: str | None) -> list[d
         for i in chunk:
             p: Point = plan.points[i]
             pts.append({"index": p.index, "sweep": p.sweep, "chain": p.chain,
-                        "assign": [list(a) for a in p.assign], "inputs": dict(p.inputs)})
+                        "assign": [list(a) for a in p.assign],
+                        # a key the base spec gives as a range, or not at all, has no base value
+                        # (nan): null, as JSON needs (a two-sweep study over a friction range
+                        # raised "Out of range float values are not JSON compliant", exit 1)
+                        "inputs": {k: _f(v) for k, v in p.inputs.items()}})
         jobs.append({"chunk": cid, "raw": spec.raw, "name": spec.name, "source": spec.source,
                      "points": pts, "known": {str(i): known[i] for i in chunk if i in known},
                      "n_grid": plan.n_grid, "study_hash": plan.study_hash,
