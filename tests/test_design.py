@@ -1361,3 +1361,18 @@ def test_phase1_solves_stop_at_their_own_iteration_cap(monkeypatch):
     assert sol.status == "Maximum_Iterations_Exceeded" and not sol.success
     assert sol.iterations <= 2 * (nlp_mod.WORKING_ROUNDS + 1)
     assert nlp.solve(x, second_try=False).success
+
+
+def test_a_stiffness_bound_is_active_in_log_terms():
+    """A review saw K_theta = 5064 N mm/rad (1.3 % above its 5000 bound) listed active: 64 is
+    within 1e-4 of the linear 5000-1e6 range.  The stiffnesses are judged in log, as the NLP
+    sees them; L_g stays linear."""
+    from rcc_opt.design.solve import constraint_records
+
+    pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
+    x = {"Kx": 1.0 * (1 + 1e-6), "Kt": 5064.0, "Lg": 100.0 - 5e-3}
+    recs = {r["name"]: r for r in constraint_records(pb, x, certify(pb, x), None, None)}
+    assert recs["support.lateral_stiffness.min"]["active"]
+    assert not recs["support.angular_stiffness.min"]["active"]
+    assert recs["support.angular_stiffness.min"]["margin"] == pytest.approx(64.0)
+    assert recs["support.compliance_center.max"]["active"]

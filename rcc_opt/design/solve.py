@@ -862,7 +862,12 @@ def constraint_records(problem, support, cert: Worst, sol, sc) -> list:
         if lo == hi:
             continue
         x = support[v]
-        rel = min(abs(x - lo), abs(hi - x)) / max(hi - lo, 1e-300)
+        if v == "Lg":
+            rel = min(abs(x - lo), abs(hi - x)) / max(hi - lo, 1e-300)
+        else:
+            # the stiffnesses in log, as the NLP sees them: on a 5000-1e6 N mm/rad range a
+            # linear 1e-4 called K_theta = 5064 N mm/rad (1.3 % above its bound) active
+            rel = min(abs(math.log(x / lo)), abs(math.log(hi / x))) / math.log(hi / lo)
         side = "min" if abs(x - lo) <= abs(hi - x) else "max"
         active = bool(rel < 1e-4)
         out.append({"name": f"support.{SPEC_KEY[v]}.{side}", "margin": float(min(x - lo, hi - x)),
