@@ -252,6 +252,7 @@ _PINT_READS = frozenset(" \t\xa0\u00b0\u00b7\u22c5")
 _DROPPED_HINT = {'"': 'for inches write "in"', "'": 'for minutes of arc write "arcmin", for feet "ft"',
                  "\u2013": 'write the ASCII minus "-"', "\u2014": 'write the ASCII minus "-"'}
 MINUS_SIGN = "\u2212"  # typographic minus: unambiguous, read as "-"
+_SPACES = re.compile(r"\s")  # any Unicode whitespace
 
 
 def _token_problem(text: str) -> tuple[str, str] | None:
@@ -269,7 +270,7 @@ def _token_problem(text: str) -> tuple[str, str] | None:
     prev = None
     for t in toks:
         if t.type == tokenize.ERRORTOKEN and not set(t.string) <= _PINT_READS:
-            ch = t.string.strip()[:1]
+            ch = (t.string.strip() or t.string)[:1]
             hint = _DROPPED_HINT.get(ch, "write the quantity with ASCII characters and a unit name")
             return (f"the character {ch!r} (U+{ord(ch):04X}) is not part of a quantity: pint "
                     f"would drop it", hint)
@@ -374,7 +375,9 @@ def to_base(value: Any, kind: str, key: str) -> float:
             raise SpecError(key, value, "must be a finite number", fix, show_value=True)
         return out
 
-    text = value.strip().replace(MINUS_SIGN, "-")
+    # Unicode spaces (thin, narrow no-break: SI typesetting) as plain ones, the typographic
+    # minus as "-": the tokenizer check below refused the spaces with a crash (a review)
+    text = _SPACES.sub(" ", value.strip()).replace(MINUS_SIGN, "-")
     hit = _CONVERTED.get((text, kind))
     if hit is not None:
         return hit

@@ -1125,3 +1125,7 @@ def test_the_typographic_minus_is_a_minus():
     assert units.to_base("2 N\u00b7m/rad", "angular_stiffness", "k") == 2000.0
     assert units.to_base("0.5\u00a0mm", "length", "k") == 0.5
     assert units.to_base("1_500 N", "force", "k") == 1500.0
+    # SI typesetting's thin and narrow no-break spaces: the tokenizer check crashed on them
+    # (TypeError, exit 1; a review)
+    assert units.to_base("3\u2009mm", "length", "k") == 3.0
+    assert units.to_base("0.4989\u202fin", "length", "k") == pytest.approx(12.67206)

@@ -213,3 +213,6 @@ def test_a_clearance_draw_of_interference_fails_with_a_note(designed):
     doc = estimate_yield(s, samples=20000, seed=1, support=designed, figure=False).doc
     assert doc["yield"]["fraction"] <= 1 - bad / 20000
     assert doc["peak_contact_force_N"]["n"] <= 20000 - bad
+    # counted as their own failure, not as a chamfer missed (a review found 2719 of 2729)
+    assert doc["failures"]["no_clearance"] == bad / 20000
+    assert doc["failures"]["chamfer_not_crossed"] < 0.2 * bad / 20000
