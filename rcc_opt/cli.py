@@ -109,7 +109,7 @@ def _note_other_run(out: Path, other: str, what: str) -> None:
 
 
 def _run_evaluate(args):
-    from .evaluate import PAST_DEPTH, evaluate_spec, l2p_text
+    from .evaluate import evaluate_spec, l2p_text, past_depth, past_depth_note
     from .io import check_output_dir, write_json_atomic, write_text_atomic
     from .model.cases import history
 
@@ -156,9 +156,8 @@ def _run_evaluate(args):
                        ("peak_contact_force_N", "f peak N"), ("peak_contact_depth_mm", "at mm"),
                        ("chamfer_crossed", "chamfer"), ("wedging", "wedge"), ("jamming", "jam"),
                        ("ok", "ok"), ("configurations", "configurations")])
-    if any(r["l2p_text"].endswith(PAST_DEPTH) for r in rows):
-        print(f"l2' past depth: the two-point contact lasts to the hole depth "
-              f"{_fmt(spec.depth)} mm; l2' is where it would end in a deeper hole")
+    if any(past_depth(c, spec.depth) for c in doc["cases"]):
+        print(past_depth_note(f"{_fmt(spec.depth)} mm"))
     print(f"{spec.name}: {ev.verdict()}")
     if args.history:
         print(f"histories written to {args.history}/case_NN.csv")
@@ -378,10 +377,11 @@ def _run_trade(args):
     spec = _load(args.spec, "design")
     from .study.plan import plan_study
 
-    for n in plan_study(spec, args.grid).notes:  # as _load prints the spec's own
+    plan = plan_study(spec, args.grid)
+    for n in plan.notes:  # as _load prints the spec's own
         print(f"note: {n}", file=sys.stderr)
     res = run_study(spec, _out_dir(args, spec), workers=args.workers, scheduler=args.scheduler,
-                    resume=args.resume, n_grid=args.grid, formats=args.format)
+                    resume=args.resume, n_grid=args.grid, formats=args.format, plan=plan)
     df = res.table.copy()  # the console shows swept angles in deg; the table keeps rad
     print(f"{spec.name}: {len(df)} points ({res.status_counts}); "
           f"{res.computed} solved in {res.elapsed_s:.1f} s ({res.executor})")

@@ -81,12 +81,23 @@ def clearance_varies(cases) -> bool:
 PAST_DEPTH = " (past depth)"  # marks an l2' cell past the hole depth (console and report)
 
 
-def l2p_text(case: dict, depth: float, text: str) -> str:
-    """A table cell ``text`` of a case record's l2' [24], marked when it lies past the hole
-    depth: the two-point contact then lasts to the end of the insertion, and l2' is only where
-    it would end in a deeper hole (a review found "869" printed for a 30 mm hole)."""
+def past_depth(case: dict, depth: float) -> bool:
+    """Whether a case record's l2' [24] lies past the hole depth: the two-point contact then
+    lasts to the end of the insertion, and l2' is only where it would end in a deeper hole (a
+    review found "869" printed for a 30 mm hole)."""
     v = case.get("l2p_mm")
-    return text + PAST_DEPTH if v is not None and v > depth else text
+    return v is not None and v > depth
+
+
+def l2p_text(case: dict, depth: float, text: str) -> str:
+    """A table cell ``text`` of a case record's l2', marked when it is :func:`past_depth`."""
+    return text + PAST_DEPTH if past_depth(case, depth) else text
+
+
+def past_depth_note(depth_text: str) -> str:
+    """What the mark means, for a hole ``depth_text`` deep (console line, report caption)."""
+    return (f"l2' past depth: the two-point contact lasts to the hole depth {depth_text}, and "
+            f"l2' is where it would end in a deeper hole")
 
 
 def spec_support(spec: Spec) -> tuple[Support, list[str]]:

@@ -246,9 +246,10 @@ _SMALL_EXPONENT = re.compile(r"\s*\(?\s*[+-]?\s*(\d+(?:\.\d*)?(?:[eE][+-]?\d+)?)
 
 
 # characters Python's tokenizer (pint's) cannot place, which pint's own preprocessing reads:
-# whitespace, the degree sign, the middle dots.  Any other is dropped without a word: "−0.1 mm"
-# with an en dash read as +0.1 mm, '1.5"' as 1.5 of the base unit, "0.5'" as 0.5 rad
-_PINT_READS = frozenset(" \t\xa0\u00b0\u00b7\u22c5")
+# the space (to_base makes every Unicode space one), the degree sign, the middle dots.  Any
+# other is dropped without a word: "–0.1 mm" with an en dash read as +0.1 mm, '1.5"' as 1.5 of
+# the base unit, "0.5'" as 0.5 rad
+_PINT_READS = frozenset(" \u00b0\u00b7\u22c5")
 _DROPPED_HINT = {'"': 'for inches write "in"', "'": 'for minutes of arc write "arcmin", for feet "ft"',
                  "\u2013": 'write the ASCII minus "-"', "\u2014": 'write the ASCII minus "-"'}
 MINUS_SIGN = "\u2212"  # typographic minus: unambiguous, read as "-"
@@ -270,7 +271,7 @@ def _token_problem(text: str) -> tuple[str, str] | None:
     prev = None
     for t in toks:
         if t.type == tokenize.ERRORTOKEN and not set(t.string) <= _PINT_READS:
-            ch = (t.string.strip() or t.string)[:1]
+            ch = t.string.strip()[:1]  # not empty: a token of spaces only is in _PINT_READS
             hint = _DROPPED_HINT.get(ch, "write the quantity with ASCII characters and a unit name")
             return (f"the character {ch!r} (U+{ord(ch):04X}) is not part of a quantity: pint "
                     f"would drop it", hint)

@@ -16,7 +16,7 @@ from .. import __version__
 from ..design.record import status_detail
 from ..design.seed import LG_FLOOR_MM
 from ..design.solve import cost_verb
-from ..evaluate import clearance_varies, l2p_text
+from ..evaluate import clearance_varies, l2p_text, past_depth, past_depth_note
 from . import figures as F
 from . import physics as P
 from .doc import Bullets, Drawing, Equation, Equations, Figure, Heading, Para, Table, Title
@@ -498,11 +498,8 @@ def evaluate_document(evaluation) -> list:
          fmt(c["lstar_mm"], "mm")]
         for k, c in enumerate(cases)], "Cases: contact sequence and two-point events "
                                        "(l2, l2' [23], [24], theta2 = cD/l2 [14], l* [82])"
-                                       + ("; l2' past depth: the two-point contact lasts to "
-                                          f"the hole depth {fmt(spec.depth, 'mm')}, and l2' is "
-                                          "where it would end in a deeper hole"
-                                          if any(c["l2p_mm"] is not None
-                                                 and c["l2p_mm"] > spec.depth for c in cases)
+                                       + (f"; {past_depth_note(fmt(spec.depth, 'mm'))}"
+                                          if any(past_depth(c, spec.depth) for c in cases)
                                           else "")))
     yn = lambda v: "yes" if v else "no"  # noqa: E731
     b.append(Table(["#", "peak F_z", "at", "peak normal force", "at", "chamfer crossed",

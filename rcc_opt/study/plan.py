@@ -252,8 +252,9 @@ def _axis(tbl, path, valid_keys) -> Axis:
         base = _range_values(tbl["range"], f"{path}.range", key, kind)
         raw = list(base)
         rng = tbl["range"] if isinstance(tbl["range"], dict) else {}
-        notes = [bare_angle_note(f"{path}.range.{k}", rng[k], kind, to_base(rng[k], kind, k))
-                 for k in ("start", "stop") if k in rng]
+        ends = {"start": base[0], "stop": base[-1]} if len(base) > 1 else {"start": base[0]}
+        notes = [bare_angle_note(f"{path}.range.{k}", rng[k], kind, x)
+                 for k, x in ends.items() if k in rng]
     if len(set(base)) != len(base):
         raise SpecError(f"{path}.{'values' if has_v else 'range'}", tbl.get("values", tbl.get("range")),
                         "values must be distinct", "remove the repeated values", show_value=True)

@@ -593,7 +593,8 @@ class StudyResult:
 
 def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
               scheduler: str | None = None, resume: bool = False, n_grid: int = 41,
-              progress: bool | None = None, formats=("md", "pdf"), client=None) -> StudyResult:
+              progress: bool | None = None, formats=("md", "pdf"), client=None,
+              plan: Plan | None = None) -> StudyResult:
     """Run the spec's study; write points/, study.json, study.csv, study.parquet and the report.
 
     Table columns, one row per point in point order: ``point``, ``sweep`` (the key varied, or
@@ -610,7 +611,8 @@ def run_study(spec: Spec | str | Path, out=None, *, workers: int | None = None,
     t0 = time.perf_counter()
     if not isinstance(spec, Spec):
         spec = load_spec(spec)
-    plan = plan_study(spec, n_grid)
+    if plan is None or plan.n_grid != n_grid:  # plan: plan_study(spec, n_grid), if made already
+        plan = plan_study(spec, n_grid)
     out = Path(out) if out is not None else Path("reports") / spec.name
     with contextlib.ExitStack() as stack:
         if client is None and scheduler:  # connect first: an unreachable cluster writes nothing
