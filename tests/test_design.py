@@ -736,7 +736,7 @@ def test_a_solved_nlp_returns_its_solution_without_ipopt(monkeypatch):
     # a start better than the stored solution (the NLP need not be convex): IPOPT runs
     pb2 = build_problem(load_spec(ROOT / "problems" / "design_uncertain.toml"))
     nlp2 = DesignNLP(pb2, sc, tpl, scale=nlp.scale)
-    nlp2._solved[nlp2.pval.tobytes()] = dataclasses.replace(first, support=x)  # a worse one
+    nlp2._solved[(nlp2.pval.tobytes(), FORCE_BACKOFF)] = dataclasses.replace(first, support=x)  # a worse one
     assert nlp2.start_t(x) > nlp2.start_t(first.support)
     monkeypatch.setattr(nlp2, "_solver", counting)
     third = nlp2.solve(first.support)

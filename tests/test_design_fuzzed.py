@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from rcc_opt.design.problem import RobustProblem
-from rcc_opt.design.solve import certify, robust_value, support_grid, violated
+from rcc_opt.design.solve import certify, design, robust_value, support_grid, violated
 from specs import FREE_SUPPORT, PAPER_BOUNDS, WHITNEY_PARTS, design_toml
 
 
@@ -529,3 +529,62 @@ def test_a_binding_insertion_force_limit_is_met_by_the_certification():
     margin = r.worst.margins["insertion_force"][0]
     assert 0 <= margin <= 2 * FORCE_BACKOFF * 100.0  # it binds, met with the back-off
     assert r.objective == pytest.approx(174.3168, rel=1e-5)  # brute force: 174.93 N
+
+
+def test_a_force_limit_within_the_back_off_above_the_optimum_is_met(monkeypatch):
+    """A contact-force limit 3.4e-7 (relative) above design_paper's unconstrained optimum:
+    the NLP with the back-off is infeasible there, and the design ended "failed" with
+    sensitivities from that solve (0.1 mm more lateral error "costs 1.02e+03 N").  The solve
+    is tried again without the back-off (nlp.BACKOFF_RETRY): optimal, the limit met."""
+    from rcc_opt.design import nlp as nlp_mod
+    from rcc_opt.spec import load_spec
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "problems" / "design_paper.toml").read_text()
+    free = design(load_spec(root / "problems" / "design_paper.toml"))
+    limit = free.objective * (1 + 3.4e-7)
+    assert limit < free.objective * (1 + nlp_mod.FORCE_BACKOFF)  # inside the back-off
+    spec = text + f'\n[limits]\nmax_contact_force = "{limit!r} N"\n'
+    tries = []
+    real = nlp_mod.DesignNLP._solve
+
+    def counting(self, *a):
+        out = real(self, *a)
+        tries.append((a[4], out.status))  # (back-off, IPOPT status)
+        return out
+
+    monkeypatch.setattr(nlp_mod.DesignNLP, "_solve", counting)
+    r = design_toml(spec)
+    assert r.status == "optimal", r.message
+    assert r.objective == pytest.approx(free.objective, rel=1e-7)
+    m = r.worst.margins["contact_force_limit"][0]
+    assert -1e-6 <= m <= limit - free.objective + 1e-9
+    # the retry ran, and only after a back-off solve found its rows infeasible
+    assert any(b == 0.0 for b, _ in tries)
+    i = next(k for k, (b, _) in enumerate(tries) if b == 0.0)
+    assert tries[i - 1] == (nlp_mod.FORCE_BACKOFF, tries[i - 1][1])
+    assert tries[i - 1][1] in nlp_mod.BACKOFF_RETRY
+    # its sensitivities are those of a converged solve: of the order of design_paper's own
+    lat = {s["parameter"]: s["value"] for s in r.sensitivities}["errors.lateral"]
+    assert 0 < lat < 10
+
+
+def test_no_sensitivities_from_a_solve_that_did_not_converge(monkeypatch):
+    """A design whose last NLP solve did not converge reports no multiplier sensitivities."""
+    import dataclasses
+
+    from rcc_opt.design import nlp as nlp_mod
+    from rcc_opt.spec import load_spec
+
+    real = nlp_mod.DesignNLP.solve
+
+    def never_converged(self, *a, **k):
+        return dataclasses.replace(real(self, *a, **k), success=False,
+                                   status="Maximum_Iterations_Exceeded")
+
+    monkeypatch.setattr(nlp_mod.DesignNLP, "solve", never_converged)
+    root = Path(__file__).resolve().parents[1]
+    r = design(load_spec(root / "problems" / "design_paper.toml"))
+    assert r.status != "optimal"
+    assert r.sensitivities == []
+    assert all(c["sensitivity"] is None for c in r.constraints)

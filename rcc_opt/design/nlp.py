@@ -245,8 +245,16 @@ def template_function(problem: RobustProblem, tpl: Template):
 # the numeric model's peaks differ by a few 1e-8 relative where a limit binds (a review's spec:
 # the NLP met F_z <= 100 N, the certification of the same corner found 100.0000049 N, and the
 # design ended "failed: insertion_force by 4.927e-06 N"); 1e-6 of the limit covers that and
-# is far below the 4 figures a report prints.
+# is far below the 4 figures a report prints.  A limit set within the back-off above the
+# least force any support reaches makes the backed-off NLP infeasible (design_paper with
+# max_contact_force 3.4e-7 relative above its optimum ended "failed"): :meth:`DesignNLP.solve`
+# then solves again with the limits as written (BACKOFF_RETRY), and the certification judges
+# that answer as any other.
 FORCE_BACKOFF = 1e-6
+# IPOPT statuses of a solve that found its rows unsatisfiable: with a back-off on a force
+# limit, the solve is tried again without it
+BACKOFF_RETRY = ("Infeasible_Problem_Detected", "Restoration_Failed")
+FORCE_ROWS = ("insertion_force", "contact_force_limit")
 # the kinds of a template's NLP rows, in DesignNLP's order, with their bounds (normalised)
 ROW_BOUNDS = {"objective": (0.0, np.inf), "insertion_force": (-np.inf, 1.0 - FORCE_BACKOFF),
               "contact_force_limit": (-np.inf, 1.0 - FORCE_BACKOFF), "no_wedging": (0.0, np.inf)}
@@ -661,7 +669,7 @@ class DesignNLP:
         return keep | (name == "model_validity")
 
     def solve(self, start: dict, radius: float = np.inf, second_try: bool = True,
-              max_iter: int = MAX_ITER) -> NLPSolution:
+              max_iter: int = MAX_ITER, backoff: float = FORCE_BACKOFF) -> NLPSolution:
         """Solve from ``start``; ``radius`` is a trust region on the scaled design variables
         (log K, L_g / L_ref) around the start.  second_try: after an unconverged IPOPT run,
         run again from the same start with the exact Hessian (:meth:`_solver`) and keep that
@@ -688,10 +696,23 @@ class DesignNLP:
         them by it), so its objective and sensitivities in N hold at this NLP's scale too.
         The NLP on fixed templates is smooth but not always convex, so a better given start
         is solved from.
+
+        backoff: the force limits are met ``backoff`` (relative) inside them (FORCE_BACKOFF).
+        A solve with a back-off that ends locally infeasible (BACKOFF_RETRY) is run once more
+        from the same start with the limits as written, and that answer is returned.
         """
+        force = np.isin(np.asarray(self.gname), FORCE_ROWS)
+        sol = self._solve(start, radius, second_try, max_iter, backoff, force)
+        if backoff and force.any() and sol.status in BACKOFF_RETRY:
+            sol = self._solve(start, radius, second_try, max_iter, 0.0, force)
+        return sol
+
+    def _solve(self, start, radius, second_try, max_iter, backoff, force) -> NLPSolution:
+        """:meth:`solve` with the force limits' back-off ``backoff`` on the rows ``force``."""
         t0 = time.perf_counter()
         p = self.p_all
-        known_sol = self._solved.get(self.pval.tobytes()) if not np.isfinite(radius) else None
+        key = (self.pval.tobytes(), backoff)
+        known_sol = self._solved.get(key) if not np.isfinite(radius) else None
         known = known_sol.support if known_sol is not None else None
         g0 = self.g_at(start)
         t_start = self.start_t(start, g0)
@@ -709,6 +730,7 @@ class DesignNLP:
             lbx[k] = max(lbx[k], z0[k] - radius)
             ubx[k] = min(ubx[k], z0[k] + radius)
         lbg, ubg = np.array(self.lbg, float), np.array(self.ubg, float)
+        ubg[force] = 1.0 - backoff
         rows = self._near(g0 + self.isobj * z0[-1], z0[-1])  # g at z0: t enters objective rows only
         iters, x0, fallbacks = 0, z0, 0
 
@@ -764,5 +786,5 @@ class DesignNLP:
                           d_scenarios=_LazySens(self, z, lam_g), bound_sensitivity=bound_sens,
                           fallbacks=fallbacks)
         if not np.isfinite(radius) and converged(st):
-            self._solved[self.pval.tobytes()] = out
+            self._solved[key] = out
         return out

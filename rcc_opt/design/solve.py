@@ -784,6 +784,9 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         # the loop stopped on a point other than its last NLP solution (an accepted line-search
         # step): that solution's status, multipliers and sensitivities are not this design's
         sol = None
+    # multipliers are sensitivities only at a converged solve: a locally infeasible IPOPT
+    # answer's gave "0.1 mm more lateral error costs 1.02e+03 N" on a 2.06 N design
+    sens_sol = sol if sol is not None and sol.success else None
     feasible = not violated(cert.margins)
     status = "optimal" if good else "failed"
     if not feasible:
@@ -794,7 +797,7 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         msg = "the exchange loop did not converge; the design is certified but not proven optimal"
     else:
         msg = "optimal: certified on the dense grid"
-    constraints = constraint_records(problem, xn, cert, sol, sc)
+    constraints = constraint_records(problem, xn, cert, sens_sol, sc)
     return DesignResult(
         status=status, message=msg, problem=problem, support=xn, objective=cert.value,
         worst=cert, constraints=constraints, seed=seed,
@@ -804,7 +807,8 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
                 "start": info.get("start"),
                 "nlp_objective": sol.objective if sol is not None else None,
                 "fallbacks": _fallbacks(log)},
-        sensitivities=sensitivities(problem, sol, sc) if sol is not None else [], history=log)
+        sensitivities=sensitivities(problem, sens_sol, sc) if sens_sol is not None else [],
+        history=log)
 
 
 def _fallbacks(log: list) -> int:
