@@ -279,6 +279,14 @@ def _token_problem(text: str) -> tuple[str, str] | None:
             return (f"two numbers side by side ({prev.string!r} {t.string!r}): pint would "
                     f"multiply them", "write one number, without spaces or thousands "
                     "separators (1500, or 1_500), or a fraction as 1.625 or (13/8)")
+        if t.type == tokenize.NUMBER and prev is not None and (
+                prev.type == tokenize.NAME or prev.string == ")"):
+            # "12 mm 5" is 60 mm to pint (side by side is a product); an exponent is written
+            # after ^ or ** ("mm^2"), or in the name ("mm2"), and is not caught here
+            after = "a unit" if prev.type == tokenize.NAME else "a closing bracket"
+            return (f"a number after {after} ({prev.string!r} {t.string!r}): pint would "
+                    f"multiply them", "write the number once, before its unit (e.g. "
+                    "\"12 mm\"); for a product write * between the factors")
         prev = t
     return None
 

@@ -1103,6 +1103,9 @@ def test_designs_at_the_corners_of_the_windows_are_finite(corner):
     ("1 500 N", "force", r"two numbers side by side \('1' '500'\)"),
     ("2 000 um", "length", r"two numbers side by side \('2' '000'\)"),
     ("1 5/8 in", "length", r"two numbers side by side"),
+    ("12 mm 5", "length", r"a number after a unit \('mm' '5'\): pint would multiply them"),
+    ("0.5 deg 2", "angle", r"a number after a unit \('deg' '2'\)"),
+    ("(2 mm) 3", "length", r"a number after a closing bracket"),
 ])
 def test_strings_pint_would_misread_without_an_error_are_refused(text, kind, rule):
     """pint drops characters its tokenizer cannot place and multiplies adjacent numbers: a
@@ -1129,3 +1132,7 @@ def test_the_typographic_minus_is_a_minus():
     # (TypeError, exit 1; a review)
     assert units.to_base("3\u2009mm", "length", "k") == 3.0
     assert units.to_base("0.4989\u202fin", "length", "k") == pytest.approx(12.67206)
+    # exponents and written products after a unit stay accepted
+    assert units.to_base("2 N*mm^2/mm/rad", "angular_stiffness", "k") == 2.0
+    assert units.to_base("2 N*mm**2/mm/rad", "angular_stiffness", "k") == 2.0
+    assert units.to_base("2 mm * 3", "length", "k") == 6.0
