@@ -256,6 +256,16 @@ MINUS_SIGN = "\u2212"  # typographic minus: unambiguous, read as "-"
 _SPACES = re.compile(r"\s")  # any Unicode whitespace
 
 
+# unit names whose meaning an engineer cannot be sure of: pint's "mil" is an angle of pi/32000
+# rad (9.8e-5 rad: neither the NATO mil, 2 pi/6400 rad, nor the milliradian), while a
+# machinist's mil is a thousandth of an inch
+_AMBIGUOUS = {name: (f"the unit {name!r} is ambiguous (pint reads it as an angle of "
+                     f"pi/32000 rad; a thousandth of an inch to a machinist; a NATO mil is "
+                     f"2 pi/6400 rad)", "for a thousandth of an inch write \"thou\" or "
+                     "\"0.001 in\"; for an angle write \"mrad\" or \"deg\"")
+              for name in ("mil", "mils")}
+
+
 def _token_problem(text: str) -> tuple[str, str] | None:
     """(rule, fix) when pint would misread ``text`` without an error, else None: a character
     its tokenizer drops, or two numbers side by side, which it multiplies ("1 500 N" is 500 N,
@@ -279,6 +289,8 @@ def _token_problem(text: str) -> tuple[str, str] | None:
             return (f"two numbers side by side ({prev.string!r} {t.string!r}): pint would "
                     f"multiply them", "write one number, without spaces or thousands "
                     "separators (1500, or 1_500), or a fraction as 1.625 or (13/8)")
+        if t.type == tokenize.NAME and t.string in _AMBIGUOUS:
+            return _AMBIGUOUS[t.string]
         if t.type == tokenize.NUMBER and prev is not None and (
                 prev.type == tokenize.NAME or prev.string == ")"):
             # "12 mm 5" is 60 mm to pint (side by side is a product); an exponent is written

@@ -1106,6 +1106,8 @@ def test_designs_at_the_corners_of_the_windows_are_finite(corner):
     ("12 mm 5", "length", r"a number after a unit \('mm' '5'\): pint would multiply them"),
     ("0.5 deg 2", "angle", r"a number after a unit \('deg' '2'\)"),
     ("(2 mm) 3", "length", r"a number after a closing bracket"),
+    ("1 mil", "angle", r"the unit 'mil' is ambiguous.*fix: for a thousandth of an inch write"),
+    ("2 mils", "length", r"the unit 'mils' is ambiguous"),
 ])
 def test_strings_pint_would_misread_without_an_error_are_refused(text, kind, rule):
     """pint drops characters its tokenizer cannot place and multiplies adjacent numbers: a
@@ -1136,3 +1138,5 @@ def test_the_typographic_minus_is_a_minus():
     assert units.to_base("2 N*mm^2/mm/rad", "angular_stiffness", "k") == 2.0
     assert units.to_base("2 N*mm**2/mm/rad", "angular_stiffness", "k") == 2.0
     assert units.to_base("2 mm * 3", "length", "k") == 6.0
+    assert units.to_base("2 thou", "length", "k") == pytest.approx(0.0508)
+    assert units.to_base("2 mrad", "angle", "k") == pytest.approx(0.002)
