@@ -206,6 +206,10 @@ def _run_verify(args):
                        ("peak_Fz_rel", "Fz rel"), ("peak_f_closed_N", "f closed"),
                        ("peak_f_exact_N", "f exact"), ("peak_f_rel", "f rel"),
                        ("sequence", "sequence (closed | exact)")])
+    for r in rows:
+        if r.get("exact_note"):
+            print(f"note: eps0 = {r['eps0_mm']:.4g} mm, theta0 = {r['theta0_deg']:.4g} deg: "
+                  f"{r['exact_note']}")
     return EXIT_OK
 
 

@@ -98,7 +98,12 @@ and Fz = sum_i F_i,z, Fx = sum_i F_i,x (= -Kx u), M = sum_i [(p_i,x - T_x) F_i,z
 Active-set search: the previous step's set first (continuation); if its solution violates
 N >= 0, a gap >= 0 or changes the contact feature/configuration, the boundary is located by
 bisection on support travel (to ``tol_travel`` = 1e-7 mm), and the new set is the first
-valid one among all sets of <= 2 contacts, ordered by closeness to the old set.
+valid one among all sets of <= 2 contacts, ordered by closeness to the old set, that the peg
+can jump to: the jump, at (almost) constant support travel, may not raise the springs'
+elastic energy by more than the support's work F_z * (travel change) (normal forces do no
+work, friction dissipates; ``_Model.reachable``).  Without that test a peg landing flat on
+the top surface beyond the chamfer (eps0' > w: chamfer missed, Whitney [51]) was put down
+the hole with a spring loaded by the whole lateral error, and inserted.
 
 Configuration names are mirror-normalised: sigma = sign(eps0) (sign(th0) if eps0 = 0, +1 if
 both are 0); "near" is the side x = sigma R.  A corner on the near chamfer face or on the
@@ -138,7 +143,7 @@ from itertools import combinations
 import numpy as np
 import pandas as pd
 
-__all__ = ["ExactResult", "simulate_exact", "CONFIGURATIONS"]
+__all__ = ["ExactResult", "simulate_exact", "CONFIGURATIONS", "modelled_chamfer_width"]
 
 CONFIGURATIONS = (
     "free",
@@ -160,6 +165,16 @@ HISTORY_COLUMNS = [
 ]
 
 _GOLD = (math.sqrt(5.0) - 1.0) / 2.0
+
+#: default rounding radius of the hole edges (mm)
+EDGE_RADIUS = 1e-5
+#: the least chamfer the solver models, in edge radii (the rounded edges need more than 4)
+CHAMFER_FLOOR_RADII = 5.0
+
+
+def modelled_chamfer_width(chamfer_width, edge_radius=EDGE_RADIUS):
+    """The chamfer width simulate_exact models: the given one, at least 5 edge radii."""
+    return max(chamfer_width, CHAMFER_FLOOR_RADII * edge_radius)
 
 
 @dataclass(frozen=True)
@@ -610,11 +625,39 @@ class _Model:
                 return u1
         return u1 if abs(g1) < 1e-9 else None
 
+    def energy(self, st):
+        """Elastic energy stored in the support springs at state st (N mm)."""
+        u, phi = self.U0 - st.x[0], st.x[1] - self.th0
+        return 0.5 * self.Kx * u * u + 0.5 * self.Kt * phi * phi
+
+    def reachable(self, prev, st):
+        """Whether the jump prev -> st can happen at all: it may not raise the springs'
+        energy by more than the work the support does on the peg meanwhile.
+
+        A configuration change is a jump at (almost) constant support travel: the rigid
+        contacts' normal forces do no work, Coulomb friction only dissipates, the peg starts
+        and ends at rest, and the support does the work F_z * (travel change) <= max|F_z| *
+        (st.travel - prev.travel) (1e-7 mm at a located boundary).  So a physical jump has
+        E(st) <= E(prev) + that work.  The robust starts of solve_set (the peg translated
+        until a new contact touches) can reach an equilibrium on a branch the peg cannot
+        get to: a peg with theta0 = 0 landing flat on the top surface T beyond the chamfer
+        (eps0' > w, the chamfer missed, Whitney [51]) was put down the hole, the near lip on
+        its side face 0.48 mm away, with 0.8 N mm in a spring that was relaxed the step
+        before (nothing pushes the peg toward the hole: the top's normal force is vertical,
+        the spring pulls it back to U0), and it inserted; the closed forms (and the exact
+        solver with any theta0 != 0) say blocked.  Such a state is not reachable."""
+        work = max(abs(prev.Fz), abs(st.Fz)) * abs(st.travel - prev.travel)
+        e0 = self.energy(prev)
+        tol = 1e-9 * (e0 + self.energy(st)) + 1e-12 * self.Kx * (self.R + self.w) ** 2
+        return self.energy(st) <= e0 + work + tol
+
     def search(self, zC, travel, prev, exclude_key=None, near_tol=0.5):
         """Find a valid active set at zC: prev's set first, then by closeness to it.
 
         Sets made of contacts whose gap at ``prev`` is below ``near_tol`` are tried first,
-        then all sets of at most two contacts."""
+        then all sets of at most two contacts.  A state the peg cannot jump to from prev
+        (more spring energy than the support's work supplies, :meth:`reachable`) is
+        skipped."""
         Sp = set(prev.S)
         tried = set()
         self.last_search_wedge = False
@@ -627,7 +670,8 @@ class _Model:
                     continue
                 tried.add(S)
                 st = self.solve_set(S, zC, travel, prev, robust=True)
-                if st is not None and st.ok and st.key != exclude_key:
+                if (st is not None and st.ok and st.key != exclude_key
+                        and self.reachable(prev, st)):
                     return st
                 if st is not None and st.wedge:
                     self.last_search_wedge = True
@@ -653,7 +697,7 @@ def _max_force(st):
 
 
 def simulate_exact(*, r, R, chamfer_width, chamfer_angle, depth, mu, Kx, Kt, Lg, eps0, theta0,
-                   max_step=0.05, edge_radius=1e-5, tol_travel=1e-7,
+                   max_step=0.05, edge_radius=EDGE_RADIUS, tol_travel=1e-7,
                    force_limit=1e5, max_solves=40000) -> ExactResult:
     """Simulate the quasi-static insertion with exact geometry (see module docstring).
 
@@ -675,8 +719,10 @@ def simulate_exact(*, r, R, chamfer_width, chamfer_angle, depth, mu, Kx, Kt, Lg,
     """
     # the rounded edges need a chamfer wider than 4 rho (_Model); a narrower one, "0 for no
     # chamfer" included, is modelled 5 rho wide (5e-5 mm by default, less than any machined
-    # edge): before, verify and the design's exact check crashed on it (ValueError, exit 1)
-    chamfer_width = max(chamfer_width, 5.0 * edge_radius)
+    # edge): before, verify and the design's exact check crashed on it (ValueError, exit 1).
+    # A peg whose corner lands within that floor, beyond the given chamfer, crosses it here
+    # while the closed forms say blocked ([51]): verify labels such cases (floor_note)
+    chamfer_width = modelled_chamfer_width(chamfer_width, edge_radius)
     model = _Model(r, R, chamfer_width, chamfer_angle, mu, Kx, Kt, Lg, eps0, theta0, edge_radius)
     # start with the lowest peg corner max_step above the top surface: nothing can touch
     zC0 = model.h + max_step + r * abs(math.sin(theta0)) + Lg * math.cos(theta0)

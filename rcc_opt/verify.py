@@ -31,6 +31,11 @@ def compare_case(res, i, exact) -> dict:
     l2pe = None if exact.l2p is None else min(float(exact.l2p), depth)
     if l2pc >= depth and l2pe is not None and l2pe >= depth:
         l2pc, l2pe = np.nan, None  # neither two-point contact ends in the hole: nothing to compare
+    # both blocked on the top surface: the closed forms have no peak (the force rises to the
+    # machine's), the exact run stops at its first touch (1e-4 N): no peak to compare, not a
+    # 100 % difference
+    both_blocked = closed[-1:] == ["blocked"] and ex[-1:] == ["blocked"]
+    rel = (lambda a, b: None) if both_blocked else _rel
     return {
         "eps0_mm": float(res.eps0[i]), "theta0_rad": float(res.theta0[i]),
         "mu": float(res.frame.mu[i]),
@@ -41,16 +46,38 @@ def compare_case(res, i, exact) -> dict:
         "l2p_rel": _rel(None if np.isnan(l2pc) else float(l2pc), l2pe),
         "peak_Fz_closed_N": float(res.peak_insertion_force[i]),
         "peak_Fz_exact_N": float(exact.peak_insertion_force),
-        "peak_Fz_rel": _rel(float(res.peak_insertion_force[i]), exact.peak_insertion_force),
+        "peak_Fz_rel": rel(float(res.peak_insertion_force[i]), exact.peak_insertion_force),
         "peak_f_closed_N": float(res.peak_contact_force[i]),
         "peak_f_exact_N": float(exact.peak_contact_force),
-        "peak_f_rel": _rel(float(res.peak_contact_force[i]), exact.peak_contact_force),
+        "peak_f_rel": rel(float(res.peak_contact_force[i]), exact.peak_contact_force),
     }
+
+
+def floor_note(w, r, R, eps0, theta0) -> str | None:
+    """Why the exact solver cannot judge this case, or None: the chamfer it models is at least
+    5 edge radii wide (exact.modelled_chamfer_width, 5e-5 mm), and a peg whose near corner
+    lands beyond the spec's narrower chamfer (eps0' > w: not crossed, Whitney [51]) but within
+    that floor crosses a chamfer the part does not have.  The corner's landing point at the rest
+    pose is |eps0| + r cos(theta0) - R beyond the lip (eps0' at theta0 = 0); two edge radii of
+    margin cover the rounded chamfer top."""
+    from .exact import EDGE_RADIUS, modelled_chamfer_width
+
+    wm = modelled_chamfer_width(w)
+    if wm <= w:
+        return None  # the spec's own chamfer is modelled
+    land = abs(eps0) + r * np.cos(theta0) - R
+    if not (w < land <= wm + 2 * EDGE_RADIUS):
+        return None
+    return (f"outside the exact solver's validity: it models the chamfer {wm:g} mm wide (its "
+            f"least, 5 edge radii; the spec's is {w:g} mm) and the peg corner lands "
+            f"{land:.3g} mm beyond the hole's lip, on that chamfer, so the exact peg crosses a "
+            f"chamfer the part does not have; the closed forms' blocked (eps0' > w, [51]) stands")
 
 
 def verify_spec(spec: Spec, ev=None) -> list[dict]:
     """Run the closed forms and the exact solver on the spec's cases; one row of differences
-    each.  ev: the spec's :func:`evaluate_spec` if already computed."""
+    each, with ``exact_note`` (None, or :func:`floor_note`'s reason when the case lies outside
+    the exact solver's validity).  ev: the spec's :func:`evaluate_spec` if already computed."""
     from .exact import simulate_exact
 
     ev = evaluate_spec(spec) if ev is None else ev
@@ -61,7 +88,9 @@ def verify_spec(spec: Spec, ev=None) -> list[dict]:
                             chamfer_width=spec.chamfer_width, chamfer_angle=spec.chamfer_angle,
                             depth=spec.depth, mu=float(res.frame.mu[i]), Kx=s.Kx, Kt=s.Kt, Lg=s.Lg,
                             eps0=float(res.eps0[i]), theta0=float(res.theta0[i]))
-        rows.append(compare_case(res, i, ex))
+        note = floor_note(spec.chamfer_width, float(res.frame.r[i]), float(res.frame.R[i]),
+                          float(res.eps0[i]), float(res.theta0[i]))
+        rows.append({**compare_case(res, i, ex), "exact_note": note})
     return rows
 
 

@@ -363,3 +363,52 @@ def test_no_chamfer_is_modelled_with_a_chamfer_five_edge_radii_wide():
     rows = verify_spec(parse_spec(raw))
     assert len(rows) == 3 and all(r["same_sequence"] for r in rows)
     assert max(r["peak_f_rel"] for r in rows) < 1e-3
+
+
+@pytest.mark.parametrize("w,eps0,Lg", [(0.0, 0.5, 1.0), (1e-4, 0.5, 1.0), (1e-4, 1.4, 45.0),
+                                       (0.01, 2.1, 45.0)])
+def test_a_peg_landing_flat_beyond_the_chamfer_is_blocked(w, eps0, Lg):
+    """theta0 = 0 and eps0' > w: the flat bottom face lands on the flat top surface, the
+    chamfer missed (Whitney [51]).  The active-set search tried the near lip on the peg side
+    before the top-edge contact, and its robust start (the peg translated until the lip
+    touches) found that equilibrium down the hole, 0.48-2.08 mm from the peg's rest, with the
+    relaxed spring suddenly loaded (0.8 N mm at eps0 = 0.5): the run went on free >
+    one_point_lip > line to the hole depth.  A jump may not raise the springs' energy by more
+    than the support's work (_Model.reachable): the peg now stays on the top, blocked."""
+    res = simulate_exact(**{**BASE, "chamfer_width": w, "eps0": eps0, "theta0": 0.0, "Lg": Lg})
+    assert res.stop_reason == "blocked" and not res.chamfer_crossed
+    assert res.configurations == ("free", "blocked")
+    h = res.history
+    assert np.allclose(h["x_tip"], eps0, atol=1e-6)  # no jump across the top surface
+    assert h["Fz"].max() < 1e-3  # only the first touch of the top, no spring load
+
+
+def test_verify_agrees_on_a_missed_chamfer_and_labels_the_chamfer_floor():
+    """The reproducer of the 'same seq: no' on a missed chamfer (design_paper parts, no chamfer,
+    theta0 = 0): every case is blocked on both sides now.  A peg corner landing within the
+    exact solver's 5e-5 mm chamfer floor, beyond the spec's chamfer of 0, still differs (the
+    exact peg crosses the floored chamfer): that row says it is outside the exact solver's
+    validity, the others have no note."""
+    from rcc_opt.spec import parse_spec
+    from rcc_opt.verify import verify_spec
+
+    cR = (0.5002 - 0.4989) * 25.4 / 2
+    cases = [{"lateral": f"{e} mm", "angular": f"{t} deg"}
+             for e, t in ((0.2, 0), (0.5, 0), (1.4, 0), (-0.5, 0), (0.5, 0.1), (cR + 3e-5, 0))]
+    raw = {"peg": {"diameter": "0.4989 in"},
+           "hole": {"diameter": "0.5002 in", "chamfer_width": "0 mm", "chamfer_angle": "45 deg",
+                    "depth": "42 mm"},
+           "contact": {"friction": 0.1},
+           "errors": {"lateral": "1.4 mm", "angular": "0.1 deg", "case": cases},
+           "support": {"lateral_stiffness": "7 N/mm", "angular_stiffness": "53000 N*mm/rad",
+                       "compliance_center": "1 mm"},
+           "machine": {"max_insertion_force": "100 N"}}
+    rows = verify_spec(parse_spec(raw))
+    assert [r["sequence"] for r in rows[:5]] == ["blocked | blocked"] * 5
+    assert all(r["same_sequence"] and r["exact_note"] is None for r in rows[:5])
+    # both blocked: no peak to compare (the exact run's first touch is not a 100 % difference)
+    assert all(r["peak_Fz_rel"] is None and r["peak_f_rel"] is None for r in rows[:5])
+    band = rows[5]
+    assert not band["same_sequence"] and band["sequence"].startswith("blocked | chamfer")
+    assert band["exact_note"].startswith("outside the exact solver's validity")
+    assert "5e-05 mm" in band["exact_note"] and "[51]" in band["exact_note"]
