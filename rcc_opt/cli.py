@@ -456,11 +456,21 @@ def _run_yield(args):
         print(f"  peak contact force (N), {f['n']} insertions crossing the chamfer: p50 "
               f"{_fmt(f['p50'])}, p95 {_fmt(f['p95'])}, p99 {_fmt(f['p99'])}, max {_fmt(f['max'])}")
     box = doc["inside_box"]
+    chk = box.get("clearance_check")
+    # with clearance_sigma around a fixed hole, inside means at least the nominal clearance
+    where = ("the spec's box and ranges" if chk is None else
+             f"the spec's box and ranges, clearance at least the nominal "
+             f"{_fmt(chk['nominal_clearance_mm'])} mm (see the note)")
     if box["peak_contact_force_max_N"] is not None:
-        print(f"  inside the spec's box and ranges: {_fmt(100 * box['fraction'])} % of the samples, peak "
+        print(f"  inside {where}: {_fmt(100 * box['fraction'])} % of the samples, peak "
               f"contact force max {_fmt(box['peak_contact_force_max_N'])} N"
               + (f" (certified worst case {_fmt(doc['design']['objective'])} N)"
-                 if doc.get("design") and spec.objective == "peak_contact_force" else ""))
+                 if doc.get("design") and spec.objective == "peak_contact_force" else "")
+              + (f"; {chk['n_raised']} of them above their peak at the nominal clearance"
+                 if chk is not None and chk["n_raised"] else ""))
+    elif chk is not None:
+        print(f"  inside {where}: {_fmt(100 * box['fraction'])} % of the samples, none crossing "
+              f"the chamfer")
     for n in doc["notes"]:
         print("note:", n)
     print(f"wrote {out / 'yield.json'}" + (f" and the report ({', '.join(args.format)})"

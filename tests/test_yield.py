@@ -216,3 +216,161 @@ def test_a_clearance_draw_of_interference_fails_with_a_note(designed):
     # counted as their own failure, not as a chamfer missed (a review found 2719 of 2729)
     assert doc["failures"]["no_clearance"] == bad / 20000
     assert doc["failures"]["chamfer_not_crossed"] < 0.2 * bad / 20000
+
+
+CLEARANCE_SIGMA = {"kind": "normal", "lateral_sigma": "0.6 mm", "angular_sigma": "0.2 deg",
+                   "clearance_sigma": "5 um"}
+
+
+def test_clearance_sigma_around_fixed_diameters_is_inside_at_least_the_nominal_clearance():
+    """clearance_sigma with fixed peg and hole diameters draws the hole around the fixed one,
+    so no sample had exactly the certified diameters: inside_box.fraction was 0 (of 20000) and
+    the check on the certificate said nothing.  Inside now means the errors and friction in
+    range and at least the certified (nominal) clearance; the samples with more clearance are
+    each checked against the same sample at the nominal clearance."""
+    from rcc_opt.study.mc import sample
+
+    s = spec_with(CLEARANCE_SIGMA)
+    assert s.peg_diameter.fixed and s.hole_diameter.fixed and s.friction.fixed
+    r = design(s)
+    assert r.status == "optimal" and s.objective == "peak_contact_force"
+    doc = estimate_yield(s, samples=20000, seed=5, designed=r, figure=False).doc
+    box = doc["inside_box"]
+    sc = sample(s, 20000, 5)[0]
+    le, ae, R0 = s.lateral_error, s.angular_error, s.hole_diameter.lo / 2
+    errs = (sc.eps0 >= le.lo) & (sc.eps0 <= le.hi) & (sc.theta0 >= ae.lo) & (sc.theta0 <= ae.hi)
+    expect = errs & (sc.R >= R0)
+    assert box["fraction"] == pytest.approx(expect.mean(), abs=1e-12)
+    assert 0.2 < box["fraction"] < 0.6 and box["fraction"] < errs.mean() - 0.1
+    assert box["clearance_rule"] == "at_least_nominal"
+    chk = box["clearance_check"]
+    assert chk["nominal_clearance_mm"] == pytest.approx(0.5002 * 25.4 - 0.4989 * 25.4)
+    assert chk["hole_diameter_mm"] == s.hole_diameter.lo
+    assert chk["fraction_less_clearance"] == pytest.approx((errs & ~(sc.R >= R0)).mean(), abs=1e-12)
+    assert chk["n_raised"] == 0 and chk["n_compared"] == box["n_crossed"] > 1000
+    assert chk["max_raise_N"] <= 0
+    # the check on the certificate now has samples, and they stay under the certified worst case
+    assert box["peak_contact_force_max_N"] <= r.objective * (1 + 1e-6)
+    note = [n for n in doc["notes"] if "nominal diametral clearance" in n]
+    assert len(note) == 1 and "certified at the nominal diametral clearance 0.03302 mm only" in note[0]
+    assert f"each of the {chk['n_compared']} inside samples with more clearance" in note[0]
+    # a fixed hole with a peg band (the peg at its mean): the same rule, not 0 % either
+    raw = tomllib.loads(BASE)
+    raw["peg"]["diameter"] = {"min": "12.668 mm", "max": "12.676 mm"}
+    raw["errors"]["distribution"] = CLEARANCE_SIGMA
+    b = estimate_yield(parse_spec(raw), samples=5000, seed=5, support=r.support, figure=False).doc
+    assert b["inside_box"]["clearance_rule"] == "at_least_nominal"
+    assert 0.2 < b["inside_box"]["fraction"] < 0.6
+    # a given support (nothing certified), the clearance with the peg at its mean 12.672 mm
+    assert any("support is meant for that hole only (the nominal diametral clearance 0.03308 mm "
+               "with the peg at its mean)" in n for n in b["notes"])
+
+
+def test_clearance_sigma_with_a_hole_band_keeps_the_band_rule(designed):
+    """A hole band: the drawn hole is checked against its band, as before (values unchanged);
+    the added keys say so."""
+    from rcc_opt.study.mc import sample
+
+    raw = tomllib.loads(BASE)
+    raw["hole"]["diameter"] = {"min": "12.701 mm", "max": "12.709 mm"}
+    raw["errors"]["distribution"] = CLEARANCE_SIGMA
+    s = parse_spec(raw)
+    box = estimate_yield(s, samples=5000, seed=2, support=designed, figure=False).doc["inside_box"]
+    sc = sample(s, 5000, 2)[0]
+    le, ae, h = s.lateral_error, s.angular_error, s.hole_diameter
+    expect = ((sc.eps0 >= le.lo) & (sc.eps0 <= le.hi) & (sc.theta0 >= ae.lo) & (sc.theta0 <= ae.hi)
+              & (sc.R >= h.lo / 2) & (sc.R <= h.hi / 2))
+    assert box["fraction"] == pytest.approx(expect.mean(), abs=1e-12)
+    assert box["clearance_rule"] == "bands" and box["clearance_check"] is None
+
+
+def test_more_clearance_never_raises_the_peak_contact_force():
+    """What the at-least-nominal rule rests on: with the peg unchanged, a larger hole never
+    raises a case's peak contact force nor makes a crossing case miss the chamfer or fail, over
+    supports, errors and friction well beyond the catalogue's (the chamfer crossing is shorter
+    with the same force at each depth; one-point and line contact deflect the support with
+    eps0' = eps0 - cR; in two-point contact d(l f1)/dcR <= 0 wherever f2 >= 0 and the model is
+    valid, K_theta > K_x (mu r)^2 / 4)."""
+    from rcc_opt.model.cases import evaluate_cases
+
+    rng = np.random.default_rng(11)
+    n = 100000
+    r, R0 = 0.4989 * 12.7, 0.5002 * 12.7
+    k = dict(Kx=10 ** rng.uniform(-1, 3, n), Kt=10 ** rng.uniform(2, 7, n),
+             Lg=rng.uniform(0, 100, n), eps0=rng.uniform(-2, 2, n),
+             theta0=rng.uniform(-0.03, 0.03, n), mu=rng.uniform(0.05, 0.25, n))
+
+    def run(R):
+        return evaluate_cases(r=r, R=R, chamfer_width=2.0, chamfer_angle=np.pi / 4, depth=42.0,
+                              max_insertion_force=100.0, **k)
+
+    a, b = run(R0), run(r + rng.uniform(1, 5, n) * (R0 - r))
+    m = a.chamfer_crossed & a.model_valid & b.model_valid
+    assert m.sum() > 0.5 * n
+    assert not np.any(a.chamfer_crossed & ~b.chamfer_crossed)
+    assert not np.any(a.success() & ~b.success())
+    fa, fb = a.peak_contact_force[m], b.peak_contact_force[m]
+    assert np.all(fb <= fa * (1 + 1e-9) + 1e-12), np.max(fb - fa)
+
+
+def fixed_support_toml(name="fixed_cs"):
+    return (BASE.replace('name = "yield_test"', f'name = "{name}"')
+            .replace('{min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}', '"53000 N*mm/rad"')
+            .replace('{min = "0 mm", max = "100 mm"}', '"45 mm"')
+            + '[errors.distribution]\nkind = "normal"\nlateral_sigma = "0.6 mm"\n'
+              'angular_sigma = "0.2 deg"\nclearance_sigma = "5 um"\n')
+
+
+def test_cli_json_and_report_agree_on_the_clearance_rule(tmp_path, capsys):
+    """The console line, yield.json and the report say that inside means at least the
+    nominal clearance, and the note why (a fixed support: 'meant for', nothing certified)."""
+    p = tmp_path / "fixed_cs.toml"
+    p.write_text(fixed_support_toml())
+    out = tmp_path / "out"
+    assert main(["yield", str(p), "--samples", "5000", "--seed", "3", "--out", str(out),
+                 "--format", "md"]) == 0
+    text = capsys.readouterr().out
+    doc = json.loads((out / "yield.json").read_text())
+    box = doc["inside_box"]
+    assert box["clearance_rule"] == "at_least_nominal" and box["fraction"] > 0.2
+    from rcc_opt.report.fmt import num
+
+    assert (f"inside the spec's box and ranges, clearance at least the nominal 0.03302 mm (see "
+            f"the note): {num(100 * box['fraction'], 4)} % of the samples, peak contact force "
+            f"max {num(box['peak_contact_force_max_N'], 4)} N\n") in text
+    note = [n for n in doc["notes"] if "nominal diametral clearance" in n]
+    assert len(note) == 1 and "meant for the nominal diametral clearance 0.03302 mm only" in note[0]
+    assert f"note: {note[0]}" in text
+    md = (out / "report.md").read_text().replace("\\_", "_")
+    assert "its friction range with at least the nominal diametral clearance of 0.03302 mm" in md
+    assert "the hole diameter is fixed, so the support is meant for that clearance only" in md
+    assert f"checked on each of the {box['clearance_check']['n_compared']} inside samples" in md
+    assert "Note: " + note[0] in md
+    assert "the hole checked against its own band" not in md
+
+
+def test_a_raised_clearance_check_is_reported_not_hidden(tmp_path, capsys, monkeypatch):
+    """Were a sample with more clearance above its peak at the nominal clearance, the console,
+    the note and the report would say so instead of claiming the check passed."""
+    import rcc_opt.study.mc as mc
+
+    real = mc._clearance_check
+
+    def raised(*a, **k):
+        return dict(real(*a, **k), n_raised=3, max_raise_N=0.25)
+
+    monkeypatch.setattr(mc, "_clearance_check", raised)
+    p = tmp_path / "fixed_cs.toml"
+    p.write_text(fixed_support_toml())
+    out = tmp_path / "out"
+    assert main(["yield", str(p), "--samples", "2000", "--out", str(out), "--format", "md"]) == 0
+    text = capsys.readouterr().out
+    doc = json.loads((out / "yield.json").read_text())
+    n = doc["inside_box"]["clearance_check"]["n_compared"]
+    assert "; 3 of them above their peak at the nominal clearance" in text
+    note = [x for x in doc["notes"] if "nominal diametral clearance" in x][0]
+    assert f"3 of the {n} inside samples with more clearance had a higher" in note
+    assert "0.25 N" in note and "checked here: each" not in note
+    md = (out / "report.md").read_text().replace("\\_", "_")
+    assert f"but 3 of the {n} inside samples with more clearance have a higher peak" in md
+    assert "was checked on each" not in md

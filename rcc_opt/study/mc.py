@@ -13,6 +13,9 @@ Sampling (base units mm, rad), from ``[errors.distribution]`` (``spec.distributi
   peg, clearance_sigma) around the mean peg diameter (a draw <= 0 is a failure, with a note); else the peg
   and the hole diameters uniform over their tolerance bands, independently.
 
+``inside_box`` counts the samples in the region the support is certified on (see
+:func:`clearance_rule` for the clearance when clearance_sigma draws it around a fixed hole).
+
 The support is the spec's when it is fixed, else the robust design of the spec.  Success is
 ``CaseResults.success()``: chamfer crossed, no wedging, no jamming (and model valid).
 """
@@ -160,9 +163,14 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
     inside = _inside_box(spec, sc)
     f_in = res.peak_contact_force[crossed & inside]
     f_in = f_in[np.isfinite(f_in)]
+    rule = clearance_rule(spec)
     box = {"fraction": float(np.mean(inside)),
            "peak_contact_force_max_N": float(f_in.max()) if f_in.size else None,
-           "n_crossed": int(f_in.size)}
+           "n_crossed": int(f_in.size), "clearance_rule": rule, "clearance_check": None}
+    if rule == AT_LEAST_NOMINAL:
+        box["clearance_check"] = _clearance_check(spec, problem, support, sc, res, inside, crossed)
+        notes.append(clearance_note(box["clearance_check"], certified=design_info is not None,
+                                    peg_fixed=spec.peg_diameter.fixed))
     if f.size:
         counts, edges = np.histogram(f, bins=50)
     else:
@@ -197,17 +205,102 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
     return YieldResult(doc=doc, figure=fig, support=support)
 
 
+# inside_box.clearance_rule: "bands" (each diameter within its own tolerance band) or, when
+# clearance_sigma draws the hole around a fixed hole diameter, AT_LEAST_NOMINAL (see below)
+BANDS, AT_LEAST_NOMINAL = "bands", "at_least_nominal"
+
+
+def clearance_rule(spec) -> str:
+    """How ``inside_box`` judges the clearance of a sample.
+
+    "bands": the peg and the hole diameters each within their tolerance bands.
+    "at_least_nominal": clearance_sigma is given and the hole diameter is a fixed value.  The
+    support is certified at that hole only, and the hole is drawn continuously around it, so no
+    sample has exactly that diameter (the "bands" test called 0 % of the samples inside).  A
+    sample counts as inside with its eps0, theta0 and friction in their ranges, the peg (at its
+    mean) in its band, and a hole at least the fixed diameter: at least the certified clearance.
+    That rests on the model's peak contact force not growing with the clearance, the peg
+    unchanged, which :func:`_clearance_check` verifies on every such sample.
+    """
+    d = spec.distribution or {}
+    return AT_LEAST_NOMINAL if (d.get("clearance_sigma") is not None
+                                and spec.hole_diameter.fixed) else BANDS
+
+
+def _within(x, iv, f=1.0):
+    lo, hi = iv.lo * f, iv.hi * f
+    tol = 1e-12 * max(abs(lo), abs(hi), 1.0)
+    return (x >= lo - tol) & (x <= hi + tol)
+
+
 def _inside_box(spec, sc) -> np.ndarray:
     """Samples whose eps0, theta0, friction and peg and hole radii all lie in the spec's ranges
-    (a relative 1e-12 of slack for the fixed values, drawn as the value itself)."""
-    def within(x, iv, f=1.0):
-        lo, hi = iv.lo * f, iv.hi * f
-        tol = 1e-12 * max(abs(lo), abs(hi), 1.0)
-        return (x >= lo - tol) & (x <= hi + tol)
+    (a relative 1e-12 of slack for the fixed values, drawn as the value itself); with the
+    "at_least_nominal" clearance rule the hole radius at least the fixed one instead."""
+    hole = (_within(sc.R, spec.hole_diameter, 0.5) if clearance_rule(spec) == BANDS
+            else _at_least_nominal(spec, sc))
+    return (_within(sc.eps0, spec.lateral_error) & _within(sc.theta0, spec.angular_error)
+            & _within(sc.mu, spec.friction) & _within(sc.r, spec.peg_diameter, 0.5) & hole)
 
-    return (within(sc.eps0, spec.lateral_error) & within(sc.theta0, spec.angular_error)
-            & within(sc.mu, spec.friction) & within(sc.r, spec.peg_diameter, 0.5)
-            & within(sc.R, spec.hole_diameter, 0.5))
+
+def _at_least_nominal(spec, sc) -> np.ndarray:
+    R0 = spec.hole_diameter.lo / 2
+    return sc.R >= R0 - 1e-12 * max(R0, 1.0)
+
+
+def _clearance_check(spec, problem, support, sc, res, inside, crossed) -> dict:
+    """The "at_least_nominal" rule's evidence: every inside sample with more than the nominal
+    clearance that crosses the chamfer is evaluated again with the hole at its fixed diameter
+    (the same errors, friction and peg: a point of the certified region), and its peak contact
+    force compared with that one.  n_raised counts the samples whose peak exceeds it (by more
+    than a relative 1e-9), max_raise_N the largest excess (<= 0: none)."""
+    from ..design.problem import Scenarios
+
+    R0 = spec.hole_diameter.lo / 2
+    in_ranges = (_within(sc.eps0, spec.lateral_error) & _within(sc.theta0, spec.angular_error)
+                 & _within(sc.mu, spec.friction) & _within(sc.r, spec.peg_diameter, 0.5))
+    more = inside & (sc.R > R0 + 1e-12 * max(R0, 1.0)) & crossed
+    idx = np.flatnonzero(more)
+    n_compared, n_raised, max_raise = 0, 0, None
+    if idx.size:
+        at = sc.take(idx)
+        nom = problem.evaluate(support, Scenarios(eps0=at.eps0, theta0=at.theta0, mu=at.mu, r=at.r,
+                                                  R=np.full(idx.size, R0)))
+        f, f0 = res.peak_contact_force[idx], nom.peak_contact_force
+        both = nom.chamfer_crossed & np.isfinite(f) & np.isfinite(f0)
+        excess = f[both] - f0[both]
+        n_compared = int(both.sum())
+        n_raised = int(np.sum(excess > 1e-9 * np.maximum(np.abs(f0[both]), 1.0)))
+        max_raise = float(excess.max()) if excess.size else None
+    return {"nominal_clearance_mm": float(spec.hole_diameter.lo - spec.peg_diameter.mid),
+            "hole_diameter_mm": float(spec.hole_diameter.lo),
+            "fraction_less_clearance": float(np.mean(in_ranges & ~_at_least_nominal(spec, sc))),
+            "n_compared": n_compared, "n_raised": n_raised, "max_raise_N": max_raise}
+
+
+def clearance_note(chk: dict, certified: bool, peg_fixed: bool = True) -> str:
+    """The note that explains the "at_least_nominal" rule (console, yield.json, report)."""
+    what = "the design is certified at" if certified else "the spec's support is meant for"
+    c = f"{chk['nominal_clearance_mm']:.6g} mm"
+    where = (f"the nominal diametral clearance {c} only" if peg_fixed else
+             f"that hole only (the nominal diametral clearance {c} with the peg at its mean)")
+    text = (f"the hole diameter is a fixed {chk['hole_diameter_mm']:.6g} mm, so {what} {where}, "
+            f"while clearance_sigma draws the clearance around it: the samples inside the box are "
+            f"those with the errors and friction in their ranges and at least the nominal "
+            f"clearance; the {100 * chk['fraction_less_clearance']:.4g} % with the errors and "
+            f"friction in range but less clearance are outside (a tighter fit, which the "
+            f"certificate does not cover). In the model more clearance, the peg unchanged, does "
+            f"not raise the peak contact force: the chamfer crossing is shorter (eps0' tan(alpha)), "
+            f"with the same force at each depth of it; in one-point and line contact the support's deflection grows with "
+            f"eps0' = eps0 - cR, which falls; in two-point contact the lip force at a given "
+            f"depth does not grow where the model is valid")
+    n, k = chk["n_compared"], chk["n_raised"]
+    if k == 0:
+        return (text + f"; checked here: each of the {n} inside samples with more clearance, "
+                f"evaluated again at the nominal clearance, had a peak contact force no higher")
+    return (text + f"; but checked here, {k} of the {n} inside samples with more clearance had "
+            f"a higher peak contact force than at the nominal clearance (by up to "
+            f"{chk['max_raise_N']:.4g} N): for them the certified bound does not follow")
 
 
 class DesignUnavailable(RuntimeError):

@@ -263,9 +263,23 @@ def yield_document(spec, doc: dict, fig) -> list:
                    f"over the {doc['peak_contact_force_N']['n']} insertions that cross the chamfer"))
     box = doc.get("inside_box")
     if box is not None:
+        chk = box.get("clearance_check")
+        ranges = ("its friction and diameter ranges" if chk is None else
+                  f"its friction range with at least the nominal diametral clearance of "
+                  f"{fmt(chk['nominal_clearance_mm'], 'mm')}")
         text = (f"{num(100 * box['fraction'], 4)} % of the samples fall inside the spec's error "
-                f"box and its friction and diameter ranges, the region the support is "
+                f"box and {ranges}, the region the support is "
                 f"{'certified' if doc.get('design') else 'meant'} for")
+        if chk is not None:
+            # the hole is fixed: certified at its clearance only, more clearance checked
+            text += (" (the hole diameter is fixed, so the support is "
+                     f"{'certified' if doc.get('design') else 'meant'} for that clearance only; ")
+            text += ("that more clearance does not raise the peak contact force was checked on "
+                     f"each of the {chk['n_compared']} inside samples with more, see the note)"
+                     if chk["n_raised"] == 0 else
+                     f"but {chk['n_raised']} of the {chk['n_compared']} inside samples with more "
+                     f"clearance have a higher peak contact force than at the nominal clearance, "
+                     f"by up to {fmt(chk['max_raise_N'], 'N')}, see the note)")
         des = doc.get("design") or {}
         if box["peak_contact_force_max_N"] is not None:
             text += (f"; the largest peak contact force among them is "
@@ -280,7 +294,12 @@ def yield_document(spec, doc: dict, fig) -> list:
             dist = spec.distribution or {}
             if dist.get("friction_sigma") is not None:
                 why.append("the friction is drawn with friction_sigma")
-            if dist.get("clearance_sigma") is not None:
+            if dist.get("clearance_sigma") is not None and chk is not None:
+                why.append(f"the clearance is drawn with clearance_sigma (peg at its mean "
+                           f"diameter; the {num(100 * chk['fraction_less_clearance'], 4)} % with "
+                           f"less than the nominal clearance, the errors and friction in range, "
+                           f"count as outside)")
+            elif dist.get("clearance_sigma") is not None:
                 why.append("the clearance is drawn with clearance_sigma (peg at its mean diameter, "
                            "the hole checked against its own band)")
             text += (f". Samples fall outside because {' and '.join(why) or 'of the draws'}; "
