@@ -374,3 +374,46 @@ def test_a_raised_clearance_check_is_reported_not_hidden(tmp_path, capsys, monke
     md = (out / "report.md").read_text().replace("\\_", "_")
     assert f"but 3 of the {n} inside samples with more clearance have a higher peak" in md
     assert "was checked on each" not in md
+
+
+def test_friction_sigma_around_a_fixed_friction_says_the_box_check_has_no_samples(designed):
+    """friction_sigma around a fixed friction: no sample has the certified friction, so
+    inside_box had 0 samples and the console said nothing about it.  Friction has no side that
+    could count as covered (the peak is not monotone in it, below), so a note says why and how
+    to get the check (a friction range)."""
+    from rcc_opt.study.mc import FRICTION_NOTE
+
+    s = spec_with({"kind": "normal", "lateral_sigma": "0.4 mm", "angular_sigma": "0.1 deg",
+                   "friction_sigma": 0.02})
+    assert s.friction.fixed
+    doc = estimate_yield(s, samples=4000, seed=1, support=designed, figure=False).doc
+    assert doc["inside_box"]["fraction"] == 0.0 and doc["inside_box"]["n_crossed"] == 0
+    assert FRICTION_NOTE.format(mu=s.friction.lo) in doc["notes"]
+    # a friction range: the band rule counts samples inside, and no such note
+    raw = tomllib.loads(BASE)
+    raw["contact"]["friction"] = {"min": 0.08, "max": 0.12}
+    raw["errors"]["distribution"] = {"kind": "normal", "lateral_sigma": "0.4 mm",
+                                     "angular_sigma": "0.1 deg", "friction_sigma": 0.02}
+    band = estimate_yield(parse_spec(raw), samples=4000, seed=1, support=designed,
+                          figure=False).doc
+    assert band["inside_box"]["fraction"] > 0.3
+    assert not any("friction_sigma draws it" in n for n in band["notes"])
+
+
+def test_the_peak_contact_force_is_not_monotone_in_friction():
+    """The claim behind FRICTION_NOTE: design_paper's support at its worst case (eps0 = 1.4 mm,
+    theta0 = 0.1 deg) peaks higher at mu = 0.02 than at 0.1, and higher again at 0.3."""
+    from pathlib import Path
+
+    from rcc_opt.design.problem import Scenarios, build_problem
+    from rcc_opt.spec import load_spec
+
+    pb = build_problem(load_spec(Path(__file__).resolve().parents[1] / "problems"
+                                 / "design_paper.toml"))
+    mu = np.array([0.02, 0.1, 0.3])
+    r, R = 0.4989 * 25.4 / 2, 0.5002 * 25.4 / 2
+    res = pb.evaluate({"Kx": 1.0, "Kt": 5000.0, "Lg": 21.07},
+                      Scenarios(np.full(3, 1.4), np.full(3, np.radians(0.1)), mu, np.full(3, r),
+                                np.full(3, R)))
+    f = res.peak_contact_force
+    assert f[0] > f[1] * 1.01 and f[2] > f[1] * 1.2

@@ -171,6 +171,11 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
         box["clearance_check"] = _clearance_check(spec, problem, support, sc, res, inside, crossed)
         notes.append(clearance_note(box["clearance_check"], certified=design_info is not None,
                                     peg_fixed=spec.peg_diameter.fixed))
+    if (spec.distribution or {}).get("friction_sigma") is not None and spec.friction.fixed:
+        # friction has no side that is safe to count as inside: the peak contact force is not
+        # monotone in it (design_paper's worst case, eps0 = 1.4 mm: 2.107 N at mu = 0.02,
+        # 2.058 N at 0.1, 2.690 N at 0.3), so no sample is in the certified region
+        notes.append(FRICTION_NOTE.format(mu=spec.friction.lo))
     if f.size:
         counts, edges = np.histogram(f, bins=50)
     else:
@@ -225,6 +230,15 @@ def clearance_rule(spec) -> str:
     d = spec.distribution or {}
     return AT_LEAST_NOMINAL if (d.get("clearance_sigma") is not None
                                 and spec.hole_diameter.fixed) else BANDS
+
+
+# the note for friction_sigma around a fixed friction (estimate_yield)
+FRICTION_NOTE = ("the friction is a fixed {mu:g} while friction_sigma draws it around that value: "
+                 "no sample has the friction the support is certified or meant for, so none is "
+                 "inside the box and the check against the certified worst case has no samples "
+                 "(the peak contact force is not monotone in friction, so neither side of {mu:g} "
+                 "can count as covered); to have it, give contact.friction as a range "
+                 "{{min, max}} the draws mostly fall in")
 
 
 def _within(x, iv, f=1.0):
