@@ -468,7 +468,7 @@ def _run_yield(args):
                  if doc.get("design") and spec.objective == "peak_contact_force" else "")
               + (f"; {chk['n_raised']} of them above their peak at the nominal clearance"
                  if chk is not None and chk["n_raised"] else ""))
-    elif chk is not None:
+    elif chk is not None and box["fraction"] > 0:
         print(f"  inside {where}: {_fmt(100 * box['fraction'])} % of the samples, none crossing "
               f"the chamfer")
     for n in doc["notes"]:

@@ -644,8 +644,12 @@ class _Model:
         (eps0' > w, the chamfer missed, Whitney [51]) was put down the hole, the near lip on
         its side face 0.48 mm away, with 0.8 N mm in a spring that was relaxed the step
         before (nothing pushes the peg toward the hole: the top's normal force is vertical,
-        the spring pulls it back to U0), and it inserted; the closed forms (and the exact
-        solver with any theta0 != 0) say blocked.  Such a state is not reachable."""
+        the spring pulls it back to U0), and it inserted; the closed forms say blocked.  A
+        tilted peg beyond a missed chamfer did the same (a review's random sweep: one ran to
+        the hole depth at 327 N), and a peg wedged on the chamfer was put into such a state
+        and called blocked.  Such states are not reachable: over 300 random runs of that
+        review the solver now agrees with the closed forms on the chamfer crossing in all (80
+        disagreed before)."""
         work = max(abs(prev.Fz), abs(st.Fz)) * abs(st.travel - prev.travel)
         e0 = self.energy(prev)
         tol = 1e-9 * (e0 + self.energy(st)) + 1e-12 * self.Kx * (self.R + self.w) ** 2

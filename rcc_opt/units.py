@@ -258,12 +258,32 @@ _SPACES = re.compile(r"\s")  # any Unicode whitespace
 
 # unit names whose meaning an engineer cannot be sure of: pint's "mil" is an angle of pi/32000
 # rad (9.8e-5 rad: neither the NATO mil, 2 pi/6400 rad, nor the milliradian), while a
-# machinist's mil is a thousandth of an inch
-_AMBIGUOUS = {name: (f"the unit {name!r} is ambiguous (pint reads it as an angle of "
-                     f"pi/32000 rad; a thousandth of an inch to a machinist; a NATO mil is "
-                     f"2 pi/6400 rad)", "for a thousandth of an inch write \"thou\" or "
-                     "\"0.001 in\"; for an angle write \"mrad\" or \"deg\"")
-              for name in ("mil", "mils")}
+# machinist's mil is a thousandth of an inch; with an SI prefix too ("kmil": 0.29 rad to pint)
+_AMBIGUOUS_NAME = re.compile(r"^(?:[yzafpnumcdhkMGTPEZY]|da|\u00b5|\u03bc)?mils?$")
+
+
+def _ambiguous(name: str) -> tuple[str, str]:
+    return (f"the unit {name!r} is ambiguous (pint reads mil as an angle of pi/32000 rad; a "
+            f"thousandth of an inch to a machinist; a NATO mil is 2 pi/6400 rad)",
+            "for a thousandth of an inch write \"thou\" or \"0.001 in\"; for an angle write "
+            "\"mrad\" or \"deg\"")
+
+
+def _numbers_only(toks, i: int) -> bool:
+    """Whether the bracket opened at toks[i] holds no unit name (numbers and operators)."""
+    import tokenize
+
+    depth = 0
+    for t in toks[i:]:
+        if t.string == "(":
+            depth += 1
+        elif t.string == ")":
+            depth -= 1
+            if depth == 0:
+                return True
+        elif t.type == tokenize.NAME or t.string == "\u00b0":
+            return False
+    return True
 
 
 def _token_problem(text: str) -> tuple[str, str] | None:
@@ -279,26 +299,37 @@ def _token_problem(text: str) -> tuple[str, str] | None:
     except (tokenize.TokenError, SyntaxError, IndentationError):
         return None  # pint raises on these itself
     prev = None
-    for t in toks:
+    for i, t in enumerate(toks):
         if t.type == tokenize.ERRORTOKEN and not set(t.string) <= _PINT_READS:
             ch = t.string.strip()[:1]  # not empty: a token of spaces only is in _PINT_READS
             hint = _DROPPED_HINT.get(ch, "write the quantity with ASCII characters and a unit name")
             return (f"the character {ch!r} (U+{ord(ch):04X}) is not part of a quantity: pint "
                     f"would drop it", hint)
+        if t.type == tokenize.ERRORTOKEN and not t.string.strip():
+            continue  # spaces (pint reads them as nothing, or as a product: see below)
         if t.type == tokenize.NUMBER and prev is not None and prev.type == tokenize.NUMBER:
             return (f"two numbers side by side ({prev.string!r} {t.string!r}): pint would "
                     f"multiply them", "write one number, without spaces or thousands "
                     "separators (1500, or 1_500), or a fraction as 1.625 or (13/8)")
-        if t.type == tokenize.NAME and t.string in _AMBIGUOUS:
-            return _AMBIGUOUS[t.string]
-        if t.type == tokenize.NUMBER and prev is not None and (
-                prev.type == tokenize.NAME or prev.string == ")"):
-            # "12 mm 5" is 60 mm to pint (side by side is a product); an exponent is written
-            # after ^ or ** ("mm^2"), or in the name ("mm2"), and is not caught here
-            after = "a unit" if prev.type == tokenize.NAME else "a closing bracket"
+        if t.type == tokenize.NAME and _AMBIGUOUS_NAME.match(t.string):
+            return _ambiguous(t.string)
+        # after a unit name, the degree sign or a closing bracket, a number is a factor to
+        # pint ("12 mm 5" is 60 mm, "1\u00b0 30" is 30 deg); an exponent is written after ^ or
+        # ** ("mm^2"), so it does not follow the unit directly
+        after = (None if prev is None else "a unit" if prev.type == tokenize.NAME
+                 or prev.string == "\u00b0" else "a closing bracket" if prev.string == ")"
+                 else None)
+        if t.type == tokenize.NUMBER and after:
             return (f"a number after {after} ({prev.string!r} {t.string!r}): pint would "
                     f"multiply them", "write the number once, before its unit (e.g. "
                     "\"12 mm\"); for a product write * between the factors")
+        # a bracket of numbers only after a number, a unit or a bracket: the same product
+        # ("5 mm (3)" is 15 mm, "1 (1/2) in" 12.7 mm); "2 (mm)" and "(1/2) in" are fine
+        if (t.string == "(" and prev is not None and (after or prev.type == tokenize.NUMBER)
+                and _numbers_only(toks, i)):
+            return (f"a bracketed number after {after or 'a number'} ({prev.string!r} "
+                    f"'(...)'): pint would multiply them", "write one number (1.5, not "
+                    "1 (1/2)); for a product write * between the factors")
         prev = t
     return None
 

@@ -19,6 +19,13 @@ def _rel(a, b):
     return float(abs(a - b) / max(abs(b), 1e-12))
 
 
+def _num(x) -> float | None:
+    """x as a float, None when it is not finite (a blocked case has no closed-form peak):
+    ``verify --json`` is strict JSON, where NaN is not a value."""
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
 def compare_case(res, i, exact) -> dict:
     """Differences between closed-form case ``i`` of ``res`` and an ExactResult."""
     closed = res.configurations(i)
@@ -44,33 +51,35 @@ def compare_case(res, i, exact) -> dict:
         "sequence": " > ".join(closed) + " | " + " > ".join(ex),
         "l2_rel": _rel(None if np.isnan(l2c) else float(l2c), exact.l2),
         "l2p_rel": _rel(None if np.isnan(l2pc) else float(l2pc), l2pe),
-        "peak_Fz_closed_N": float(res.peak_insertion_force[i]),
-        "peak_Fz_exact_N": float(exact.peak_insertion_force),
+        "peak_Fz_closed_N": _num(float(res.peak_insertion_force[i])),
+        "peak_Fz_exact_N": _num(float(exact.peak_insertion_force)),
         "peak_Fz_rel": rel(float(res.peak_insertion_force[i]), exact.peak_insertion_force),
-        "peak_f_closed_N": float(res.peak_contact_force[i]),
-        "peak_f_exact_N": float(exact.peak_contact_force),
+        "peak_f_closed_N": _num(float(res.peak_contact_force[i])),
+        "peak_f_exact_N": _num(float(exact.peak_contact_force)),
         "peak_f_rel": rel(float(res.peak_contact_force[i]), exact.peak_contact_force),
     }
 
 
-def floor_note(w, r, R, eps0, theta0) -> str | None:
+def floor_note(w, r, R, eps0, theta0, closed_crossed, exact_crossed) -> str | None:
     """Why the exact solver cannot judge this case, or None: the chamfer it models is at least
     5 edge radii wide (exact.modelled_chamfer_width, 5e-5 mm), and a peg whose near corner
     lands beyond the spec's narrower chamfer (eps0' > w: not crossed, Whitney [51]) but within
-    that floor crosses a chamfer the part does not have.  The corner's landing point at the rest
-    pose is |eps0| + r cos(theta0) - R beyond the lip (eps0' at theta0 = 0); two edge radii of
-    margin cover the rounded chamfer top."""
+    that floor crosses a chamfer the part does not have.  Only where that happened: the closed
+    forms say not crossed and the exact run crossed (a review saw the note on rows both called
+    blocked, the corner landing 6e-5 mm out, past the floor itself).  The corner's landing point
+    at the rest pose is |eps0| + r cos(theta0) - R beyond the lip (eps0' at theta0 = 0); two
+    edge radii of margin cover the rounded chamfer top."""
     from .exact import EDGE_RADIUS, modelled_chamfer_width
 
     wm = modelled_chamfer_width(w)
-    if wm <= w:
-        return None  # the spec's own chamfer is modelled
+    if wm <= w or closed_crossed or not exact_crossed:
+        return None  # the spec's own chamfer is modelled, or the two agree on the crossing
     land = abs(eps0) + r * np.cos(theta0) - R
     if not (w < land <= wm + 2 * EDGE_RADIUS):
         return None
     return (f"outside the exact solver's validity: it models the chamfer {wm:g} mm wide (its "
             f"least, 5 edge radii; the spec's is {w:g} mm) and the peg corner lands "
-            f"{land:.3g} mm beyond the hole's lip, on that chamfer, so the exact peg crosses a "
+            f"{land:.3g} mm beyond the hole's lip, on that floor, so the exact peg crosses a "
             f"chamfer the part does not have; the closed forms' blocked (eps0' > w, [51]) stands")
 
 
@@ -89,7 +98,8 @@ def verify_spec(spec: Spec, ev=None) -> list[dict]:
                             depth=spec.depth, mu=float(res.frame.mu[i]), Kx=s.Kx, Kt=s.Kt, Lg=s.Lg,
                             eps0=float(res.eps0[i]), theta0=float(res.theta0[i]))
         note = floor_note(spec.chamfer_width, float(res.frame.r[i]), float(res.frame.R[i]),
-                          float(res.eps0[i]), float(res.theta0[i]))
+                          float(res.eps0[i]), float(res.theta0[i]),
+                          bool(res.chamfer_crossed[i]), bool(ex.chamfer_crossed))
         rows.append({**compare_case(res, i, ex), "exact_note": note})
     return rows
 

@@ -412,3 +412,54 @@ def test_verify_agrees_on_a_missed_chamfer_and_labels_the_chamfer_floor():
     assert not band["same_sequence"] and band["sequence"].startswith("blocked | chamfer")
     assert band["exact_note"].startswith("outside the exact solver's validity")
     assert "5e-05 mm" in band["exact_note"] and "[51]" in band["exact_note"]
+
+
+@pytest.mark.parametrize("p, stop, crossed", [
+    # tilted, no chamfer, the corner beyond the clearance: ran to the depth at 327 N before
+    (dict(r=6.336, R=6.411160815903108, chamfer_width=0.0, chamfer_angle=0.7800030970519755,
+          mu=0.21248956681065248, Kx=247.90508018765314, Kt=6211.424657693493,
+          Lg=41.341628228914104, eps0=0.275483394489326, theta0=-0.027479292655878833,
+          depth=10.0), "blocked", False),
+    # wedged on the chamfer (the closed forms: crossed, wedging [49]): called blocked before,
+    # after a jump to an unreachable state
+    (dict(r=6.336, R=6.345632052260141, chamfer_width=2.0, chamfer_angle=0.7970011768806486,
+          mu=0.23274310239532103, Kx=34.51796229086845, Kt=13122.515032174495,
+          Lg=51.730723076122516, eps0=-0.4648883589621091, theta0=-0.021109278737372894,
+          depth=10.0), "wedged", True),
+])
+def test_jumps_the_peg_cannot_make_are_refused_with_a_tilt(p, stop, crossed):
+    """Two cases of a review's random sweep where the old active-set search jumped to a state
+    with more spring energy than the support's work supplies (_Model.reachable); both now end
+    as the closed forms say."""
+    from rcc_opt.model.cases import evaluate_cases
+
+    res = simulate_exact(**p)
+    assert res.stop_reason == stop and res.chamfer_crossed == crossed
+    c = evaluate_cases(max_insertion_force=np.array([1e5]), **{k: np.array([v]) for k, v in p.items()})
+    assert bool(c.chamfer_crossed[0]) == crossed
+    if stop == "wedged":
+        assert bool(c.wedging[0]) and bool(c.model_valid[0])
+
+
+def test_the_chamfer_floor_note_only_where_the_exact_peg_crossed():
+    """A review: the floor note was on rows both solvers call blocked (corner 6e-5 mm out,
+    past the 5e-5 mm floor too).  It now needs the closed forms' blocked and the exact run's
+    crossing; the rows are strict JSON (no NaN for the closed forms' missing peak)."""
+    import json
+
+    from rcc_opt.spec import parse_spec
+    from rcc_opt.verify import verify_spec
+
+    raw = {"peg": {"diameter": "0.4989 in"},
+           "hole": {"diameter": "0.5002 in", "chamfer_width": "0 mm", "chamfer_angle": "45 deg",
+                    "depth": "42 mm"},
+           "contact": {"friction": 0.1},
+           "errors": {"lateral": "1.4 mm", "angular": "0.1 deg",
+                      "case": [{"lateral": "0.01657 mm", "angular": "0 deg"}]},
+           "support": {"lateral_stiffness": "7 N/mm", "angular_stiffness": "53000 N*mm/rad",
+                       "compliance_center": "1 mm"},
+           "machine": {"max_insertion_force": "100 N"}}
+    (row,) = verify_spec(parse_spec(raw))
+    assert row["sequence"] == "blocked | blocked" and row["exact_note"] is None
+    assert row["peak_f_closed_N"] is None and row["peak_f_rel"] is None
+    json.dumps(row, allow_nan=False)

@@ -1108,6 +1108,12 @@ def test_designs_at_the_corners_of_the_windows_are_finite(corner):
     ("(2 mm) 3", "length", r"a number after a closing bracket"),
     ("1 mil", "angle", r"the unit 'mil' is ambiguous.*fix: for a thousandth of an inch write"),
     ("2 mils", "length", r"the unit 'mils' is ambiguous"),
+    # a review: still accepted after the first version of the rule
+    ("1\u00b0 30", "angle", r"a number after a unit \('\u00b0' '30'\)"),
+    ("0.5 deg (2)", "angle", r"a bracketed number after a unit \('deg'"),
+    ("5 mm (3)", "length", r"a bracketed number after a unit"),
+    ("1 (1/2) in", "length", r"a bracketed number after a number \('1'"),
+    ("3 kmil", "angle", r"the unit 'kmil' is ambiguous"),
 ])
 def test_strings_pint_would_misread_without_an_error_are_refused(text, kind, rule):
     """pint drops characters its tokenizer cannot place and multiplies adjacent numbers: a
@@ -1138,5 +1144,10 @@ def test_the_typographic_minus_is_a_minus():
     assert units.to_base("2 N*mm^2/mm/rad", "angular_stiffness", "k") == 2.0
     assert units.to_base("2 N*mm**2/mm/rad", "angular_stiffness", "k") == 2.0
     assert units.to_base("2 mm * 3", "length", "k") == 6.0
+    assert units.to_base("2 mm*(3)", "length", "k") == 6.0
+    assert units.to_base("2 (mm)", "length", "k") == 2.0
+    assert units.to_base("(1/2) in", "length", "k") == 12.7
+    assert units.to_base("1/(1/7) N/mm", "lateral_stiffness", "k") == pytest.approx(7.0)
+    assert units.to_base("5 \u00b0", "angle", "k") == pytest.approx(5 * DEG)
     assert units.to_base("2 thou", "length", "k") == pytest.approx(0.0508)
     assert units.to_base("2 mrad", "angle", "k") == pytest.approx(0.002)

@@ -342,7 +342,8 @@ def test_cli_json_and_report_agree_on_the_clearance_rule(tmp_path, capsys):
     assert len(note) == 1 and "meant for the nominal diametral clearance 0.03302 mm only" in note[0]
     assert f"note: {note[0]}" in text
     md = (out / "report.md").read_text().replace("\\_", "_")
-    assert "its friction range with at least the nominal diametral clearance of 0.03302 mm" in md
+    # the friction is fixed here: "its friction", not "its friction range"
+    assert "its friction with at least the nominal diametral clearance of 0.03302 mm" in md
     assert "the hole diameter is fixed, so the support is meant for that clearance only" in md
     assert f"checked on each of the {box['clearance_check']['n_compared']} inside samples" in md
     assert "Note: " + note[0] in md
@@ -401,8 +402,9 @@ def test_friction_sigma_around_a_fixed_friction_says_the_box_check_has_no_sample
 
 
 def test_the_peak_contact_force_is_not_monotone_in_friction():
-    """The claim behind FRICTION_NOTE: design_paper's support at its worst case (eps0 = 1.4 mm,
-    theta0 = 0.1 deg) peaks higher at mu = 0.02 than at 0.1, and higher again at 0.3."""
+    """The claim behind FRICTION_NOTE (and the README's figures): design_paper's support at its
+    worst case (eps0 = -1.4 mm, theta0 = -0.1 deg) peaks at 2.134 N with mu = 0.02, 2.058 N at
+    0.1 and 2.690 N at 0.3."""
     from pathlib import Path
 
     from rcc_opt.design.problem import Scenarios, build_problem
@@ -412,8 +414,26 @@ def test_the_peak_contact_force_is_not_monotone_in_friction():
                                  / "design_paper.toml"))
     mu = np.array([0.02, 0.1, 0.3])
     r, R = 0.4989 * 25.4 / 2, 0.5002 * 25.4 / 2
-    res = pb.evaluate({"Kx": 1.0, "Kt": 5000.0, "Lg": 21.07},
-                      Scenarios(np.full(3, 1.4), np.full(3, np.radians(0.1)), mu, np.full(3, r),
-                                np.full(3, R)))
+    res = pb.evaluate({"Kx": 1.0, "Kt": 5000.0, "Lg": 21.068},
+                      Scenarios(np.full(3, -1.4), np.full(3, -np.radians(0.1)), mu,
+                                np.full(3, r), np.full(3, R)))
     f = res.peak_contact_force
-    assert f[0] > f[1] * 1.01 and f[2] > f[1] * 1.2
+    assert f == pytest.approx([2.134, 2.058, 2.690], abs=6e-4)
+    assert f[0] > f[1] * 1.03 and f[2] > f[1] * 1.3
+
+
+def test_a_clearance_check_with_nothing_to_compare_says_so(designed):
+    """friction_sigma around a fixed friction and clearance_sigma around a fixed hole: no
+    sample is inside, so the clearance check compared none; the note said "each of the 0
+    inside samples ... had a peak contact force no higher" and the console "none crossing the
+    chamfer" (a review: 99.94 % crossed)."""
+    from rcc_opt.study.mc import clearance_note
+
+    s = spec_with({"kind": "normal", "lateral_sigma": "0.4 mm", "angular_sigma": "0.1 deg",
+                   "friction_sigma": 0.02, "clearance_sigma": "5 um"})
+    doc = estimate_yield(s, samples=3000, seed=1, support=designed, figure=False).doc
+    chk = doc["inside_box"]["clearance_check"]
+    assert doc["inside_box"]["fraction"] == 0.0 and chk["n_compared"] == 0
+    note = clearance_note(chk, certified=False)
+    assert note.endswith("nothing to check here") and "each of the 0" not in note
+    assert note in doc["notes"]

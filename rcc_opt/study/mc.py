@@ -173,7 +173,7 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
                                     peg_fixed=spec.peg_diameter.fixed))
     if (spec.distribution or {}).get("friction_sigma") is not None and spec.friction.fixed:
         # friction has no side that is safe to count as inside: the peak contact force is not
-        # monotone in it (design_paper's worst case, eps0 = 1.4 mm: 2.107 N at mu = 0.02,
+        # monotone in it (design_paper's worst case, eps0 = -1.4 mm: 2.134 N at mu = 0.02,
         # 2.058 N at 0.1, 2.690 N at 0.3), so no sample is in the certified region
         notes.append(FRICTION_NOTE.format(mu=spec.friction.lo))
     if f.size:
@@ -309,6 +309,8 @@ def clearance_note(chk: dict, certified: bool, peg_fixed: bool = True) -> str:
             f"eps0' = eps0 - cR, which falls; in two-point contact the lip force at a given "
             f"depth does not grow where the model is valid")
     n, k = chk["n_compared"], chk["n_raised"]
+    if n == 0:
+        return text + "; no inside sample with more clearance crossed the chamfer: nothing to check here"
     if k == 0:
         return (text + f"; checked here: each of the {n} inside samples with more clearance, "
                 f"evaluated again at the nominal clearance, had a peak contact force no higher")

@@ -264,8 +264,9 @@ def yield_document(spec, doc: dict, fig) -> list:
     box = doc.get("inside_box")
     if box is not None:
         chk = box.get("clearance_check")
-        ranges = ("its friction and diameter ranges" if chk is None else
-                  f"its friction range with at least the nominal diametral clearance of "
+        fr = "its friction" if spec.friction.fixed else "its friction range"
+        ranges = (f"{fr} and diameter ranges" if chk is None else
+                  f"{fr} with at least the nominal diametral clearance of "
                   f"{fmt(chk['nominal_clearance_mm'], 'mm')}")
         text = (f"{num(100 * box['fraction'], 4)} % of the samples fall inside the spec's error "
                 f"box and {ranges}, the region the support is "
@@ -274,7 +275,9 @@ def yield_document(spec, doc: dict, fig) -> list:
             # the hole is fixed: certified at its clearance only, more clearance checked
             text += (" (the hole diameter is fixed, so the support is "
                      f"{'certified' if doc.get('design') else 'meant'} for that clearance only; ")
-            text += ("that more clearance does not raise the peak contact force was checked on "
+            text += ("no inside sample with more clearance crossed the chamfer, so there was "
+                     "nothing to check, see the note)" if chk["n_compared"] == 0 else
+                     "that more clearance does not raise the peak contact force was checked on "
                      f"each of the {chk['n_compared']} inside samples with more, see the note)"
                      if chk["n_raised"] == 0 else
                      f"but {chk['n_raised']} of the {chk['n_compared']} inside samples with more "
