@@ -444,7 +444,9 @@ def test_the_screen_gives_each_start_its_own_evaluation(name):
     evaluated = {}
     starts = design_starts(pb, seed, warm, evaluated)
     assert [n for n, _ in starts][:3] == ["warm start", "seed", "bound midpoint"]
-    assert set(evaluated) == {n for n, _ in starts} and len(starts) == 5
+    # (an edge point, where one is found, is primed from the evaluation that found it)
+    assert set(evaluated) == {n for n, _ in starts}
+    assert len(starts) == 5 + sum(n == "edge point" for n, _ in starts)
     sc = pb.corner_scenarios()
     for n, x in starts:
         alone = _case_arrays(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], sc))

@@ -505,6 +505,43 @@ def test_a_narrow_feasible_l_g_band_is_screened_again_for_starts():
     assert not any(n.startswith("zoomed") for n, _ in design_starts(paper))
 
 
+# plain seed 11, case 79 (benchmarks/fuzz_design.py): the optimum lies in a sliver against the
+# wedging limit between the start screen's L_g levels 0 and 16.7 mm, behind a ridge at 4 mm
+WEDGING_EDGE_SPEC = """
+name = "wedging_edge_sliver"
+[peg]
+diameter = "10.223310693091697 mm"
+[hole]
+diameter = "10.23267464742377 mm"
+chamfer_width = "1.8263413555728751 mm"
+chamfer_angle = "51.560319018231326 deg"
+depth = "22.957398178009655 mm"
+[contact]
+friction = 0.34403066232460067
+[errors]
+lateral = "1.789235268603084 mm"
+angular = "0.08369705269085394 deg"
+""" + PAPER_BOUNDS
+
+
+def test_a_basin_against_a_feasibility_edge_between_the_screen_levels_is_reached():
+    """Every start ended in the L_g = 0 basin at 3.1342 N, 0.55 % above brute force (3.1171 N
+    at L_g = 12.8 mm, brute_force(n_cert=41)): grid point 1 (L_g = 0) has an infeasible
+    neighbour at L_g = 16.7 mm (wedging), and the screen never sampled between them.  The edge
+    start sampled on that step (L_g = 8.3 mm) leads to the sliver along the wedging limit."""
+    r = design_toml(WEDGING_EDGE_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.objective < 3.1171  # brute force's 3.11710 N beaten
+    assert 11 < r.support["Lg"] < 14 and r.support["Kx"] == pytest.approx(1.0)
+    # the wedging limit forms the edge: active here (to MARGIN_TOL), violated 0.5 mm higher
+    assert abs(r.worst.margins["no_wedging"][0]) < 1e-6
+    above = certify(r.problem, {**r.support, "Lg": r.support["Lg"] + 0.5})
+    assert "no_wedging" in violated(above.margins)
+    # the L_g = 0 basin the search ended in before, certified: worse
+    lg0 = certify(r.problem, {"Kx": 1.0, "Kt": 6762.5, "Lg": 0.0})
+    assert lg0.value == pytest.approx(3.1342, abs=1e-4) and lg0.value > r.objective * 1.005
+
+
 # a review's spec (K_x at least 90 N/mm, a payload): the insertion-force limit binds, the NLP
 # met F_z <= 100 N on the corner scenario where the numeric model's peak is 100.0000049 N, and
 # the design ended "failed: insertion_force by 4.927e-06 N" although brute force certifies a

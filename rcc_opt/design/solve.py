@@ -246,13 +246,30 @@ def _robust_eval(problem: RobustProblem, supports: dict, sc: Scenarios):
     rep = {k: np.repeat(v, m) for k, v in supports.items()}
     tiled = Scenarios(*(np.tile(getattr(sc, f), n) for f in ("eps0", "theta0", "mu", "r", "R")))
     res = problem.evaluate(rep, tiled)
+    worst, mm = _reduce(problem, res, rep, n, m)
+    return worst, mm, res
+
+
+def _reduce(problem: RobustProblem, res, rep: dict, n: int, m: int):
+    """:func:`robust_value` of the CaseResults ``res`` of n supports (``rep``, repeated per
+    case) on m scenarios each, support-major."""
     obj = problem.objective_values(res).reshape(n, m)
     worst = np.where(np.isfinite(obj), obj, np.inf).max(axis=1)
     marg = problem.margins(res, rep)
     scale = _margin_scale(problem)
     mm = np.min(np.stack([v.reshape(n, m).min(axis=1) / scale[UNIT_OF[k]]
                           for k, v in marg.items()]), axis=0)
-    return worst, mm, res
+    return worst, mm
+
+
+def _robust_reduce(problem: RobustProblem, res, supports: list, blocks: list, m: int):
+    """:func:`robust_value` of ``supports``, evaluated in row blocks ``blocks`` (m rows each)
+    of a support-major evaluation ``res`` (:func:`_robust_eval`)."""
+    if not blocks:
+        return np.zeros(0), np.zeros(0)
+    idx = np.concatenate([np.arange(i * m, (i + 1) * m) for i in blocks])
+    rep = {v: np.repeat([float(x[v]) for x in supports], m) for v in VARIABLES}
+    return _reduce(problem, res.take(idx), rep, len(blocks), m)
 
 
 def _margin_scale(problem: RobustProblem) -> dict:
@@ -456,8 +473,10 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     of distinct L_g regions of a coarse support grid screened on the corner scenarios (the
     robust objective is not convex in (K_x, K_theta, L_g); the best certified design wins),
     and, where that grid's feasible supports cover at most half the L_g range, the best points
-    of a second grid over their L_g band (:func:`_zoomed_starts`).  A warm start is moved onto
-    the support bounds first.
+    of a second grid over their L_g band (:func:`_zoomed_starts`), and, where a grid step from a
+    picked grid point to an infeasible neighbour holds a support better than every start before
+    it, that support (:func:`_edge_starts`).  A warm start is moved onto the support bounds
+    first.
 
     evaluated: if given, filled with start name -> CaseResults of that start on the corner
     scenarios.  The named starts are evaluated in the screen's vectorised call, and each run's
@@ -482,6 +501,15 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     grid = [(f"grid point {k + 1}", x) for k, (_, x) in enumerate(picked)]
     zoom = _zoomed_starts(problem, sup, feas, corners, [x for _, x in starts + grid])
     grid += [(f"zoomed grid point {k + 1}", x) for k, x in enumerate(zoom)]
+    if feas.any():
+        # the best value on the corners of a feasible start so far: the named ones, the grid's
+        nw, nm = _robust_reduce(problem, res, [x for _, x in starts],
+                                [row[("start", j)] for j in range(len(starts))], len(corners))
+        bar = min([float(np.min(worst[feas]))] + [float(w) for w, m in zip(nw, nm) if m >= 0])
+        edge = _edge_starts(problem, sup, feas, corners, [i for i, _ in picked if feas[i]], bar)
+        grid += [("edge point", x) for x, _ in edge]
+        if evaluated is not None:
+            evaluated.update(("edge point", r) for _, r in edge)
     if evaluated is not None:
         m = len(corners)
         rows = [row[("start", j)] for j in range(len(starts))] + [row.get(i) for i, _ in picked]
@@ -514,6 +542,68 @@ def _zoomed_starts(problem: RobustProblem, sup: dict, feas, corners: Scenarios,
         return []
     order = np.argsort(np.where(ok, worst, np.inf))
     return _distinct_lg(problem, zs, order[ok[order]], 2, avoid, spacing=0.2 * (b - a))
+
+
+EDGE_SAMPLES = 16  # a grid step toward an infeasible neighbour is sampled at its sixteenths
+
+
+def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: list,
+                 bar: float) -> list[tuple[dict, object]]:
+    """One more start (with its CaseResults on ``sc``, for RobustProblem.prime) between the
+    screen's picked grid supports (grid indices ``rows`` of ``sup``, feasibility ``feas`` on
+    ``sc`` from :func:`_screen`) and their infeasible grid neighbours, if that holds a support
+    better on ``sc`` than ``bar`` (the best feasible start so far: the named starts and the
+    grid); else none.
+
+    A constrained optimum often lies on the edge of the feasible region, and the grid samples
+    its values one step (a sixth of an axis) apart: where a neighbour of a picked support (one
+    step along one axis: log K, linear L_g) is infeasible, the objective between them is not
+    sampled, and the region there can be a basin the picked support's own run does not reach
+    (a ridge between).  Each such step is sampled at its sixteenths (one vectorised
+    evaluation), and the best feasible sample is a start if it beats every start listed so far
+    (one no better would cost a phase-1 run for what those cover: on
+    problems/design_horizontal_payload.toml a sample 1 % above the seed's value added a fifth
+    to the design time for the same design).  On a fuzz spec (plain seed 11, case 79) every
+    start ended in the L_g = 0 basin at 3.1342 N while brute force certified 3.1171 N at
+    L_g = 12.8 mm against the wedging limit, between the grid's L_g levels 0 and 16.7 mm and
+    behind a ridge at 4 mm; the sample at L_g = 8.3 mm above grid point 1 (3.1325 N on the
+    corners) leads there (3.1170 N)."""
+    if not feas.any() or feas.all() or not rows:
+        return []
+    axes = [np.unique(sup[v]) for v in VARIABLES]
+    shape = tuple(len(a) for a in axes)
+    if int(np.prod(shape)) != len(feas):  # not a full product grid
+        return []
+    ends = []  # (feasible picked support, infeasible neighbour) grid index pairs
+    for i in rows:
+        at = np.unravel_index(i, shape)
+        for ax in range(len(shape)):
+            for d in (-1, 1):
+                if 0 <= at[ax] + d < shape[ax]:
+                    j = int(np.ravel_multi_index(tuple(a + d * (k == ax) for k, a in enumerate(at)),
+                                                 shape))
+                    if not feas[j]:
+                        ends.append((i, j))
+    if not ends:
+        return []
+    f, g = (np.array(e) for e in zip(*ends))
+    t = np.tile(np.arange(1, EDGE_SAMPLES) / EDGE_SAMPLES, len(ends))
+    f, g = np.repeat(f, EDGE_SAMPLES - 1), np.repeat(g, EDGE_SAMPLES - 1)
+    pts = {}
+    for v in VARIABLES:
+        x0, x1 = sup[v][f], sup[v][g]
+        if v == "Lg" or (x0 <= 0).any() or (x1 <= 0).any():
+            x = x0 + t * (x1 - x0)
+        else:
+            x = np.exp(np.log(x0) + t * (np.log(x1) - np.log(x0)))
+        pts[v] = np.where(x0 == x1, x0, x)
+    w, m, res = _robust_eval(problem, pts, sc)
+    w = np.where(m >= 0, w, np.inf)
+    j = int(np.argmin(w))
+    if not np.isfinite(w[j]) or w[j] >= bar * (1 - 1e-9):
+        return []
+    n = len(sc)
+    return [({v: float(pts[v][j]) for v in VARIABLES}, res.take(np.arange(j * n, (j + 1) * n)))]
 
 
 # a screen on more corner scenarios than this first evaluates the grid on those at the largest
