@@ -18,7 +18,7 @@ from rcc_opt.cli import main
 from rcc_opt.spec import SpecError, load_spec, parse_spec
 from rcc_opt.study import plan_study
 from rcc_opt.study.run import read_point
-from specs import FREE_SUPPORT, WHITNEY_PARTS, errors
+from specs import FREE_SUPPORT, PAPER_BOUNDS, WHITNEY_PARTS, errors
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -1016,3 +1016,61 @@ def test_a_swept_angle_without_a_unit_gets_the_spec_s_note(tmp_path, capsys):
             "deg)") in err
     assert "note: study.sweep[1].range.start = 0.6 has no unit" in err
     assert "values[1]" not in err and "range.stop" not in err
+
+
+# a review's study (tight fit, payload, L_g bound swept): point 7's L_g sits 2.2e-8 mm above
+# its bound, and its last digits differed between --workers 1 and --workers 2
+F_TIGHT = """\
+name = "f_tight"
+[peg]
+diameter = "12.694 mm"
+[hole]
+diameter = "12.700 mm"
+chamfer_width = "1 mm"
+chamfer_angle = "45 deg"
+depth = "20 mm"
+[contact]
+friction = 0.1
+""" + errors("0.5 mm", "0.01 deg") + PAPER_BOUNDS.replace('"100 N"', '"200 N"') + """[study]
+combine = "factorial"
+[[study.sweep]]
+key = "errors.angular"
+values = ["0.005 deg", "0.02 deg"]
+[[study.sweep]]
+key = "support.compliance_center.max"
+values = ["3 mm", "15 mm", "100 mm"]
+[[study.sweep]]
+key = "payload.mass"
+values = ["0.2 kg", "1 kg"]
+[payload]
+mass = "0.5 kg"
+com_distance = "60 mm"
+lateral_acceleration = "-3 m/s^2"
+"""
+
+
+def test_cached_nlps_move_only_the_last_digits_of_a_value_at_a_bound():
+    """The cause of the executor difference (README, trade): the chunk of point 7 designed on
+    fresh NLPs and again on the NLPs the first run cached.  Everything agrees but L_g's last
+    digits (1e-12 relative, 2.2e-8 mm above its bound); the statuses, objectives, starts and
+    iteration counts are the same."""
+    import tomllib
+
+    from rcc_opt.design.nlp import clear_nlp_cache
+    from rcc_opt.spec import parse_spec
+    from rcc_opt.study.plan import plan_study
+    from rcc_opt.study.run import _jobs, solve_chunk
+
+    spec = parse_spec(tomllib.loads(F_TIGHT))
+    plan = plan_study(spec)
+    job = next(j for j in _jobs(spec, plan, {}, None) if any(p["index"] == 7 for p in j["points"]))
+    clear_nlp_cache()
+    first, again = solve_chunk(job), solve_chunk(job)
+    for a, b in zip(first, again):
+        assert a["status"] == b["status"] == "optimal"
+        assert a["objective"] == b["objective"] and a["iterations"] == b["iterations"]
+        for v in ("Kx", "Kt"):
+            assert a["support"][v] == b["support"][v]
+        assert b["support"]["Lg"] == pytest.approx(a["support"]["Lg"], rel=1e-9, abs=1e-15)
+    lg = [r["support"]["Lg"] for r in first if r["index"] == 7][0]
+    assert 0 < lg < 1e-7  # the value at its bound the difference is in

@@ -425,7 +425,11 @@ class DesignNLP:
     templates, in this design or another of the same structure, is not built again (4-6 ms for
     the graph and 6-8 ms per IPOPT solver: about 40-70 ms of a design on problems/ when
     repeated, benchmarks/results.md rows "rcc_opt" and "rcc_opt, new NLPs").  A reused solver
-    gives bitwise the same designs as a new one (tests/test_design.py).  The solutions an NLP
+    gives bitwise the same designs as a new one (tests/test_design.py), with one exception
+    seen: a value IPOPT leaves within about 1e-7 of a bound can differ in its last digits (a
+    study point's L_g = 2.228769581269861e-08 mm on fresh NLPs, ...75337e-08 mm when its chunk
+    is designed a second time in the same process; rebuilding only the solvers, or only the
+    sensitivity functions, of the cached entries does not restore the first value).  The solutions an NLP
     found (see :meth:`solve`) stay with the problem: they are this design's.
     """
 
