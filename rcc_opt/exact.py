@@ -651,9 +651,9 @@ class _Model:
         review the solver now agrees with the closed forms on the chamfer crossing in all (80
         disagreed before)."""
         work = max(abs(prev.Fz), abs(st.Fz)) * abs(st.travel - prev.travel)
-        e0 = self.energy(prev)
-        tol = 1e-9 * (e0 + self.energy(st)) + 1e-12 * self.Kx * (self.R + self.w) ** 2
-        return self.energy(st) <= e0 + work + tol
+        e0, e1 = self.energy(prev), self.energy(st)
+        tol = 1e-9 * (e0 + e1) + 1e-12 * self.Kx * (self.R + self.w) ** 2
+        return e1 <= e0 + work + tol
 
     def search(self, zC, travel, prev, exclude_key=None, near_tol=0.5):
         """Find a valid active set at zC: prev's set first, then by closeness to it.

@@ -288,8 +288,10 @@ def _numbers_only(toks, i: int) -> bool:
 
 def _token_problem(text: str) -> tuple[str, str] | None:
     """(rule, fix) when pint would misread ``text`` without an error, else None: a character
-    its tokenizer drops, or two numbers side by side, which it multiplies ("1 500 N" is 500 N,
-    "2 000 um" 0 um, "1 5/8 in" 0.625 in, "1..35 mm" 0.35 mm)."""
+    its tokenizer drops; two numbers side by side, which it multiplies ("1 500 N" is 500 N,
+    "2 000 um" 0 um, "1 5/8 in" 0.625 in, "1..35 mm" 0.35 mm); a number, or a bracket of
+    numbers, after a unit, the degree sign or a bracket (the same product: "12 mm 5" is 60 mm);
+    an ambiguous unit name (mil)."""
     import io
     import tokenize
 

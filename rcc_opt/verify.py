@@ -51,11 +51,11 @@ def compare_case(res, i, exact) -> dict:
         "sequence": " > ".join(closed) + " | " + " > ".join(ex),
         "l2_rel": _rel(None if np.isnan(l2c) else float(l2c), exact.l2),
         "l2p_rel": _rel(None if np.isnan(l2pc) else float(l2pc), l2pe),
-        "peak_Fz_closed_N": _num(float(res.peak_insertion_force[i])),
-        "peak_Fz_exact_N": _num(float(exact.peak_insertion_force)),
+        "peak_Fz_closed_N": _num(res.peak_insertion_force[i]),
+        "peak_Fz_exact_N": _num(exact.peak_insertion_force),
         "peak_Fz_rel": rel(float(res.peak_insertion_force[i]), exact.peak_insertion_force),
-        "peak_f_closed_N": _num(float(res.peak_contact_force[i])),
-        "peak_f_exact_N": _num(float(exact.peak_contact_force)),
+        "peak_f_closed_N": _num(res.peak_contact_force[i]),
+        "peak_f_exact_N": _num(exact.peak_contact_force),
         "peak_f_rel": rel(float(res.peak_contact_force[i]), exact.peak_contact_force),
     }
 

@@ -429,8 +429,8 @@ class DesignNLP:
     seen: a value IPOPT leaves within about 1e-7 of a bound can differ in its last digits (a
     study point's L_g = 2.228769581269861e-08 mm on fresh NLPs, ...75337e-08 mm when its chunk
     is designed a second time in the same process; rebuilding only the solvers, or only the
-    sensitivity functions, of the cached entries does not restore the first value).  The solutions an NLP
-    found (see :meth:`solve`) stay with the problem: they are this design's.
+    sensitivity functions, of the cached entries does not restore the first value).  The
+    solutions an NLP found (see :meth:`solve`) stay with the problem: they are this design's.
     """
 
     def __init__(self, problem: RobustProblem, scenarios: Scenarios, templates: list[Template],
@@ -519,6 +519,7 @@ class DesignNLP:
         self.gname = gname
         self.gscen = np.array(gscen)
         self.isobj = np.array(gname) == "objective"  # rows t - F / scale >= 0, the only ones with t
+        self.isforce = np.isin(np.array(gname), FORCE_ROWS)  # the limits the back-off applies to
         zz = ca.vertcat(*[s for _, s in z], t)
         self.lbx, self.ubx = [], []
         for v, _ in z:
@@ -705,14 +706,13 @@ class DesignNLP:
         A solve with a back-off that ends locally infeasible (BACKOFF_RETRY) is run once more
         from the same start with the limits as written, and that answer is returned.
         """
-        force = np.isin(np.asarray(self.gname), FORCE_ROWS)
-        sol = self._solve(start, radius, second_try, max_iter, backoff, force)
-        if backoff and force.any() and sol.status in BACKOFF_RETRY:
-            sol = self._solve(start, radius, second_try, max_iter, 0.0, force)
+        sol = self._solve(start, radius, second_try, max_iter, backoff)
+        if backoff and self.isforce.any() and sol.status in BACKOFF_RETRY:
+            sol = self._solve(start, radius, second_try, max_iter, 0.0)
         return sol
 
-    def _solve(self, start, radius, second_try, max_iter, backoff, force) -> NLPSolution:
-        """:meth:`solve` with the force limits' back-off ``backoff`` on the rows ``force``."""
+    def _solve(self, start, radius, second_try, max_iter, backoff) -> NLPSolution:
+        """:meth:`solve` with the force limits (rows ``isforce``) met ``backoff`` inside."""
         t0 = time.perf_counter()
         p = self.p_all
         key = (self.pval.tobytes(), backoff)
@@ -734,7 +734,7 @@ class DesignNLP:
             lbx[k] = max(lbx[k], z0[k] - radius)
             ubx[k] = min(ubx[k], z0[k] + radius)
         lbg, ubg = np.array(self.lbg, float), np.array(self.ubg, float)
-        ubg[force] = 1.0 - backoff
+        ubg[self.isforce] = 1.0 - backoff
         rows = self._near(g0 + self.isobj * z0[-1], z0[-1])  # g at z0: t enters objective rows only
         iters, x0, fallbacks = 0, z0, 0
 

@@ -247,14 +247,19 @@ def _within(x, iv, f=1.0):
     return (x >= lo - tol) & (x <= hi + tol)
 
 
+def _in_ranges(spec, sc) -> np.ndarray:
+    """Samples whose eps0, theta0, friction and peg radius lie in the spec's ranges (a relative
+    1e-12 of slack for the fixed values, drawn as the value itself)."""
+    return (_within(sc.eps0, spec.lateral_error) & _within(sc.theta0, spec.angular_error)
+            & _within(sc.mu, spec.friction) & _within(sc.r, spec.peg_diameter, 0.5))
+
+
 def _inside_box(spec, sc) -> np.ndarray:
-    """Samples whose eps0, theta0, friction and peg and hole radii all lie in the spec's ranges
-    (a relative 1e-12 of slack for the fixed values, drawn as the value itself); with the
+    """Samples in :func:`_in_ranges` whose hole radius lies in its band too; with the
     "at_least_nominal" clearance rule the hole radius at least the fixed one instead."""
     hole = (_within(sc.R, spec.hole_diameter, 0.5) if clearance_rule(spec) == BANDS
             else _at_least_nominal(spec, sc))
-    return (_within(sc.eps0, spec.lateral_error) & _within(sc.theta0, spec.angular_error)
-            & _within(sc.mu, spec.friction) & _within(sc.r, spec.peg_diameter, 0.5) & hole)
+    return _in_ranges(spec, sc) & hole
 
 
 def _at_least_nominal(spec, sc) -> np.ndarray:
@@ -271,8 +276,6 @@ def _clearance_check(spec, problem, support, sc, res, inside, crossed) -> dict:
     from ..design.problem import Scenarios
 
     R0 = spec.hole_diameter.lo / 2
-    in_ranges = (_within(sc.eps0, spec.lateral_error) & _within(sc.theta0, spec.angular_error)
-                 & _within(sc.mu, spec.friction) & _within(sc.r, spec.peg_diameter, 0.5))
     more = inside & (sc.R > R0 + 1e-12 * max(R0, 1.0)) & crossed
     idx = np.flatnonzero(more)
     n_compared, n_raised, max_raise = 0, 0, None
@@ -288,7 +291,7 @@ def _clearance_check(spec, problem, support, sc, res, inside, crossed) -> dict:
         max_raise = float(excess.max()) if excess.size else None
     return {"nominal_clearance_mm": float(spec.hole_diameter.lo - spec.peg_diameter.mid),
             "hole_diameter_mm": float(spec.hole_diameter.lo),
-            "fraction_less_clearance": float(np.mean(in_ranges & ~_at_least_nominal(spec, sc))),
+            "fraction_less_clearance": float(np.mean(_in_ranges(spec, sc) & ~_at_least_nominal(spec, sc))),
             "n_compared": n_compared, "n_raised": n_raised, "max_raise_N": max_raise}
 
 
