@@ -1049,11 +1049,13 @@ lateral_acceleration = "-3 m/s^2"
 """
 
 
-def test_cached_nlps_move_only_the_last_digits_of_a_value_at_a_bound():
+def test_cached_nlps_give_a_chunk_bitwise_its_fresh_results():
     """The cause of the executor difference (README, trade): the chunk of point 7 designed on
-    fresh NLPs and again on the NLPs the first run cached.  Everything agrees but L_g's last
-    digits (1e-12 relative, 2.2e-8 mm above its bound); the statuses, objectives, starts and
-    iteration counts are the same."""
+    fresh NLPs and again on the NLPs the first run cached.  An NLP without objective rows (every
+    scenario blocked on the chamfer) had its cached objective-row mask overwritten by the
+    working-set selection (DesignNLP._near), so its second use started IPOPT elsewhere and
+    point 7's L_g (2.2e-8 mm above its bound) came out ...75337e-08 instead of ...69861e-08;
+    now every field but the solve time is the same."""
     import tomllib
 
     from rcc_opt.design.nlp import clear_nlp_cache
@@ -1068,9 +1070,8 @@ def test_cached_nlps_move_only_the_last_digits_of_a_value_at_a_bound():
     first, again = solve_chunk(job), solve_chunk(job)
     for a, b in zip(first, again):
         assert a["status"] == b["status"] == "optimal"
-        assert a["objective"] == b["objective"] and a["iterations"] == b["iterations"]
-        for v in ("Kx", "Kt"):
-            assert a["support"][v] == b["support"][v]
-        assert b["support"]["Lg"] == pytest.approx(a["support"]["Lg"], rel=1e-9, abs=1e-15)
+        a, b = dict(a), dict(b)
+        a.pop("solve_time_s"), b.pop("solve_time_s")
+        assert a == b
     lg = [r["support"]["Lg"] for r in first if r["index"] == 7][0]
-    assert 0 < lg < 1e-7  # the value at its bound the difference is in
+    assert 0 < lg < 1e-7  # the value at its bound that used to differ

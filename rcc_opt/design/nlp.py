@@ -425,11 +425,10 @@ class DesignNLP:
     templates, in this design or another of the same structure, is not built again (4-6 ms for
     the graph and 6-8 ms per IPOPT solver: about 40-70 ms of a design on problems/ when
     repeated, benchmarks/results.md rows "rcc_opt" and "rcc_opt, new NLPs").  A reused solver
-    gives bitwise the same designs as a new one (tests/test_design.py), with one exception
-    seen: a value IPOPT leaves within about 1e-7 of a bound can differ in its last digits (a
-    study point's L_g = 2.228769581269861e-08 mm on fresh NLPs, ...75337e-08 mm when its chunk
-    is designed a second time in the same process; rebuilding only the solvers, or only the
-    sensitivity functions, of the cached entries does not restore the first value).  The
+    gives bitwise the same designs as a new one (tests/test_design.py, tests/test_study.py): the
+    cached entry's row masks are read-only, so a use of it cannot change them for the next (the
+    working set once wrote into the objective-row mask of an NLP without objective rows, and a
+    study point's L_g moved in its last digits when its chunk was designed again).  The
     solutions an NLP found (see :meth:`solve`) stay with the problem: they are this design's.
     """
 
@@ -520,6 +519,8 @@ class DesignNLP:
         self.gscen = np.array(gscen)
         self.isobj = np.array(gname) == "objective"  # rows t - F / scale >= 0, the only ones with t
         self.isforce = np.isin(np.array(gname), FORCE_ROWS)  # the limits the back-off applies to
+        for a in (self.gscen, self.isobj, self.isforce):
+            a.flags.writeable = False  # shared by every user of the cached entry: never written
         zz = ca.vertcat(*[s for _, s in z], t)
         self.lbx, self.ubx = [], []
         for v, _ in z:
@@ -662,7 +663,12 @@ class DesignNLP:
         lbg, ubg = np.asarray(self.lbg, float), np.asarray(self.ubg, float)
         isobj = self.isobj
         obj = t - g  # objective rows are t - F / scale >= 0
-        keep = isobj & (obj >= (1 - WORKING_OBJ) * obj[isobj].max()) if isobj.any() else isobj
+        # a new array in both branches: keep is updated in place below, and isobj belongs to the
+        # shared cache entry (an NLP without objective rows, every scenario blocked on the
+        # chamfer, had keep = isobj, so |= turned its violated rows into objective rows for
+        # every later use of the cached NLP: a start t of 2.01 instead of 1, another IPOPT path)
+        keep = (isobj & (obj >= (1 - WORKING_OBJ) * obj[isobj].max()) if isobj.any()
+                else np.zeros_like(isobj))
         if isobj.any():  # and the largest candidate of every scenario
             rows = np.flatnonzero(isobj)
             order = rows[np.lexsort((-obj[rows], self.gscen[rows]))]
