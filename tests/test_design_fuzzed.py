@@ -542,6 +542,47 @@ def test_a_basin_against_a_feasibility_edge_between_the_screen_levels_is_reached
     assert lg0.value == pytest.approx(3.1342, abs=1e-4) and lg0.value > r.objective * 1.005
 
 
+# plain seed 23, case 39: the same kind of basin, but the optimum is a kink of the worst case
+# (two scenarios' peaks cross at L_g = 23.7 mm), not the wedging limit, and the grid support
+# beside it (L_g = 16.7 mm) is not picked: the picked L_g levels lie 20 mm apart
+KINK_BASIN_SPEC = """
+name = "kink_basin"
+[peg]
+diameter = "35.93375840750648 mm"
+[hole]
+diameter = "35.97282633386379 mm"
+chamfer_width = "1.5844294890778412 mm"
+chamfer_angle = "58.617699706497575 deg"
+depth = "85.77066828837475 mm"
+[contact]
+friction = 0.21119052242550118
+[errors]
+lateral = "0.9352741220419917 mm"
+angular = "0.13584926547638598 deg"
+""" + PAPER_BOUNDS
+
+
+def test_a_basin_beside_an_unpicked_grid_support_is_reached():
+    """Every start ended at L_g = 0 with 1.2313 N, 3.2 % above brute force (1.19364 N at
+    L_g = 23.6 mm, brute_force(n_cert=41)): the objective rises from L_g = 0 to a ridge at
+    8-9 mm (1.249 N on K_x = 1 N/mm, K_theta = 5000 N mm/rad) and falls to a kink at 23.7 mm,
+    where the peak of another scenario, rising with L_g, takes over; wedging starts near
+    27.5 mm.  The screen picks distinct L_g levels (0 and 33.3 mm), so the grid support at
+    L_g = 16.7 mm, third best, had its step to its infeasible neighbour (33.3 mm) unsampled:
+    the edge start now also samples the steps of the best EDGE_ROWS feasible grid supports."""
+    r = design_toml(KINK_BASIN_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.objective < 1.19364  # brute force's 1.19364 N beaten
+    assert 22 < r.support["Lg"] < 25 and r.support["Kx"] == pytest.approx(1.0)
+    # not the wedging limit: its margin is wide here
+    assert r.worst.margins["no_wedging"][0] > 0.1
+    # the ridge between the basins, and the L_g = 0 basin the search ended in before: worse
+    x = {"Kx": 1.0, "Kt": 5000.0}
+    ridge, lg0 = certify(r.problem, {**x, "Lg": 8.5}), certify(r.problem, {**x, "Lg": 0.0})
+    assert lg0.value == pytest.approx(1.2313, abs=1e-4) and ridge.value > lg0.value
+    assert lg0.value > r.objective * 1.03
+
+
 # a review's spec (K_x at least 90 N/mm, a payload): the insertion-force limit binds, the NLP
 # met F_z <= 100 N on the corner scenario where the numeric model's peak is 100.0000049 N, and
 # the design ended "failed: insertion_force by 4.927e-06 N" although brute force certifies a

@@ -474,8 +474,9 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     robust objective is not convex in (K_x, K_theta, L_g); the best certified design wins),
     and, where that grid's feasible supports cover at most half the L_g range, the best points
     of a second grid over their L_g band (:func:`_zoomed_starts`), and, where a grid step from a
-    picked grid point to an infeasible neighbour holds a support better than every start before
-    it, that support (:func:`_edge_starts`).  A warm start is moved onto the support bounds
+    picked grid point, or from one of the EDGE_ROWS best feasible grid points, to an infeasible
+    neighbour holds a support better than every start before it, that support
+    (:func:`_edge_starts`).  A warm start is moved onto the support bounds
     first.
 
     evaluated: if given, filled with start name -> CaseResults of that start on the corner
@@ -506,7 +507,9 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
         nw, nm = _robust_reduce(problem, res, [x for _, x in starts],
                                 [row[("start", j)] for j in range(len(starts))], len(corners))
         bar = min([float(np.min(worst[feas]))] + [float(w) for w, m in zip(nw, nm) if m >= 0])
-        edge = _edge_starts(problem, sup, feas, corners, [i for i, _ in picked if feas[i]], bar)
+        ends = [i for i, _ in picked if feas[i]]
+        ends += [int(i) for i in order[:EDGE_ROWS] if feas[i] and int(i) not in ends]
+        edge = _edge_starts(problem, sup, feas, corners, ends, bar)
         grid += [("edge point", x) for x, _ in edge]
         if evaluated is not None:
             evaluated.update(("edge point", r) for _, r in edge)
@@ -545,6 +548,9 @@ def _zoomed_starts(problem: RobustProblem, sup: dict, feas, corners: Scenarios,
 
 
 EDGE_SAMPLES = 16  # a grid step toward an infeasible neighbour is sampled at its sixteenths
+# the best feasible grid supports whose steps are sampled too, besides the picked ones (on 60
+# plain seed-11 fuzz specs the edge start changed on 4, the sampling costs under 1 ms a design)
+EDGE_ROWS = 4
 
 
 def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: list,
@@ -567,7 +573,11 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     start ended in the L_g = 0 basin at 3.1342 N while brute force certified 3.1171 N at
     L_g = 12.8 mm against the wedging limit, between the grid's L_g levels 0 and 16.7 mm and
     behind a ridge at 4 mm; the sample at L_g = 8.3 mm above grid point 1 (3.1325 N on the
-    corners) leads there (3.1170 N)."""
+    corners) leads there (3.1170 N).  The picked supports lie at distinct L_g levels, so the
+    caller adds the EDGE_ROWS best feasible grid supports to ``rows``: on plain seed 23, case
+    39, the third best (L_g = 16.7 mm, beside the picked L_g = 0) has an infeasible neighbour at
+    33.3 mm, and the basin between, a kink where two scenarios' peaks cross at L_g = 23.7 mm,
+    gives 1.1933 N against the picked starts' 1.2313 N (brute force 1.1936 N)."""
     if not feas.any() or feas.all() or not rows:
         return []
     axes = [np.unique(sup[v]) for v in VARIABLES]
