@@ -583,6 +583,41 @@ def test_a_basin_beside_an_unpicked_grid_support_is_reached():
     assert lg0.value > r.objective * 1.03
 
 
+# plain seed 29, case 26: a kink basin again, with both grid neighbours feasible: no edge
+STEP_BASIN_SPEC = """
+name = "step_basin"
+[peg]
+diameter = "29.223974435715725 mm"
+[hole]
+diameter = "29.235964446523777 mm"
+chamfer_width = "0.8218466081453961 mm"
+chamfer_angle = "42.632854363429296 deg"
+depth = "44.87282746845468 mm"
+[contact]
+friction = 0.10391979096425122
+[errors]
+lateral = "0.22838304453912703 mm"
+angular = "0.03895276446117705 deg"
+""" + PAPER_BOUNDS
+
+
+def test_a_basin_between_two_feasible_screen_levels_is_reached():
+    """Every start ended at L_g = 0 with 0.37013 N, 3.8 % above brute force (0.35665 N at
+    L_g = 27.8 mm): on K_x = 1 N/mm, K_theta = 5000 N mm/rad the objective rises to a ridge at
+    10 mm (0.3774 N on the corners), falls to a kink near 26-27 mm and rises steeply after it,
+    so the screen's levels 16.7 and 33.3 mm (0.3744, 0.4382 N), both feasible, straddle it.
+    The L_g steps of the EDGE_ROWS best grid supports are sampled whatever their neighbours."""
+    r = design_toml(STEP_BASIN_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.objective < 0.35665  # brute force's 0.35665 N beaten
+    assert 25 < r.support["Lg"] < 29 and r.support["Kx"] == pytest.approx(1.0)
+    x = {"Kx": 1.0, "Kt": 5000.0}
+    for lg in (16.7, 33.3):  # both screen levels around it are feasible
+        assert not violated(certify(r.problem, {**x, "Lg": lg}).margins)
+    lg0 = certify(r.problem, {**x, "Lg": 0.0})
+    assert lg0.value == pytest.approx(0.37013, abs=1e-5) and lg0.value > r.objective * 1.03
+
+
 # a review's spec (K_x at least 90 N/mm, a payload): the insertion-force limit binds, the NLP
 # met F_z <= 100 N on the corner scenario where the numeric model's peak is 100.0000049 N, and
 # the design ended "failed: insertion_force by 4.927e-06 N" although brute force certifies a

@@ -475,8 +475,8 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     and, where that grid's feasible supports cover at most half the L_g range, the best points
     of a second grid over their L_g band (:func:`_zoomed_starts`), and, where a grid step from a
     picked grid point, or from one of the EDGE_ROWS best feasible grid points, to an infeasible
-    neighbour holds a support better than every start before it, that support
-    (:func:`_edge_starts`).  A warm start is moved onto the support bounds
+    neighbour (and, for those best points, any L_g neighbour) holds a support better than every
+    start before it, that support (:func:`_edge_starts`).  A warm start is moved onto the support bounds
     first.
 
     evaluated: if given, filled with start name -> CaseResults of that start on the corner
@@ -508,8 +508,9 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
                                 [row[("start", j)] for j in range(len(starts))], len(corners))
         bar = min([float(np.min(worst[feas]))] + [float(w) for w, m in zip(nw, nm) if m >= 0])
         ends = [i for i, _ in picked if feas[i]]
-        ends += [int(i) for i in order[:EDGE_ROWS] if feas[i] and int(i) not in ends]
-        edge = _edge_starts(problem, sup, feas, corners, ends, bar)
+        best = [int(i) for i in order[:EDGE_ROWS] if feas[i]]
+        ends += [i for i in best if i not in ends]
+        edge = _edge_starts(problem, sup, feas, corners, ends, bar, lg_rows=best)
         grid += [("edge point", x) for x, _ in edge]
         if evaluated is not None:
             evaluated.update(("edge point", r) for _, r in edge)
@@ -548,13 +549,14 @@ def _zoomed_starts(problem: RobustProblem, sup: dict, feas, corners: Scenarios,
 
 
 EDGE_SAMPLES = 16  # a grid step toward an infeasible neighbour is sampled at its sixteenths
-# the best feasible grid supports whose steps are sampled too, besides the picked ones (on 60
-# plain seed-11 fuzz specs the edge start changed on 4, the sampling costs under 1 ms a design)
+# the best feasible grid supports whose steps are sampled too, besides the picked ones: toward
+# an infeasible neighbour along any axis, and both ways along L_g (340 fuzz specs of 6 seeds:
+# 10 designs better by 0.01-3.9 %, none worse)
 EDGE_ROWS = 4
 
 
 def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: list,
-                 bar: float) -> list[tuple[dict, object]]:
+                 bar: float, lg_rows: list = ()) -> list[tuple[dict, object]]:
     """One more start (with its CaseResults on ``sc``, for RobustProblem.prime) between the
     screen's picked grid supports (grid indices ``rows`` of ``sup``, feasibility ``feas`` on
     ``sc`` from :func:`_screen`) and their infeasible grid neighbours, if that holds a support
@@ -577,7 +579,10 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     caller adds the EDGE_ROWS best feasible grid supports to ``rows``: on plain seed 23, case
     39, the third best (L_g = 16.7 mm, beside the picked L_g = 0) has an infeasible neighbour at
     33.3 mm, and the basin between, a kink where two scenarios' peaks cross at L_g = 23.7 mm,
-    gives 1.1933 N against the picked starts' 1.2313 N (brute force 1.1936 N)."""
+    gives 1.1933 N against the picked starts' 1.2313 N (brute force 1.1936 N).  Such a kink can
+    also lie between two feasible L_g levels (plain seed 29, case 26: 0.3558 N at L_g = 27 mm
+    between 16.7 and 33.3 mm, against 0.3701 N at L_g = 0), so the steps of ``lg_rows`` along
+    L_g are sampled whatever their neighbours."""
     if not feas.any() or feas.all() or not rows:
         return []
     axes = [np.unique(sup[v]) for v in VARIABLES]
@@ -592,7 +597,7 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
                 if 0 <= at[ax] + d < shape[ax]:
                     j = int(np.ravel_multi_index(tuple(a + d * (k == ax) for k, a in enumerate(at)),
                                                  shape))
-                    if not feas[j]:
+                    if not feas[j] or (i in lg_rows and VARIABLES[ax] == "Lg"):
                         ends.append((i, j))
     if not ends:
         return []
