@@ -544,7 +544,7 @@ def test_a_basin_against_a_feasibility_edge_between_the_screen_levels_is_reached
 
 # plain seed 23, case 39: the same kind of basin, but the optimum is a kink of the worst case
 # (two scenarios' peaks cross at L_g = 23.7 mm), not the wedging limit, and the grid support
-# beside it (L_g = 16.7 mm) is not picked: the picked L_g levels lie 20 mm apart
+# beside it (L_g = 16.7 mm) is not picked: picked L_g levels lie more than 20 mm apart
 KINK_BASIN_SPEC = """
 name = "kink_basin"
 [peg]
@@ -612,7 +612,7 @@ def test_a_basin_between_two_feasible_screen_levels_is_reached():
     assert r.objective < 0.35665  # brute force's 0.35665 N beaten
     assert 25 < r.support["Lg"] < 29 and r.support["Kx"] == pytest.approx(1.0)
     x = {"Kx": 1.0, "Kt": 5000.0}
-    for lg in (16.7, 33.3):  # both screen levels around it are feasible
+    for lg in (100 / 6, 200 / 6):  # both screen levels around it (7 levels on 0-100 mm)
         assert not violated(certify(r.problem, {**x, "Lg": lg}).margins)
     lg0 = certify(r.problem, {**x, "Lg": 0.0})
     assert lg0.value == pytest.approx(0.37013, abs=1e-5) and lg0.value > r.objective * 1.03

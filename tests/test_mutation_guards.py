@@ -95,7 +95,8 @@ def test_every_state_satisfies_the_support_balance_and_its_contact_statics():
     for k, x_expected in on.items():
         m = loaded(k)
         seen += m.sum()
-        assert np.all(np.abs(np.broadcast_to(x_expected, x_tip.shape) - x_tip)[m] <= 1e-9 + 1e-9 * np.abs(x_tip)[m]), k
+        gap = np.abs(np.broadcast_to(x_expected, x_tip.shape) - x_tip)[m]
+        assert np.all(gap <= 1e-9 + 1e-9 * np.abs(x_tip)[m]), k
     assert loaded("f_chamfer").sum() > 1000 and seen > 100000
 
 
@@ -241,7 +242,9 @@ def test_exact_wedging_uses_the_two_point_tilt_cd_over_l2():
 def test_one_point_denominator_threshold_is_a_quarter(f, valid):
     """[10]-[11]: den(l) = K_x y (y - mu r) + K_theta, y = L_g - l, is least at y = mu r / 2,
     where it is K_theta - K_x (mu r)^2 / 4: the model is valid for K_theta > K_x (mu r)^2 / 4.
-    A peg that touches nothing (eps0 = theta0 = 0) isolates that condition.
+    A peg that touches nothing (eps0 = theta0 = 0) isolates that condition (that the model
+    calls such a case invalid, although no contact uses [10], is rcc_opt's rule for
+    model_valid, which tests the support alone, not EQUATIONS.md's).
     Kills: the threshold K_x (mu r)^2 / 2."""
     mu, r, Kx = R4B["mu"], R4B["r"], R4B["Kx"]
     res = case(eps0=0.0, theta0=0.0, Kt=f * Kx * (mu * r) ** 2 / 4)

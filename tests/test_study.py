@@ -1068,6 +1068,7 @@ def test_cached_nlps_give_a_chunk_bitwise_its_fresh_results():
     job = next(j for j in _jobs(spec, plan, {}, None) if any(p["index"] == 7 for p in j["points"]))
     clear_nlp_cache()
     first, again = solve_chunk(job), solve_chunk(job)
+    assert len(first) == len(again) == len(job["points"])
     for a, b in zip(first, again):
         assert a["status"] == b["status"] == "optimal"
         a, b = dict(a), dict(b)

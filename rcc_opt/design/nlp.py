@@ -539,7 +539,10 @@ class DesignNLP:
         # IPOPT's barrier path and cost iterations)
         self.lbx.append(-ca.inf if any(n == "objective" for n in gname) else 0.0)
         self.ubx.append(ca.inf)
-        self.lbg, self.ubg = lbg, ubg
+        self.lbg, self.ubg = tuple(lbg), tuple(ubg)
+        # shared by every user of the cached entry: tuples, read by copy (as the masks below)
+        self.names, self.gname = tuple(self.names), tuple(gname)
+        self.lbx, self.ubx = tuple(self.lbx), tuple(self.ubx)
         Pv = ca.vertcat(ca.vec(P), s_obj)
         G = ca.vertcat(*g)
         self.gfun = ca.Function("g", [zz, Pv], [G])

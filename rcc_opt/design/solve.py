@@ -474,10 +474,10 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     robust objective is not convex in (K_x, K_theta, L_g); the best certified design wins),
     and, where that grid's feasible supports cover at most half the L_g range, the best points
     of a second grid over their L_g band (:func:`_zoomed_starts`), and, where a grid step from a
-    picked grid point, or from one of the EDGE_ROWS best feasible grid points, to an infeasible
-    neighbour (and, for those best points, any L_g neighbour) holds a support better than every
-    start before it, that support (:func:`_edge_starts`).  A warm start is moved onto the support bounds
-    first.
+    picked grid point, or from one of the EDGE_ROWS best feasible grid points, to an
+    infeasible neighbour (and, for those best points, any L_g neighbour) holds a support better
+    than every start before it, that support (:func:`_edge_starts`).  A warm start is moved
+    onto the support bounds first.
 
     evaluated: if given, filled with start name -> CaseResults of that start on the corner
     scenarios.  The named starts are evaluated in the screen's vectorised call, and each run's
@@ -548,7 +548,7 @@ def _zoomed_starts(problem: RobustProblem, sup: dict, feas, corners: Scenarios,
     return _distinct_lg(problem, zs, order[ok[order]], 2, avoid, spacing=0.2 * (b - a))
 
 
-EDGE_SAMPLES = 16  # a grid step toward an infeasible neighbour is sampled at its sixteenths
+EDGE_SAMPLES = 16  # a grid step sampled by the edge start is sampled at its sixteenths
 # the best feasible grid supports whose steps are sampled too, besides the picked ones: toward
 # an infeasible neighbour along any axis, and both ways along L_g (340 fuzz specs of 6 seeds:
 # 10 designs better by 0.01-3.9 %, none worse)
@@ -559,9 +559,9 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
                  bar: float, lg_rows: list = ()) -> list[tuple[dict, object]]:
     """One more start (with its CaseResults on ``sc``, for RobustProblem.prime) between the
     screen's picked grid supports (grid indices ``rows`` of ``sup``, feasibility ``feas`` on
-    ``sc`` from :func:`_screen`) and their infeasible grid neighbours, if that holds a support
-    better on ``sc`` than ``bar`` (the best feasible start so far: the named starts and the
-    grid); else none.
+    ``sc`` from :func:`_screen`) and their infeasible grid neighbours, or, for the supports in
+    ``lg_rows``, their L_g neighbours, if that holds a support better on ``sc`` than ``bar``
+    (the best feasible start so far: the named starts and the grid); else none.
 
     A constrained optimum often lies on the edge of the feasible region, and the grid samples
     its values one step (a sixth of an axis) apart: where a neighbour of a picked support (one
@@ -583,13 +583,13 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     also lie between two feasible L_g levels (plain seed 29, case 26: 0.3558 N at L_g = 27 mm
     between 16.7 and 33.3 mm, against 0.3701 N at L_g = 0), so the steps of ``lg_rows`` along
     L_g are sampled whatever their neighbours."""
-    if not feas.any() or feas.all() or not rows:
+    if not feas.any() or not rows or (feas.all() and not len(lg_rows)):
         return []
     axes = [np.unique(sup[v]) for v in VARIABLES]
     shape = tuple(len(a) for a in axes)
     if int(np.prod(shape)) != len(feas):  # not a full product grid
         return []
-    ends = []  # (feasible picked support, infeasible neighbour) grid index pairs
+    ends, seen = [], set()  # (feasible support, neighbour) grid index pairs, each step once
     for i in rows:
         at = np.unravel_index(i, shape)
         for ax in range(len(shape)):
@@ -597,7 +597,10 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
                 if 0 <= at[ax] + d < shape[ax]:
                     j = int(np.ravel_multi_index(tuple(a + d * (k == ax) for k, a in enumerate(at)),
                                                  shape))
-                    if not feas[j] or (i in lg_rows and VARIABLES[ax] == "Lg"):
+                    step = frozenset((i, j))
+                    if (not feas[j] or (i in lg_rows and VARIABLES[ax] == "Lg")) \
+                            and step not in seen:
+                        seen.add(step)
                         ends.append((i, j))
     if not ends:
         return []
