@@ -309,3 +309,25 @@ def test_chamfer_margin_is_w_minus_eps0_prime_on_both_sides_of_the_clearance():
                          mu=0.1, Kx=7.0, Kt=53000.0, Lg=45.0, eps0=eps0, theta0=0.0)
     m = pr.margins(res, {"Kx": 7.0, "Kt": 53000.0, "Lg": 45.0})["chamfer_crossed"]
     assert m == pytest.approx(2.0 + cR - eps0, rel=1e-9)
+
+
+# ------------------------------------------------------------------ exact solver: stop reasons
+
+@pytest.mark.parametrize("mu, crossed", [(0.5, True), (0.7, False), (1.0, False)])
+def test_a_friction_locked_chamfer_stops_the_exact_run_without_a_solution_not_a_wedge(mu, crossed):
+    """A 30 deg chamfer (tan(alpha) = 0.577) locks for mu > tan(alpha): B = sin(alpha) -
+    mu cos(alpha) < 0 in [5], so the chamfer contact alone would need a negative normal force
+    to let the peg slide down it, and the closed forms say blocked ([51], chamfer not crossed).
+    The exact solver then finds no valid active set at first contact: stop_reason
+    "no_solution".  "wedged" is kept for a two-point set that needs a negative normal force
+    (rcc_opt/exact.py, simulate_exact).  Kills: the wedge flag for one-contact sets."""
+    from rcc_opt.exact import simulate_exact
+
+    alpha = np.radians(30.0)
+    assert bool(np.sin(alpha) - mu * np.cos(alpha) < 0) is (not crossed)
+    kw = dict(r=6.336, R=6.3525, chamfer_width=2.0, chamfer_angle=alpha, depth=10.0, mu=mu,
+              Kx=7.0, Kt=53000.0, Lg=45.0, eps0=1.0, theta0=0.0)
+    closed = evaluate_cases(**kw)
+    res = simulate_exact(**kw)
+    assert bool(closed.chamfer_crossed[0]) is crossed and res.chamfer_crossed is crossed
+    assert res.stop_reason == ("depth" if crossed else "no_solution")
