@@ -11,8 +11,8 @@ boundaries the continuity and exact-solver tests check, and evaluates the forces
 """
 import numpy as np
 import pytest
+from specs import PAPER_BOUNDS
 
-from rcc_opt.model import configurations as cf
 from rcc_opt.model.cases import evaluate_cases, grid_states
 
 R4B = dict(r=12.672 / 2, R=12.705 / 2, chamfer_width=2.0, chamfer_angle=np.radians(45), mu=0.1,
@@ -254,16 +254,33 @@ def test_one_point_denominator_threshold_is_a_quarter(f, valid):
 
 # ------------------------------------------------------------------ design problem (problem.py)
 
-def _problem(**kw):
-    from rcc_opt.design.problem import RobustProblem
+def _problem(force_direction_error: str | None = None):
+    """A design problem through the spec, as the CLI builds it: friction in [0.1, 0.3] and
+    tolerance bands giving (r, R) = (6.30, 6.32) and (6.28, 6.33) mm at the clearance extremes."""
+    import tomllib
 
-    args = dict(spec=None, bounds={"Kx": (1.0, 100.0), "Kt": (5e3, 5e5), "Lg": (0.0, 60.0)},
-                lateral=(-1.0, 1.0), angular=(-0.005, 0.005), mu=(0.1, 0.3),
-                radii=((6.30, 6.32), (6.28, 6.33)), w=2.0, alpha=np.radians(45), depth=40.0,
-                max_insertion_force=50.0, max_contact_force=None, force_direction_error=None,
-                objective="peak_contact_force")
-    args.update(kw)
-    return RobustProblem(**args)
+    from rcc_opt.design.problem import build_problem
+    from rcc_opt.spec import parse_spec
+
+    text = """
+[peg]
+diameter = {min = "12.56 mm", max = "12.60 mm"}
+[hole]
+diameter = {min = "12.64 mm", max = "12.66 mm"}
+chamfer_width = "2 mm"
+chamfer_angle = "45 deg"
+depth = "40 mm"
+[contact]
+friction = {min = 0.1, max = 0.3}
+[errors]
+lateral = "1 mm"
+angular = "0.005 rad"
+""" + PAPER_BOUNDS  # ends in [machine]
+    if force_direction_error is not None:
+        text += f'force_direction_error = "{force_direction_error}"\n'
+    pr = build_problem(parse_spec(tomllib.loads(text)))
+    assert pr.radii == ((6.30, 6.32), (6.28, 6.33)) and tuple(pr.mu) == (0.1, 0.3)
+    return pr
 
 
 def test_force_direction_bound_on_lg_from_above_uses_the_least_friction_and_radius():
@@ -275,7 +292,7 @@ def test_force_direction_bound_on_lg_from_above_uses_the_least_friction_and_radi
     from rcc_opt.model.insertion import jamming_angle
 
     phi = 0.2
-    pr = _problem(force_direction_error=phi)
+    pr = _problem("0.2 rad")
     expected = 6.28 * (2 * 0.1 + 1 / np.tan(phi))
     assert pr.lg_max_force_direction == pytest.approx(expected, rel=1e-12)
     assert float(jamming_angle(expected, 6.28, 0.1)) == pytest.approx(phi, rel=1e-9)
@@ -290,7 +307,7 @@ def test_force_direction_bound_on_lg_from_below_uses_the_largest_friction_and_ra
     from rcc_opt.model.insertion import jamming_angle
 
     phi = np.radians(70.0)
-    pr = _problem(force_direction_error=phi)
+    pr = _problem("70 deg")
     expected = 6.30 * (2 * 0.3 - 1 / np.tan(phi))
     assert pr.lg_min_force_direction == pytest.approx(expected, rel=1e-12)
     assert float(jamming_angle(expected, 6.30, 0.3)) == pytest.approx(phi, rel=1e-9)

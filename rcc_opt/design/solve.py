@@ -507,10 +507,9 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
         nw, nm = _robust_reduce(problem, res, [x for _, x in starts],
                                 [row[("start", j)] for j in range(len(starts))], len(corners))
         bar = min([float(np.min(worst[feas]))] + [float(w) for w, m in zip(nw, nm) if m >= 0])
-        ends = [i for i, _ in picked if feas[i]]
         best = [int(i) for i in order[:EDGE_ROWS] if feas[i]]
-        ends += [i for i in best if i not in ends]
-        edge = _edge_starts(problem, sup, feas, corners, ends, bar, lg_rows=best)
+        edge = _edge_starts(problem, sup, feas, corners, [i for i, _ in picked if feas[i]] + best,
+                            bar, lg_rows=best)
         grid += [("edge point", x) for x, _ in edge]
         if evaluated is not None:
             evaluated.update(("edge point", r) for _, r in edge)
@@ -583,13 +582,14 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     also lie between two feasible L_g levels (plain seed 29, case 26: 0.3558 N at L_g = 27 mm
     between 16.7 and 33.3 mm, against 0.3701 N at L_g = 0), so the steps of ``lg_rows`` along
     L_g are sampled whatever their neighbours."""
-    if not feas.any() or not rows or (feas.all() and not len(lg_rows)):
+    if not feas.any() or not rows or (feas.all() and not lg_rows):
         return []
     axes = [np.unique(sup[v]) for v in VARIABLES]
     shape = tuple(len(a) for a in axes)
     if int(np.prod(shape)) != len(feas):  # not a full product grid
         return []
     ends, seen = [], set()  # (feasible support, neighbour) grid index pairs, each step once
+    # (a row given twice, or two rows that are neighbours, adds a step once)
     for i in rows:
         at = np.unravel_index(i, shape)
         for ax in range(len(shape)):
