@@ -1080,7 +1080,11 @@ def test_spec_no_support_satisfies_is_infeasible_not_failed():
 
 # a random spec (benchmarks/fuzz_design.py --rich, seed 2, case 25): clearance band, payload,
 # force-direction error and contact-force limit; the phase-2 runs ended with the wedging limit
-# violated by 0.0075 mm (IPOPT locally infeasible once the box search added the violators)
+# violated by 0.0075 mm (IPOPT locally infeasible once the box search added the violators), and
+# a restoration run found the certified design, 38.66778 N.  The violations came from the NLP's
+# no-wedging row q(l_w) >= 0, which admits a two-point interval wholly before l_w
+# (tests/test_design_fuzzed.py, WEDGE_BEFORE_LW_SPEC); with q >= 0 on the whole lip interval
+# the seed's run certifies the same design
 THIN_SPEC = """
 name = "thin_feasible_region"
 [peg]
@@ -1106,10 +1110,12 @@ max_contact_force = "59.443679430521115 N"
 """
 
 
-def test_restoration_finds_a_certified_design_in_a_thin_feasible_region():
+def test_a_thin_feasible_region_is_designed_and_certified():
     r = design_toml(THIN_SPEC)
     assert r.status == "optimal", r.message
-    assert r.solver["start"].startswith("restoration ")
+    assert not r.solver["start"].startswith("restoration ")
+    # the restoration's design; WEDGE_MARGIN moves the binding two-point onset 1e-7 mm deeper
+    assert r.objective == pytest.approx(38.66778, rel=1e-5)
     assert not violated(r.worst.margins)
     # the certification is independent of the search: redo it
     c = certify(r.problem, r.support)
@@ -1176,7 +1182,10 @@ def test_less_violated_uncertified_design_is_kept():
 # found by a review: rich fuzz seed 2 case 73 with the lateral error scaled by 0.996 has a
 # certified design (K_x 68.59, K_theta 3.85e5, L_g 16.01: 83.26 N), but no start was feasible on
 # the corners in phase 1 and the infeasible rule called it infeasible; restoration picks are
-# feasible on the corners, so the search failed and the status must say so
+# feasible on the corners, so the search failed and the status must say so.  Its runs ended
+# wedged (no_wedging violated by 1 mm at 67.78 N): the NLP's no-wedging row admitted a
+# two-point interval wholly before l_w (WEDGE_BEFORE_LW_SPEC of tests/test_design_fuzzed.py).
+# With the exact row the seed's run certifies 68.77 N (brute_force: 70.88 N)
 SEARCH_FAILS_SPEC = """
 name = "search_fails"
 [peg]
@@ -1206,9 +1215,29 @@ def test_spec_with_a_certified_design_is_never_called_infeasible():
     r = design_toml(SEARCH_FAILS_SPEC)
     known = {"Kx": 68.59, "Kt": 3.85e5, "Lg": 16.01}
     assert not violated(certify(r.problem, known).margins)  # the spec is feasible
-    assert r.status != "infeasible", r.message
-    if r.status == "failed" and r.solver["status"] == "exchange loop not converged":
-        assert r.solver["nlp_objective"] is None and r.sensitivities == []
+    assert r.status == "optimal", r.message
+    assert not violated(certify(r.problem, r.support).margins)
+    assert r.objective <= 70.88  # rcc_opt.design.brute.brute_force(r.problem): 70.8848 N
+
+
+# the same spec unscaled (rich fuzz seed 2, case 73): the phase-1 runs end without a
+# solution or unconverged, the one phase-2 run without a solution; the first restoration round's run
+# certifies
+RESTORE_SPEC = SEARCH_FAILS_SPEC.replace(
+    'lateral = {min = "-0.9794618518937012 mm", max = "1.044160892007065 mm"}',
+    'lateral = {min = "-0.983395433628214 mm", max = "1.0483543092440413 mm"}')
+
+
+def test_restoration_finds_a_certified_design_when_no_phase2_run_certifies():
+    assert RESTORE_SPEC != SEARCH_FAILS_SPEC
+    r = design_toml(RESTORE_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.solver["start"].startswith("restoration ")
+    # the certification is independent of the search: redo it, and on a finer grid
+    c = certify(r.problem, r.support)
+    assert not violated(c.margins) and c.value == pytest.approx(r.objective, rel=1e-9)
+    assert not violated(certify(r.problem, r.support, 61).margins)
+    assert r.objective <= 81.69  # rcc_opt.design.brute.brute_force(r.problem): 81.6999 N
 
 
 def _spy_phases(monkeypatch) -> list:

@@ -701,3 +701,88 @@ def test_no_sensitivities_from_a_solve_that_did_not_converge(monkeypatch):
     assert r.status != "optimal"
     assert r.sensitivities == []
     assert all(c["sensitivity"] is None for c in r.constraints)
+
+
+# rich seed 73, case 7: a heavy payload (0.69 kg at 54 mm).  The NLP's no-wedging row was
+# q(l_w) >= 0 [21], which also holds when the whole two-point interval [l2, l2'] lies before
+# l_w = mu d, where the peg wedges [49].  The runs converged on l2' = l_w (10.2 mm, two-point
+# contact from 7.1 mm), the certification found the peg wedged at each, and after 15 outer
+# iterations the design ended "failed" at 58.38 N, 1.2 % above brute force.  With q >= 0 on the
+# whole lip interval the NLP next converged on min q = 0 at 8.44 mm, a two-point interval of
+# 2e-3 mm, still wedged: the row keeps WEDGE_MARGIN
+WEDGE_BEFORE_LW_SPEC = """
+name = "two_point_interval_before_l_w"
+[peg]
+diameter = "30.696357059303914 mm"
+[hole]
+diameter = "30.77458681143767 mm"
+chamfer_width = "1.300830958432835 mm"
+chamfer_angle = "49.23937309078099 deg"
+depth = "57.30901986225009 mm"
+[contact]
+friction = 0.3324245008908891
+[errors]
+lateral = {min = "-0.17964580441356948 mm", max = "1.2995111680111162 mm"}
+angular = {min = "-0.32356372855819554 deg", max = "0.1261721803610671 deg"}
+""" + PAPER_BOUNDS + """\
+[payload]
+mass = "0.6914143985898339 kg"
+com_distance = "54.23114610054327 mm"
+orientation = "158.1193296326902 deg"
+"""
+
+
+def test_a_two_point_interval_wholly_before_l_w_wedges_in_the_nlp_too():
+    r = design_toml(WEDGE_BEFORE_LW_SPEC)
+    assert r.status == "optimal", r.message
+    assert not violated(certify(r.problem, r.support).margins)
+    assert not violated(certify(r.problem, r.support, 61).margins)
+    # rcc_opt.design.brute.brute_force(r.problem) (25^3 grid, 4 zoomed, 7 s) certifies 57.6708 N
+    assert r.objective <= 57.6708
+
+
+def _random_supports(problem, rng, n):
+    for _ in range(n):
+        yield {v: (float(rng.uniform(lo, hi)) if v == "Lg"
+                   else float(np.exp(rng.uniform(np.log(lo), np.log(hi)))))
+               for v, (lo, hi) in problem.bounds.items()}
+
+
+@pytest.mark.parametrize("text", [WEDGE_BEFORE_LW_SPEC, "design_paper", BAND_SPEC,
+                                  LOW_FRICTION_WEDGE_SPEC, WEDGING_EDGE_SPEC, KINK_BASIN_SPEC],
+                         ids=["two_point_before_l_w", "design_paper", "band", "low_friction_wedge",
+                              "wedging_edge", "kink_basin"])
+def test_nlp_no_wedging_rows_agree_with_the_numeric_wedging_verdict(text):
+    """The NLP's no_wedging rows of every scenario's template (WEDGE_MARGIN included), evaluated
+    on numbers, hold exactly where the numeric model finds no two-point contact beginning
+    shallower than mu d [49] (rcc_opt.model.cases), at random supports on a 9 x 9 box grid."""
+    import tomllib
+
+    from rcc_opt.design.nlp import SCENARIO_FIELDS, identify_templates, template_function
+    from rcc_opt.design.problem import build_problem
+    from rcc_opt.model.configurations import BLOCKED
+    from rcc_opt.spec import load_spec, parse_spec
+
+    spec = (load_spec(Path(__file__).parents[1] / "problems" / f"{text}.toml")
+            if text.startswith("design_") else parse_spec(tomllib.loads(text)))
+    pb = build_problem(spec)
+    sc = pb.grid_scenarios(9)
+    data = np.stack([getattr(sc, f) for f in SCENARIO_FIELDS], axis=1)
+    counts = {"checked": 0, "wedged": 0, "row_says_free_but_wedged": 0,
+              "row_says_wedged_but_free": 0}
+    for x in _random_supports(pb, np.random.default_rng(7), 40):
+        res = pb.evaluate(x, sc)
+        for i, tpl in enumerate(identify_templates(pb, x, sc)):
+            if tpl.codes[0] == BLOCKED or not res.chamfer_crossed[i]:
+                continue
+            fn, _ = template_function(pb, tpl)
+            rows = np.asarray(fn(x["Kx"], x["Kt"], x["Lg"], data[i])[2]).ravel()
+            free = bool(rows.size == 0 or rows.min() >= 0)
+            wedged = bool(res.wedging[i])
+            counts["checked"] += 1
+            counts["wedged"] += wedged
+            counts["row_says_free_but_wedged"] += free and wedged
+            counts["row_says_wedged_but_free"] += not free and not wedged
+    assert counts["checked"] > 500 and counts["wedged"] > 10, counts
+    assert counts["row_says_free_but_wedged"] == 0, counts
+    assert counts["row_says_wedged_but_free"] == 0, counts

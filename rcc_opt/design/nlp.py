@@ -20,10 +20,12 @@ the closed-form transition depths (l2, l2' [23], [24], line onset, ...), also sm
 smoothing changes the physics: a template that no longer matches is replaced in the next outer
 iteration, and only the numeric certification on the dense grid decides what is reported.
 
-No wedging [49] is written as a smooth condition valid for every template: two-point contact
-starts from one-point lip contact where a l^2 - b l + g [21] changes sign, so "it has not begun
-by l_w = mu d" is q(l_w) >= 0 (normalised by g); from tip contact it begins at cD/|theta1|, so
-theta1 >= -cD/l_w.  Both hold trivially when the other family applies.
+No wedging [49] is written as a condition valid for every template: two-point contact starts
+from one-point lip contact where q(l) = a l^2 - b l + g [21] turns negative, so "it has not
+begun by l_w = mu d" is q >= 0 on the whole lip interval [l0, l_w] (normalised by g: the minimum
+of q there, at its vertex b/2a clipped to the interval; :func:`lip_q_min`); from tip
+contact it begins at cD/|theta1|, so theta1 >= -cD/l_w.  Both hold trivially when the other
+family applies.
 """
 from __future__ import annotations
 
@@ -101,6 +103,11 @@ def _boundary(X, c0, c1, root, p):
 
 SCENARIO_FIELDS = ("eps0", "theta0", "mu", "r", "R")
 CHAMFER_MARGIN = 1e-5  # of the chamfer width
+# q/g > 0 on the lip interval (lip_q_min) is strict: where q's minimum touches 0 before l_w the
+# numeric model finds a two-point interval a few 1e-6 mm long, and wedging (a random spec's NLP
+# converged on min q/g = 0 at 8.44 mm, l_w 10.2 mm; the certification found the peg wedged).
+# 100x IPOPT's tol; where the row binds at l_w it moves the two-point onset about 1e-7 mm deeper
+WEDGE_MARGIN = 1e-7
 
 
 def scenario_terms(problem: RobustProblem, data, tpl: Template, Kx, Kt, Lg):
@@ -149,8 +156,7 @@ def scenario_terms(problem: RobustProblem, data, tpl: Template, Kx, Kt, Lg):
             fc.extend(st[key] for key in NONZERO_FORCES[c])
     lw = p.mu * p.d  # [49]
     if codes[0] == CHAMFER:
-        a2, b2, g2 = cf.two_point_quadratic(p)
-        wedge.append(1 - (b2 / g2) * lw + (a2 / g2) * lw**2)  # q(l_w)/g >= 0 [21]
+        wedge.append(lip_q_min(X, p, 0.0 * p.e, lw) - WEDGE_MARGIN)  # q > 0 on [0, l_w] [21]
         wedge.append(1 + cf.tip_tilt(p) * lw / p.cD)  # theta1 >= -cD/l_w [12], [14]
         # [51] is strict (eps0' < w): keep CHAMFER_MARGIN of the width so that the optimum, which
         # may lie on this constraint, is certified crossed in floating point
@@ -159,10 +165,38 @@ def scenario_terms(problem: RobustProblem, data, tpl: Template, Kx, Kt, Lg):
         other.append(("chamfer_stable", den / (p.Dd * p.B) - 0.01))
     elif codes[0] == FREE and len(codes) > 1:
         q = p if codes[1] == LIP else p.mirrored()
-        l = X.fmax(lw, cf.first_lip_contact(q))  # no two-point before the first lip contact
-        a2, b2, g2 = cf.two_point_quadratic(q)
-        wedge.append(1 - (b2 / g2) * l + (a2 / g2) * l**2)
+        wedge.append(lip_q_min(X, q, cf.first_lip_contact(q), lw) - WEDGE_MARGIN)
     return Fz, fc, wedge, other
+
+
+def lip_q_min(X, q: Frame, l0, lw):
+    """No two-point contact from lip contact before l_w [49]: min of q(l)/g over [l0, l_w].
+
+    q(l) = a l^2 - b l + g is the quadratic of [21] in frame ``q`` (the near or the mirrored
+    family), lip contact beginning at depth l0 (0 after the chamfer, the first lip contact of a
+    free entry).  Two-point contact begins where q turns negative [23], so the peg does not wedge
+    by the paper's criterion exactly when q >= 0 on [l0, l_w].  For a > 0 the minimum lies at the
+    vertex b/2a clipped to the interval; for a <= 0 (q concave) at one of its ends.  An entry
+    with l0 >= l_w (first lip contact deeper than l_w) is judged at l0, as before.
+
+    A departure from the first version of this row, q(l_w) >= 0: that also holds when the whole
+    two-point interval [l2, l2'] lies before l_w, where the peg wedges; the NLP of a random spec
+    (tests/test_design_fuzzed.py, WEDGE_BEFORE_LW_SPEC) converged on l2' = l_w, every such design
+    failed certification, and the design ended 'failed'.  The row is continuous in the support
+    (at a = 0 both branches give the lower end of a linear q) and C1 where the vertex is clipped
+    (the derivative of q in l vanishes there).  tests/test_design_fuzzed.py compares its sign
+    with the numeric model's wedging verdict (rcc_opt.model.cases) on random supports.
+    """
+    a, b, g = cf.two_point_quadratic(q)
+
+    def q_over_g(l):
+        return 1 - (b / g) * l + (a / g) * l**2
+
+    hi = X.fmax(lw, l0)
+    convex = a > 0
+    vertex = b / (2 * X.where(convex, a, 1.0 + 0.0 * a))
+    return X.where(convex, q_over_g(X.fmin(X.fmax(vertex, l0), hi)),
+                   X.fmin(q_over_g(l0), q_over_g(hi)))
 
 
 # |theta| <= sqrt(1 - TILT_MARGIN) theta_m in the NLP, so that the certification's strict

@@ -705,8 +705,8 @@ def _distinct_lg_rows(problem: RobustProblem, sup: dict, order, k: int, avoid=()
 
 
 # support grid per axis of the restoration screen: finer than SCREEN_GRID, since it runs where
-# the feasible region is thin (the random spec of the restoration test has no feasible support
-# on a 7^3 grid, 2 on 15^3; 0.23 s on its 17 scenarios)
+# the feasible region is thin (tests/test_design.py's THIN_SPEC has no feasible support on a 7^3
+# grid, 2 on 15^3; 0.23 s on its 17 scenarios)
 RESTORE_GRID = 15
 RESTORE_ROUNDS = 3  # screen-and-run rounds of the restoration
 
@@ -849,8 +849,9 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
     # (IPOPT: locally infeasible) or stopped early.  Screen a finer support grid on the corners
     # plus every scenario the runs reached (and the violators at their last designs), run phase
     # 2 from its best feasible points, and repeat with what those runs found.  On a random spec
-    # (tests/test_design.py::test_restoration...) the phase-2 runs ended with the wedging limit
-    # violated by 0.0075 mm; restoration finds a certified design.
+    # (tests/test_design.py::test_restoration...) the phase-1 runs end without a solution or
+    # unconverged and the one phase-2 run without a solution; the first restoration round
+    # certifies a design.
     aug, done_runs = corners, 0
     corner_feasible = any(not p[0] for p in phase1)  # some design feasible on the corners
     for rnd in range(1, RESTORE_ROUNDS + 1):
