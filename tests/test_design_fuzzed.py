@@ -786,3 +786,42 @@ def test_nlp_no_wedging_rows_agree_with_the_numeric_wedging_verdict(text):
     assert counts["checked"] > 500 and counts["wedged"] > 10, counts
     assert counts["row_says_free_but_wedged"] == 0, counts
     assert counts["row_says_wedged_but_free"] == 0, counts
+
+
+def test_lip_q_min_is_the_minimum_of_q_over_the_lip_interval():
+    """lip_q_min (the NLP row before WEDGE_MARGIN) against the least of q/g [21] on 4001 depths of
+    [l0, max(l_w, l0)], on the frames of random supports and box scenarios: the convex branch
+    at the clipped vertex, the concave one at an end, l0 = 0 after the chamfer and the first
+    lip contact of a free entry (near and mirrored families)."""
+    import tomllib
+
+    from rcc_opt.design.nlp import lip_q_min
+    from rcc_opt.design.problem import build_problem
+    from rcc_opt.model import configurations as cf
+    from rcc_opt.spec import parse_spec
+
+    pb = build_problem(parse_spec(tomllib.loads(WEDGE_BEFORE_LW_SPEC)))
+    sc = pb.grid_scenarios(9)
+    cases = {"convex": 0, "concave": 0, "interior": 0}
+    for x in _random_supports(pb, np.random.default_rng(3), 8):
+        fr = pb.evaluate(x, sc).frame
+        lw = fr.mu * fr.d
+        for q, l0 in ((fr, 0.0 * fr.e), (fr, cf.first_lip_contact(fr)),
+                      (fr.mirrored(), cf.first_lip_contact(fr.mirrored()))):
+            ok = np.isfinite(l0) & (l0 >= 0)
+            got = lip_q_min(np, q, l0, lw)
+            a, b, g = cf.two_point_quadratic(q)
+            hi = np.maximum(lw, l0)
+            s = np.linspace(0, 1, 4001)[:, None]
+            ls = l0 + s * (hi - l0)
+            dense = (1 - (b / g) * ls + (a / g) * ls**2).min(axis=0)
+            # the true minimum is at most the dense one and within its grid error of it
+            assert np.all(got[ok] <= dense[ok] + 1e-12)
+            step = ((hi - l0) / 4000)[ok]
+            curv = np.abs(a / g)[ok]
+            assert np.all(dense[ok] - got[ok] <= curv * step**2 + 1e-12)
+            cases["convex"] += int((ok & (a > 0)).sum())
+            cases["concave"] += int((ok & (a <= 0)).sum())
+            vx = b / (2 * np.where(a > 0, a, 1.0))
+            cases["interior"] += int((ok & (a > 0) & (vx > l0) & (vx < hi)).sum())
+    assert min(cases.values()) > 20, cases

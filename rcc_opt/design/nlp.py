@@ -24,8 +24,9 @@ No wedging [49] is written as a condition valid for every template: two-point co
 from one-point lip contact where q(l) = a l^2 - b l + g [21] turns negative, so "it has not
 begun by l_w = mu d" is q >= 0 on the whole lip interval [l0, l_w] (normalised by g: the minimum
 of q there, at its vertex b/2a clipped to the interval; :func:`lip_q_min`); from tip
-contact it begins at cD/|theta1|, so theta1 >= -cD/l_w.  Both hold trivially when the other
-family applies.
+contact it begins at cD/|theta1|, so theta1 >= -cD/l_w.  Each holds when the other family
+applies (not derived; tests/test_design_fuzzed.py checks both rows together against the numeric
+model's wedging verdict, and a review found no counterexample in 2 million random frames).
 """
 from __future__ import annotations
 
@@ -104,9 +105,10 @@ def _boundary(X, c0, c1, root, p):
 SCENARIO_FIELDS = ("eps0", "theta0", "mu", "r", "R")
 CHAMFER_MARGIN = 1e-5  # of the chamfer width
 # q/g > 0 on the lip interval (lip_q_min) is strict: where q's minimum touches 0 before l_w the
-# numeric model finds a two-point interval a few 1e-6 mm long, and wedging (a random spec's NLP
-# converged on min q/g = 0 at 8.44 mm, l_w 10.2 mm; the certification found the peg wedged).
-# 100x IPOPT's tol; where the row binds at l_w it moves the two-point onset about 1e-7 mm deeper
+# numeric model finds a two-point interval about 2e-3 mm long, and wedging (a random spec's NLP
+# converged on min q/g = 0 at 8.44 mm, in a review's run at 9.8-10.0 mm, l_w 10.2 mm; the
+# certification found the peg wedged).  100x IPOPT's tol; where the row binds at l_w it moves
+# the two-point onset 1e-7 to 4e-7 mm deeper (four designs of a review)
 WEDGE_MARGIN = 1e-7
 
 

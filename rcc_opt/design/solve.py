@@ -705,8 +705,8 @@ def _distinct_lg_rows(problem: RobustProblem, sup: dict, order, k: int, avoid=()
 
 
 # support grid per axis of the restoration screen: finer than SCREEN_GRID, since it runs where
-# the feasible region is thin (tests/test_design.py's THIN_SPEC has no feasible support on a 7^3
-# grid, 2 on 15^3; 0.23 s on its 17 scenarios)
+# the feasible region is thin (tests/test_design.py's THIN_SPEC, which needed the restoration
+# until the NLP's no-wedging row was exact, has no feasible support on a 7^3 grid, 2 on 15^3)
 RESTORE_GRID = 15
 RESTORE_ROUNDS = 3  # screen-and-run rounds of the restoration
 
