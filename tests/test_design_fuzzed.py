@@ -825,3 +825,38 @@ def test_lip_q_min_is_the_minimum_of_q_over_the_lip_interval():
             vx = b / (2 * np.where(a > 0, a, 1.0))
             cases["interior"] += int((ok & (a > 0) & (vx > l0) & (vx < hi)).sum())
     assert min(cases.values()) > 20, cases
+
+
+# rich seed 89, case 27: K_x fixed (a 7 x 7 screen in K_theta, L_g); every feasible grid support
+# at L_g = 0 ties at 7.191 N, so the EDGE_ROWS best all lie there and every start ended at
+# L_g = 0 (7.1913 N), 1.35 % above brute force (7.0959 N): the basin (K_theta about 6.5e5, L_g
+# 63 mm) lies between the feasible grid support K_theta = 1e6, L_g = 50 mm and its infeasible
+# neighbour at K_theta = 4.1e5.  The edge start also steps from the best feasible support of
+# every L_g level
+EDGE_LEVEL_SPEC = """
+name = "edge_of_another_l_g_level"
+[peg]
+diameter = {min = "34.24854088248213 mm", max = "34.249941072223194 mm"}
+[hole]
+diameter = {min = "34.25714047306165 mm", max = "34.258540662802716 mm"}
+chamfer_width = "1.7337879607317805 mm"
+chamfer_angle = "35.76463487213141 deg"
+depth = "34.788840483090866 mm"
+[contact]
+friction = 0.29541877002004496
+[errors]
+lateral = "0.24946017656383396 mm"
+angular = "0.030378542069849412 deg"
+""" + PAPER_BOUNDS.replace('{min = "1 N/mm", max = "100 N/mm"}', '"10.246831804820319 N/mm"') + """\
+[objective]
+minimize = "peak_insertion_force"
+"""
+
+
+def test_an_edge_basin_beside_a_tied_l_g_level_is_reached():
+    r = design_toml(EDGE_LEVEL_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.solver["start"] == "edge point"
+    assert not violated(certify(r.problem, r.support).margins)
+    # rcc_opt.design.brute.brute_force(r.problem) certifies 7.0959 N at L_g = 62.5 mm
+    assert r.objective <= 7.0959 and r.support["Lg"] > 50

@@ -474,9 +474,10 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     robust objective is not convex in (K_x, K_theta, L_g); the best certified design wins),
     and, where that grid's feasible supports cover at most half the L_g range, the best points
     of a second grid over their L_g band (:func:`_zoomed_starts`), and, where a grid step from a
-    picked grid point, or from one of the EDGE_ROWS best feasible grid points, to an
-    infeasible neighbour (and, for those best points, any L_g neighbour) holds a support better
-    than every start before it, that support (:func:`_edge_starts`).  A warm start is moved
+    picked grid point, from one of the EDGE_ROWS best feasible grid points or from the best
+    feasible grid point of an L_g level, to an infeasible neighbour (and, for the EDGE_ROWS
+    best, any L_g neighbour) holds a support better than every start before it, that support
+    (:func:`_edge_starts`).  A warm start is moved
     onto the support bounds first.
 
     evaluated: if given, filled with start name -> CaseResults of that start on the corner
@@ -508,8 +509,15 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
                                 [row[("start", j)] for j in range(len(starts))], len(corners))
         bar = min([float(np.min(worst[feas]))] + [float(w) for w, m in zip(nw, nm) if m >= 0])
         best = [int(i) for i in order[:EDGE_ROWS] if feas[i]]
-        edge = _edge_starts(problem, sup, feas, corners, [i for i, _ in picked if feas[i]] + best,
-                            bar, lg_rows=best)
+        # and the best feasible support of every L_g level: where many supports tie (K_x fixed,
+        # a flat L_g = 0 column), the EDGE_ROWS best can all lie at one level (rich seed 89,
+        # case 27: 1.35 % above brute force, the basin beside a feasible K_theta = 1e6,
+        # L_g = 50 mm and its infeasible neighbour; 279 of 280 fuzz designs unchanged)
+        levels = [int(i) for i, _ in _distinct_lg_rows(problem, sup, order,
+                                                       len(np.unique(sup["Lg"])), spacing=0.0)
+                  if feas[i]]
+        edge = _edge_starts(problem, sup, feas, corners,
+                            [i for i, _ in picked if feas[i]] + best + levels, bar, lg_rows=best)
         grid += [("edge point", x) for x, _ in edge]
         if evaluated is not None:
             evaluated.update(("edge point", r) for _, r in edge)
