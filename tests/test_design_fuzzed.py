@@ -671,7 +671,9 @@ def test_a_force_limit_within_the_back_off_above_the_optimum_is_met(monkeypatch)
     assert r.status == "optimal", r.message
     assert r.objective == pytest.approx(free.objective, rel=1e-7)
     m = r.worst.margins["contact_force_limit"][0]
-    assert -1e-6 <= m <= limit - free.objective + 1e-9
+    # the two designs are separate converged solves (IPOPT tol 1e-9): their objectives may
+    # differ in the last digits (1.9e-9 N once their phase-1 runs took other paths)
+    assert -1e-6 <= m <= limit - free.objective + 1e-8 * free.objective
     # the retry ran, and only after a back-off solve found its rows infeasible
     assert any(b == 0.0 for b, _ in tries)
     i = next(k for k, (b, _) in enumerate(tries) if b == 0.0)

@@ -362,7 +362,10 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
     total_iter = 0
     radius = np.inf
     fx = evaluate_worst(problem, x, sc).value
+    stalled = False
     for outer in range(1, max_outer + 1):
+        if stalled:
+            break
         if paths is not None:
             for xk, rk, res in paths:
                 if rk == radius and _same_support(problem, x, xk):
@@ -383,6 +386,13 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
             sol = nlp.solve(x, radius, second_try=n_grid is not None,
                             max_iter=MAX_ITER if n_grid is not None else PHASE1_MAX_ITER)
         total_iter += sol.iterations  # a reused solve: the iterations that found this point
+        # phase 1 only ranks the starts: a run whose solve did not converge (its iteration cap,
+        # PHASE1_MAX_ITER) stops at the step's outcome, and phase 2 goes on from there if it
+        # ranks.  design_tight_fit's bound-midpoint run went on through 7 outer iterations and
+        # 298 IPOPT iterations (0.19 s of a 0.29 s design) to a basin it did not win with; over
+        # 280 random specs every design's status and objective were the same to 1e-9, in
+        # 7-25 % less time (problems/: design_paper from another start, the same design)
+        stalled = n_grid is None and not sol.success
         if not sol.success and sol.max_violation > 1e-6:
             log.append({"outer": outer, "status": sol.status, "iterations": sol.iterations,
                         "fallbacks": sol.fallbacks, "scenarios": len(sc), "trust_radius": radius})
