@@ -1221,8 +1221,8 @@ def test_spec_with_a_certified_design_is_never_called_infeasible():
 
 
 # the same spec unscaled (rich fuzz seed 2, case 73): the phase-1 runs end without a
-# solution or unconverged, the one phase-2 run without a solution; the first restoration round's run
-# certifies
+# solution or unconverged, the one phase-2 run without a solution; the first restoration
+# round's run certifies
 RESTORE_SPEC = SEARCH_FAILS_SPEC.replace(
     'lateral = {min = "-0.9794618518937012 mm", max = "1.044160892007065 mm"}',
     'lateral = {min = "-0.983395433628214 mm", max = "1.0483543092440413 mm"}')

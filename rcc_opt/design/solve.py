@@ -388,7 +388,8 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
         total_iter += sol.iterations  # a reused solve: the iterations that found this point
         # phase 1 only ranks the starts: a run whose solve did not converge (its iteration cap,
         # PHASE1_MAX_ITER) stops at the step's outcome, and phase 2 goes on from there if it
-        # ranks.  design_tight_fit's bound-midpoint run went on through 7 outer iterations and
+        # ranks (the trust-region retry below is then phase 2's only: a phase-1 run that
+        # would retry ends at its start).  design_tight_fit's bound-midpoint run went on through 7 outer iterations and
         # 298 IPOPT iterations (0.19 s of a 0.29 s design) to a basin it did not win with; over
         # 280 random specs every design's status and objective were the same to 1e-9, in
         # 7-25 % less time (problems/: design_paper from another start, the same design)
