@@ -618,6 +618,43 @@ def test_a_basin_between_two_feasible_screen_levels_is_reached():
     assert lg0.value == pytest.approx(0.37013, abs=1e-5) and lg0.value > r.objective * 1.03
 
 
+# plain seed 29, case 14: a valley along a kink in L_g that falls toward the K_theta bound
+KT_VALLEY_SPEC = """
+name = "kt_valley"
+[peg]
+diameter = "10.175611924048283 mm"
+[hole]
+diameter = "10.184737561124964 mm"
+chamfer_width = "2.207411501785166 mm"
+chamfer_angle = "54.073141358923365 deg"
+depth = "11.087352910032317 mm"
+[contact]
+friction = 0.09883630302208192
+[errors]
+lateral = "0.7952422760638751 mm"
+angular = "0.04162089116992774 deg"
+""" + PAPER_BOUNDS
+
+
+def test_a_valley_toward_the_angular_stiffness_bound_is_reached():
+    """At K_x = 1 N/mm the objective falls with L_g to a kink, past which it rises steeply
+    (another scenario's peak); along the kink it rises from 1.0281 N at K_theta = 5000 N mm/rad
+    (L_g = 13.2 mm) to about 1.046 N near 1e5 and falls again to 1.0375 N at L_g = 100 mm.
+    Every start ended at that upper end, 0.81 % above brute force (1.02918 N): the grid point
+    that heads down the valley stops at its iteration cap first, and the K_theta = 5000 level's
+    grid supports (L_g = 0, 1.0518 N, a local minimum; 16.7 mm, past the kink) are not among
+    the best.  The edge start samples the L_g steps of every K_theta level's best support."""
+    r = design_toml(KT_VALLEY_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.objective < 1.02918  # brute force's 1.02918 N beaten
+    assert r.support["Kt"] == pytest.approx(5000.0) and 12.5 < r.support["Lg"] < 14
+    x = {"Kx": 1.0, "Kt": 5000.0}
+    lg0, past = certify(r.problem, {**x, "Lg": 0.0}), certify(r.problem, {**x, "Lg": 100 / 6})
+    assert lg0.value == pytest.approx(1.0518, abs=1e-4) and past.value > 1.4
+    upper = certify(r.problem, {"Kx": 1.0, "Kt": 694431.0, "Lg": 100.0})
+    assert not violated(upper.margins) and upper.value > r.objective * 1.008
+
+
 # a review's spec (K_x at least 90 N/mm, a payload): the insertion-force limit binds, the NLP
 # met F_z <= 100 N on the corner scenario where the numeric model's peak is 100.0000049 N, and
 # the design ended "failed: insertion_force by 4.927e-06 N" although brute force certifies a

@@ -486,9 +486,9 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     and, where that grid's feasible supports cover at most half the L_g range, the best points
     of a second grid over their L_g band (:func:`_zoomed_starts`), and, where a grid step from a
     picked grid point, from one of the EDGE_ROWS best feasible grid points or from the best
-    feasible grid point of an L_g level, to an infeasible neighbour (and, for the EDGE_ROWS
-    best, any L_g neighbour) holds a support better than every start before it, that support
-    (:func:`_edge_starts`).  A warm start is moved
+    feasible grid point of an L_g or a K_theta level, to an infeasible neighbour (and, for the
+    EDGE_ROWS best and the K_theta levels' best, any L_g neighbour) holds a support better than
+    every start before it, that support (:func:`_edge_starts`).  A warm start is moved
     onto the support bounds first.
 
     evaluated: if given, filled with start name -> CaseResults of that start on the corner
@@ -524,11 +524,17 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
         # a flat L_g = 0 column), the EDGE_ROWS best can all lie at one level (rich seed 89,
         # case 27: 1.35 % above brute force, the basin beside a feasible K_theta = 1e6,
         # L_g = 50 mm and its infeasible neighbour; 279 of 280 fuzz designs unchanged)
-        levels = [int(i) for i, _ in _distinct_lg_rows(problem, sup, order,
-                                                       len(np.unique(sup["Lg"])), spacing=0.0)
-                  if feas[i]]
+        levels = _level_best(sup, order, feas, "Lg")
+        # and the L_g steps, both ways, of the best feasible support of every K_theta level: a
+        # valley along a kink in L_g can fall toward a K_theta bound away from the best grid
+        # supports (plain seed 29, case 14: every start ended 1.0375 N at L_g = 100 mm while
+        # the kink's other end, K_theta = 5000, L_g = 13.2 mm, gives 1.0281 N; the K_theta =
+        # 5000 level's best grid support, L_g = 0, is 1.0518 N, its neighbour at 16.7 mm lies
+        # past the kink)
+        kt_levels = _level_best(sup, order, feas, "Kt")
         edge = _edge_starts(problem, sup, feas, corners,
-                            [i for i, _ in picked if feas[i]] + best + levels, bar, lg_rows=best)
+                            [i for i, _ in picked if feas[i]] + best + levels + kt_levels, bar,
+                            lg_rows=best + kt_levels)
         grid += [("edge point", x) for x, _ in edge]
         if evaluated is not None:
             evaluated.update(("edge point", r) for _, r in edge)
@@ -696,6 +702,16 @@ def _screen(problem: RobustProblem, sup: dict, extra: list, sc: Scenarios):
             worst[keep], marg[keep] = w2, m2
             return worst, marg, res, row
     return on_all(np.arange(n))
+
+
+def _level_best(sup: dict, order, feas, v: str) -> list[int]:
+    """Grid index of the first feasible support in ``order`` at each level of variable ``v``
+    of the support grid ``sup`` (levels with no feasible support give none)."""
+    out: dict = {}
+    for i in order:
+        if feas[i]:
+            out.setdefault(float(sup[v][i]), int(i))
+    return list(out.values())
 
 
 def _distinct_lg(problem: RobustProblem, sup: dict, order, k: int, avoid=(),
