@@ -655,6 +655,47 @@ def test_a_valley_toward_the_angular_stiffness_bound_is_reached():
     assert not violated(upper.margins) and upper.value > r.objective * 1.008
 
 
+# rich seed 163, case 8: the least feasible K_x (the chamfer crossing under the payload's sag)
+# falls with L_g, and the objective is about proportional to K_x
+SAG_EDGE_SPEC = """
+name = "sag_edge"
+[peg]
+diameter = {min = "37.36986445251798 mm", max = "37.372356299971464 mm"}
+[hole]
+diameter = {min = "37.38830303105993 mm", max = "37.39079487851341 mm"}
+chamfer_width = "0.7484694158552392 mm"
+chamfer_angle = "37.65126366052745 deg"
+depth = "36.545665208886305 mm"
+[contact]
+friction = 0.25924309889279523
+[errors]
+lateral = "0.5811599875489987 mm"
+angular = "0.043853385105168514 deg"
+[payload]
+mass = "0.6044350084224587 kg"
+com_distance = "27.304961030693956 mm"
+orientation = "117.46222847558295 deg"
+""" + PAPER_BOUNDS
+
+
+def test_a_basin_at_the_feasibility_boundary_between_edge_samples_is_reached():
+    """Every start ended at L_g = 0, K_x = 30.0 N/mm with 55.373 N, 3.9 % above brute force
+    (53.283 N at K_x = 29.0, L_g = 46.8 mm): along the chamfer-crossing boundary the objective
+    rises from L_g = 0 and then falls to the wedging limit near 47 mm.  The screen's K_x levels
+    (21.5 N/mm infeasible, 46.4 feasible) are a 2.15x step apart, and its sixteenths (4.9 % in
+    K_x) missed the boundary: the sample nearest it at L_g = 33.3 mm was 30.0 N/mm, no better
+    than the L_g = 0 starts.  The edge start now samples the interval before each step's first
+    infeasible sample again, which puts it at 29.3 N/mm there."""
+    r = design_toml(SAG_EDGE_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.objective < 53.283  # brute force's 53.283 N beaten
+    assert r.solver["start"] == "edge point"
+    assert 40 < r.support["Lg"] < 50 and r.support["Kx"] < 29.5
+    assert r.worst.margins["chamfer_crossed"][0] < 1e-3  # on the crossing boundary
+    lg0 = certify(r.problem, {"Kx": 30.007331116469732, "Kt": 421472.9665170674, "Lg": 0.0})
+    assert not violated(lg0.margins) and lg0.value > r.objective * 1.04
+
+
 # a review's spec (K_x at least 90 N/mm, a payload): the insertion-force limit binds, the NLP
 # met F_z <= 100 N on the corner scenario where the numeric model's peak is 100.0000049 N, and
 # the design ended "failed: insertion_force by 4.927e-06 N" although brute force certifies a

@@ -534,7 +534,7 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
         kt_levels = _level_best(sup, order, feas, "Kt")
         edge = _edge_starts(problem, sup, feas, corners,
                             [i for i, _ in picked if feas[i]] + best + levels + kt_levels, bar,
-                            lg_rows=best + kt_levels)
+                            lg_rows=best + kt_levels, values=worst)
         grid += [("edge point", x) for x, _ in edge]
         if evaluated is not None:
             evaluated.update(("edge point", r) for _, r in edge)
@@ -577,10 +577,13 @@ EDGE_SAMPLES = 16  # a grid step sampled by the edge start is sampled at its six
 # an infeasible neighbour along any axis, and both ways along L_g (340 fuzz specs of 6 seeds:
 # 10 designs better by 0.01-3.9 %, none worse)
 EDGE_ROWS = 4
+# the steps whose boundary interval the edge start samples again: last feasible value at most
+# this much (relative) above the best start so far (see _edge_starts)
+EDGE_REFINE = 0.05
 
 
 def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: list,
-                 bar: float, lg_rows: list = ()) -> list[tuple[dict, object]]:
+                 bar: float, lg_rows: list = (), values=None) -> list[tuple[dict, object]]:
     """One more start (with its CaseResults on ``sc``, for RobustProblem.prime) between the
     screen's picked grid supports (grid indices ``rows`` of ``sup``, feasibility ``feas`` on
     ``sc`` from :func:`_screen`) and their infeasible grid neighbours, or, for the supports in
@@ -606,7 +609,9 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     gives 1.1933 N against the picked starts' 1.2313 N (brute force 1.1936 N).  Such a kink can
     also lie between two feasible L_g levels (plain seed 29, case 26: 0.3558 N at L_g = 27 mm
     between 16.7 and 33.3 mm, against 0.3701 N at L_g = 0), so the steps of ``lg_rows`` along
-    L_g are sampled whatever their neighbours."""
+    L_g are sampled whatever their neighbours.  Where no sample beats ``bar``, the interval of
+    a step before its first infeasible sample is sampled again (see the comment below; values:
+    the grid supports' worst values on ``sc``, for a step infeasible at its first sample)."""
     if not feas.any() or not rows or (feas.all() and not lg_rows):
         return []
     axes = [np.unique(sup[v]) for v in VARIABLES]
@@ -630,8 +635,52 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     if not ends:
         return []
     f, g = (np.array(e) for e in zip(*ends))
-    t = np.tile(np.arange(1, EDGE_SAMPLES) / EDGE_SAMPLES, len(ends))
-    f, g = np.repeat(f, EDGE_SAMPLES - 1), np.repeat(g, EDGE_SAMPLES - 1)
+    k = EDGE_SAMPLES - 1  # samples per step
+    frac = np.arange(1, EDGE_SAMPLES) / EDGE_SAMPLES
+    pts = _step_points(sup, f, g, np.zeros(len(ends)), np.ones(len(ends)), frac)
+    w, m, res = _robust_eval(problem, pts, sc)
+    # each step's first infeasible sample (k: none) and the interval before it, from the last
+    # feasible sample (or the grid support) to it (or the infeasible far end), sampled at its
+    # sixteenths again: where the objective falls toward the infeasible side the best support
+    # of a step lies at the boundary, and a sixteenth of a K step (4.9 % in K_x on 1-100 N/mm)
+    # is more than a start's whole gain can be (rich seed 163, case 8: the objective is about
+    # proportional to K_x, whose least feasible value, set by the chamfer crossing under the
+    # payload's sag, falls from 30.0 N/mm at L_g = 0 to 28.8 N/mm at 46.5 mm; the samples
+    # nearest that edge, 30.0 N/mm at L_g = 33.3 mm, were no better than the L_g = 0 starts,
+    # which all ended at 55.373 N, 3.9 % above brute force's 53.283 N).  Only where no sample
+    # beats ``bar`` (else that sample is the start, and its run moves to the boundary itself),
+    # and only the steps whose last feasible value is within EDGE_REFINE of ``bar``: the
+    # interval can improve on it by about one sample's change.  Each evaluation has a fixed
+    # cost of a few ms, and refining every step cost design_uncertain 30 ms
+    ok = (m >= 0).reshape(len(ends), k)
+    bad = np.where(ok.all(axis=1), k, np.argmin(ok, axis=1))
+    wk = np.where(m >= 0, w, np.inf).reshape(len(ends), k)
+    at = np.where(bad > 0, wk[np.arange(len(ends)), np.maximum(bad - 1, 0)],
+                  values[f] if values is not None else np.inf)
+    cut = ((bad < k) | ~feas[g]) & (at < bar * (1 + EDGE_REFINE))
+    if cut.any() and not (wk < bar * (1 - 1e-9)).any():
+        lo, hi = bad[cut] / EDGE_SAMPLES, (bad[cut] + 1) / EDGE_SAMPLES
+        p2 = _step_points(sup, f[cut], g[cut], lo, hi, frac)
+        w2, m2, res2 = _robust_eval(problem, p2, sc)
+        pts = {v: np.append(pts[v], p2[v]) for v in VARIABLES}
+        w, m = np.append(w, w2), np.append(m, m2)
+    else:
+        res2 = None
+    w = np.where(m >= 0, w, np.inf)
+    j = int(np.argmin(w))
+    if not np.isfinite(w[j]) or w[j] >= bar * (1 - 1e-9):
+        return []
+    n = len(sc)
+    src, jj = (res, j) if j < len(ends) * k else (res2, j - len(ends) * k)
+    return [({v: float(pts[v][j]) for v in VARIABLES}, src.take(np.arange(jj * n, (jj + 1) * n)))]
+
+
+def _step_points(sup: dict, f, g, lo, hi, frac) -> dict:
+    """Supports on the grid steps from ``sup``'s supports ``f`` to ``g`` (index arrays), at
+    fractions lo + frac (hi - lo) of each step (lo, hi per step; frac shared), step-major:
+    linear in L_g, in log K (linear where a K bound is 0)."""
+    t = (lo[:, None] + np.outer(hi - lo, frac)).ravel()
+    f, g = np.repeat(f, len(frac)), np.repeat(g, len(frac))
     pts = {}
     for v in VARIABLES:
         x0, x1 = sup[v][f], sup[v][g]
@@ -640,13 +689,7 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
         else:
             x = np.exp(np.log(x0) + t * (np.log(x1) - np.log(x0)))
         pts[v] = np.where(x0 == x1, x0, x)
-    w, m, res = _robust_eval(problem, pts, sc)
-    w = np.where(m >= 0, w, np.inf)
-    j = int(np.argmin(w))
-    if not np.isfinite(w[j]) or w[j] >= bar * (1 - 1e-9):
-        return []
-    n = len(sc)
-    return [({v: float(pts[v][j]) for v in VARIABLES}, res.take(np.arange(j * n, (j + 1) * n)))]
+    return pts
 
 
 # a screen on more corner scenarios than this first evaluates the grid on those at the largest
