@@ -55,3 +55,20 @@ def design_toml(text: str, **kw):
     from rcc_opt.spec import parse_spec
 
     return design(parse_spec(tomllib.loads(text)), **kw)
+
+
+def case_arrays(res) -> dict:
+    """Every array of a CaseResults (its frame's and segments' too), by field name."""
+    import dataclasses
+
+    import numpy as np
+
+    out = {}
+    for f in dataclasses.fields(res):
+        v = getattr(res, f.name)
+        if dataclasses.is_dataclass(v):
+            out.update({f"{f.name}.{g.name}": np.asarray(getattr(v, g.name))
+                        for g in dataclasses.fields(v)})
+        else:
+            out[f.name] = np.asarray(v)
+    return out

@@ -14,7 +14,7 @@ from rcc_opt.design.problem import build_problem
 from rcc_opt.design.nlp import FORCE_BACKOFF
 from rcc_opt.design.solve import certify, design, violated
 from rcc_opt.spec import load_spec
-from specs import PAPER_BOUNDS, design_toml
+from specs import PAPER_BOUNDS, case_arrays, design_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = sorted(p for p in (ROOT / "problems").glob("design_*.toml") if "infeasible" not in p.name)
@@ -416,19 +416,6 @@ def test_evaluation_memo_is_keyed_by_support_and_scenarios():
 
 
 
-def _case_arrays(res) -> dict:
-    """Every array of a CaseResults (its frame's and segments' too), by field name."""
-    out = {}
-    for f in dataclasses.fields(res):
-        v = getattr(res, f.name)
-        if dataclasses.is_dataclass(v):
-            out.update({f"{f.name}.{g.name}": np.asarray(getattr(v, g.name))
-                        for g in dataclasses.fields(v)})
-        else:
-            out[f.name] = np.asarray(v)
-    return out
-
-
 @pytest.mark.parametrize("name", ["design_paper", "design_uncertain",
                                   "design_horizontal_payload"])
 def test_the_screen_gives_each_start_its_own_evaluation(name):
@@ -449,8 +436,8 @@ def test_the_screen_gives_each_start_its_own_evaluation(name):
     assert len(starts) == 5 + sum(n == "edge point" for n, _ in starts)
     sc = pb.corner_scenarios()
     for n, x in starts:
-        alone = _case_arrays(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], sc))
-        primed = _case_arrays(evaluated[n])
+        alone = case_arrays(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], sc))
+        primed = case_arrays(evaluated[n])
         assert alone.keys() == primed.keys()
         for k, a in alone.items():
             assert a.shape == primed[k].shape and np.array_equal(a, primed[k], equal_nan=True), \
@@ -483,8 +470,8 @@ def test_the_screen_gives_each_start_its_own_evaluation(name):
     if len(extra) == 1:
         assert len(calls) == 3  # the grid and two polish rounds: the polished point not again
         memo = pb.evaluate(mid, extra)
-        alone = _case_arrays(pb._evaluate(mid["Kx"], mid["Kt"], mid["Lg"], extra))
-        assert all(np.array_equal(a, _case_arrays(memo)[k], equal_nan=True)
+        alone = case_arrays(pb._evaluate(mid["Kx"], mid["Kt"], mid["Lg"], extra))
+        assert all(np.array_equal(a, case_arrays(memo)[k], equal_nan=True)
                    for k, a in alone.items())
     # primed, the run's first evaluation is that object, and it is the support's own
     x = starts[3][1]

@@ -696,6 +696,76 @@ def test_a_basin_at_the_feasibility_boundary_between_edge_samples_is_reached():
     assert not violated(lg0.margins) and lg0.value > r.objective * 1.04
 
 
+# rich seed 89, case 1: a K_x step beside an infeasible grid neighbour whose 15 samples are all
+# feasible, so the interval sampled again is the last sixteenth, up to that neighbour
+LAST_SIXTEENTH_SPEC = """
+name = "last_sixteenth"
+[peg]
+diameter = "12.819850751741637 mm"
+[hole]
+diameter = "12.82409901246745 mm"
+chamfer_width = "2.3045434728739025 mm"
+chamfer_angle = "35.39835346115757 deg"
+depth = "24.170308003187213 mm"
+[contact]
+friction = {min = 0.13889031330701135, max = 0.14826262735448864}
+[errors]
+lateral = "0.9747909696243072 mm"
+angular = "0.04827908827898791 deg"
+[payload]
+mass = "0.4330982760390428 kg"
+com_distance = "6.696318238188484 mm"
+orientation = "44.81187185270963 deg"
+[objective]
+minimize = "peak_insertion_force"
+""" + PAPER_BOUNDS
+
+
+@pytest.mark.parametrize("text, last", [(SAG_EDGE_SPEC, False), (LAST_SIXTEENTH_SPEC, True)])
+def test_the_edge_start_from_a_step_sampled_again_has_its_own_evaluation(text, last):
+    """Where no edge sample beats the other starts, the interval of a step before its first
+    infeasible sample (or before an infeasible far end) is sampled at its sixteenths again:
+    the edge point is then a 256th of its step, not a 16th, next to the infeasible side, and
+    the CaseResults that prime its run are bitwise those of evaluating it alone."""
+    import tomllib
+
+    from rcc_opt.design.problem import build_problem
+    from rcc_opt.design.solve import SCREEN_GRID, design_starts, run_seed
+    from rcc_opt.spec import parse_spec
+    from specs import case_arrays
+
+    spec = parse_spec(tomllib.loads(text))
+    pb = build_problem(spec)
+    evaluated: dict = {}
+    starts = dict(design_starts(pb, run_seed(spec, pb).get("support_internal"), None, evaluated))
+    x = starts["edge point"]
+    sc = pb.corner_scenarios()
+    alone, primed = case_arrays(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], sc)), case_arrays(
+        evaluated["edge point"])
+    assert alone.keys() == primed.keys()
+    for k, a in alone.items():
+        assert np.array_equal(a, primed[k], equal_nan=True), k
+    # its step: the one variable off the screen grid's levels, between two adjacent levels
+    grid = support_grid(pb, SCREEN_GRID)
+    off = [v for v in ("Kx", "Kt", "Lg") if not np.isclose(np.unique(grid[v]), x[v],
+                                                            rtol=1e-12).any()]
+    assert len(off) == 1
+    v = off[0]
+    lv = np.unique(grid[v])
+    i = int(np.searchsorted(lv, x[v]))
+    ends = [{**x, v: float(lv[i - 1])}, {**x, v: float(lv[i])}]
+    t = (np.log(x[v] / lv[i - 1]) / np.log(lv[i] / lv[i - 1]) if v != "Lg"
+         else (x[v] - lv[i - 1]) / (lv[i] - lv[i - 1])) * 256
+    assert abs(t - round(t)) < 1e-6 and round(t) % 16 != 0  # a 256th, not a 16th
+    feas = [robust_value(pb, {u: np.array([e[u]]) for u in e}, sc)[1][0] >= 0 for e in ends]
+    assert sorted(feas) == [False, True]  # a step from a feasible grid support to an infeasible one
+    from_feasible = t if feas[0] else 256 - t
+    if last:  # every sample feasible: the interval up to the infeasible neighbour
+        assert 240 < from_feasible < 256
+    else:
+        assert from_feasible < 240
+
+
 # a review's spec (K_x at least 90 N/mm, a payload): the insertion-force limit binds, the NLP
 # met F_z <= 100 N on the corner scenario where the numeric model's peak is 100.0000049 N, and
 # the design ended "failed: insertion_force by 4.927e-06 N" although brute force certifies a

@@ -534,7 +534,7 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
         kt_levels = _level_best(sup, order, feas, "Kt")
         edge = _edge_starts(problem, sup, feas, corners,
                             [i for i, _ in picked if feas[i]] + best + levels + kt_levels, bar,
-                            lg_rows=best + kt_levels, values=worst)
+                            worst, lg_rows=best + kt_levels)
         grid += [("edge point", x) for x, _ in edge]
         if evaluated is not None:
             evaluated.update(("edge point", r) for _, r in edge)
@@ -583,10 +583,11 @@ EDGE_REFINE = 0.05
 
 
 def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: list,
-                 bar: float, lg_rows: list = (), values=None) -> list[tuple[dict, object]]:
+                 bar: float, values, lg_rows: list = ()) -> list[tuple[dict, object]]:
     """One more start (with its CaseResults on ``sc``, for RobustProblem.prime) between the
     screen's picked grid supports (grid indices ``rows`` of ``sup``, feasibility ``feas`` on
-    ``sc`` from :func:`_screen`) and their infeasible grid neighbours, or, for the supports in
+    ``sc`` from :func:`_screen`, worst values ``values``) and their infeasible grid neighbours,
+    or, for the supports in
     ``lg_rows``, their L_g neighbours, if that holds a support better on ``sc`` than ``bar``
     (the best feasible start so far: the named starts and the grid); else none.
 
@@ -610,8 +611,8 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     also lie between two feasible L_g levels (plain seed 29, case 26: 0.3558 N at L_g = 27 mm
     between 16.7 and 33.3 mm, against 0.3701 N at L_g = 0), so the steps of ``lg_rows`` along
     L_g are sampled whatever their neighbours.  Where no sample beats ``bar``, the interval of
-    a step before its first infeasible sample is sampled again (see the comment below; values:
-    the grid supports' worst values on ``sc``, for a step infeasible at its first sample)."""
+    a step before its first infeasible sample is sampled again (see the comment below; a step
+    infeasible at its first sample is judged by its grid support's value in ``values``)."""
     if not feas.any() or not rows or (feas.all() and not lg_rows):
         return []
     axes = [np.unique(sup[v]) for v in VARIABLES]
@@ -638,7 +639,10 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     k = EDGE_SAMPLES - 1  # samples per step
     frac = np.arange(1, EDGE_SAMPLES) / EDGE_SAMPLES
     pts = _step_points(sup, f, g, np.zeros(len(ends)), np.ones(len(ends)), frac)
-    w, m, res = _robust_eval(problem, pts, sc)
+    # evaluated as the screen's grid (with its prefilter on more than SCREEN_SPLIT scenarios:
+    # design_uncertain's 345 samples x 32 scenarios took 41 ms, prefiltered 32 ms, the same
+    # verdicts and values); row: sample -> its block of res (every feasible sample has one)
+    w, m, res, row = _screen(problem, pts, [], sc)
     # each step's first infeasible sample (k: none) and the interval before it, from the last
     # feasible sample (or the grid support) to it (or the infeasible far end), sampled at its
     # sixteenths again: where the objective falls toward the infeasible side the best support
@@ -646,12 +650,13 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     # is more than a start's whole gain can be (rich seed 163, case 8: the objective is about
     # proportional to K_x, whose least feasible value, set by the chamfer crossing under the
     # payload's sag, falls from 30.0 N/mm at L_g = 0 to 28.8 N/mm at 46.5 mm; the samples
-    # nearest that edge, 30.0 N/mm at L_g = 33.3 mm, were no better than the L_g = 0 starts,
+    # nearest that edge, 30.1 N/mm at L_g = 33.3 mm, were no better than the L_g = 0 starts,
     # which all ended at 55.373 N, 3.9 % above brute force's 53.283 N).  Only where no sample
     # beats ``bar`` (else that sample is the start, and its run moves to the boundary itself),
     # and only the steps whose last feasible value is within EDGE_REFINE of ``bar``: the
     # interval can improve on it by about one sample's change.  Each evaluation has a fixed
-    # cost of a few ms, and refining every step cost design_uncertain 30 ms
+    # cost of a few ms, and the second one, where the first finds a start, a phase-1 run (in a
+    # review's 199 fuzz designs it then ended bitwise where they did without it)
     ok = (m >= 0).reshape(len(ends), k)
     bad = np.where(ok.all(axis=1), k, np.argmin(ok, axis=1))
     wk = np.where(m >= 0, w, np.inf).reshape(len(ends), k)
@@ -661,33 +666,30 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     if cut.any() and not (wk < bar * (1 - 1e-9)).any():
         lo, hi = bad[cut] / EDGE_SAMPLES, (bad[cut] + 1) / EDGE_SAMPLES
         p2 = _step_points(sup, f[cut], g[cut], lo, hi, frac)
-        w2, m2, res2 = _robust_eval(problem, p2, sc)
+        w2, m2, res2, row2 = _screen(problem, p2, [], sc)
         pts = {v: np.append(pts[v], p2[v]) for v in VARIABLES}
         w, m = np.append(w, w2), np.append(m, m2)
     else:
-        res2 = None
+        res2, row2 = None, {}
     w = np.where(m >= 0, w, np.inf)
     j = int(np.argmin(w))
     if not np.isfinite(w[j]) or w[j] >= bar * (1 - 1e-9):
         return []
     n = len(sc)
-    src, jj = (res, j) if j < len(ends) * k else (res2, j - len(ends) * k)
+    src, jj = (res, row[j]) if j < len(ends) * k else (res2, row2[j - len(ends) * k])
     return [({v: float(pts[v][j]) for v in VARIABLES}, src.take(np.arange(jj * n, (jj + 1) * n)))]
 
 
 def _step_points(sup: dict, f, g, lo, hi, frac) -> dict:
     """Supports on the grid steps from ``sup``'s supports ``f`` to ``g`` (index arrays), at
     fractions lo + frac (hi - lo) of each step (lo, hi per step; frac shared), step-major:
-    linear in L_g, in log K (linear where a K bound is 0)."""
+    linear in L_g, in log K (the grid's K levels are positive: support bounds > 0)."""
     t = (lo[:, None] + np.outer(hi - lo, frac)).ravel()
     f, g = np.repeat(f, len(frac)), np.repeat(g, len(frac))
     pts = {}
     for v in VARIABLES:
         x0, x1 = sup[v][f], sup[v][g]
-        if v == "Lg" or (x0 <= 0).any() or (x1 <= 0).any():
-            x = x0 + t * (x1 - x0)
-        else:
-            x = np.exp(np.log(x0) + t * (np.log(x1) - np.log(x0)))
+        x = x0 + t * (x1 - x0) if v == "Lg" else np.exp(np.log(x0) + t * np.log(x1 / x0))
         pts[v] = np.where(x0 == x1, x0, x)
     return pts
 
