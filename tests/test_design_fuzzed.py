@@ -1010,3 +1010,41 @@ def test_an_edge_basin_beside_a_tied_l_g_level_is_reached():
     assert not violated(certify(r.problem, r.support).margins)
     # rcc_opt.design.brute.brute_force(r.problem) certifies 7.0959 N at L_g = 62.5 mm
     assert r.objective <= 7.0959 and r.support["Lg"] > 50
+
+
+# rich seed 193, case 13 (a payload): the brute-force reference's 4 best screened supports all
+# violate box scenarios its 9 x 9 screen does not hold
+BRUTE_GROUPS_SPEC = """
+name = "brute_groups"
+[peg]
+diameter = "32.159524071447386 mm"
+[hole]
+diameter = "32.19954843531441 mm"
+chamfer_width = "1.125619545842949 mm"
+chamfer_angle = "39.11991982271933 deg"
+depth = "77.67056239807656 mm"
+[contact]
+friction = 0.14948078458114653
+[errors]
+lateral = "0.8716058106891091 mm"
+angular = "0.3186426756373822 deg"
+[payload]
+mass = "0.37485796897143653 kg"
+com_distance = "46.09094544201521 mm"
+orientation = "65.50740160656024 deg"
+""" + PAPER_BOUNDS
+
+
+def test_brute_force_tries_the_next_candidates_when_none_certifies():
+    """Brute force certified nothing on this spec (its 4 best screened grid supports, zoomed,
+    all fail the certification) while the design certifies 28.611 N; it now tries the next
+    groups of 4, and the second certifies 29.608 N, above the design."""
+    from rcc_opt.design.brute import brute_force
+
+    r = design_toml(BRUTE_GROUPS_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.objective == pytest.approx(28.611, abs=1e-3)
+    assert brute_force(r.problem, batches=1) == (None, None)
+    x, cert = brute_force(r.problem)
+    assert x is not None and not violated(cert.margins)
+    assert cert.value == pytest.approx(29.6076, abs=1e-3) and r.objective < cert.value
