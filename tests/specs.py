@@ -47,14 +47,20 @@ max_insertion_force = "100 N"
 """
 
 
-def design_toml(text: str, **kw):
-    """Design a spec given as TOML text (kw: design's keywords)."""
+def spec_toml(text: str):
+    """The parsed spec of TOML text."""
     import tomllib
 
-    from rcc_opt.design.solve import design
     from rcc_opt.spec import parse_spec
 
-    return design(parse_spec(tomllib.loads(text)), **kw)
+    return parse_spec(tomllib.loads(text))
+
+
+def design_toml(text: str, **kw):
+    """Design a spec given as TOML text (kw: design's keywords)."""
+    from rcc_opt.design.solve import design
+
+    return design(spec_toml(text), **kw)
 
 
 def case_arrays(res) -> dict:
@@ -72,3 +78,13 @@ def case_arrays(res) -> dict:
         else:
             out[f.name] = np.asarray(v)
     return out
+
+
+def assert_same_cases(a, b, label="") -> None:
+    """Two CaseResults bitwise equal, every array of every field (NaN equal to NaN)."""
+    import numpy as np
+
+    x, y = case_arrays(a), case_arrays(b)
+    assert x.keys() == y.keys()
+    for k, v in x.items():
+        assert v.shape == y[k].shape and np.array_equal(v, y[k], equal_nan=True), (label, k)

@@ -14,7 +14,7 @@ from rcc_opt.design.problem import build_problem
 from rcc_opt.design.nlp import FORCE_BACKOFF
 from rcc_opt.design.solve import certify, design, violated
 from rcc_opt.spec import load_spec
-from specs import PAPER_BOUNDS, case_arrays, design_toml
+from specs import PAPER_BOUNDS, assert_same_cases, case_arrays, design_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = sorted(p for p in (ROOT / "problems").glob("design_*.toml") if "infeasible" not in p.name)
@@ -436,12 +436,7 @@ def test_the_screen_gives_each_start_its_own_evaluation(name):
     assert len(starts) == 5 + sum(n == "edge point" for n, _ in starts)
     sc = pb.corner_scenarios()
     for n, x in starts:
-        alone = case_arrays(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], sc))
-        primed = case_arrays(evaluated[n])
-        assert alone.keys() == primed.keys()
-        for k, a in alone.items():
-            assert a.shape == primed[k].shape and np.array_equal(a, primed[k], equal_nan=True), \
-                (n, k)
+        assert_same_cases(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], sc), evaluated[n], n)
     # the screen picks the grid points of one evaluation of the whole grid on every corner
     from rcc_opt.design.solve import (SCREEN_GRID, _distinct_lg, _screen, robust_value,
                                       support_grid)

@@ -727,24 +727,17 @@ def test_the_edge_start_from_a_step_sampled_again_has_its_own_evaluation(text, l
     infeasible sample (or before an infeasible far end) is sampled at its sixteenths again:
     the edge point is then a 256th of its step, not a 16th, next to the infeasible side, and
     the CaseResults that prime its run are bitwise those of evaluating it alone."""
-    import tomllib
-
     from rcc_opt.design.problem import build_problem
     from rcc_opt.design.solve import SCREEN_GRID, design_starts, run_seed
-    from rcc_opt.spec import parse_spec
-    from specs import case_arrays
+    from specs import assert_same_cases, spec_toml
 
-    spec = parse_spec(tomllib.loads(text))
+    spec = spec_toml(text)
     pb = build_problem(spec)
     evaluated: dict = {}
     starts = dict(design_starts(pb, run_seed(spec, pb).get("support_internal"), None, evaluated))
     x = starts["edge point"]
     sc = pb.corner_scenarios()
-    alone, primed = case_arrays(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], sc)), case_arrays(
-        evaluated["edge point"])
-    assert alone.keys() == primed.keys()
-    for k, a in alone.items():
-        assert np.array_equal(a, primed[k], equal_nan=True), k
+    assert_same_cases(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], sc), evaluated["edge point"])
     # its step: the one variable off the screen grid's levels, between two adjacent levels
     grid = support_grid(pb, SCREEN_GRID)
     off = [v for v in ("Kx", "Kt", "Lg") if not np.isclose(np.unique(grid[v]), x[v],

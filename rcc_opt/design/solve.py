@@ -587,9 +587,9 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     """One more start (with its CaseResults on ``sc``, for RobustProblem.prime) between the
     screen's picked grid supports (grid indices ``rows`` of ``sup``, feasibility ``feas`` on
     ``sc`` from :func:`_screen`, worst values ``values``) and their infeasible grid neighbours,
-    or, for the supports in
-    ``lg_rows``, their L_g neighbours, if that holds a support better on ``sc`` than ``bar``
-    (the best feasible start so far: the named starts and the grid); else none.
+    or, for the supports in ``lg_rows``, their L_g neighbours, if that holds a support better
+    on ``sc`` than ``bar`` (the best feasible start so far: the named starts and the grid);
+    else none.
 
     A constrained optimum often lies on the edge of the feasible region, and the grid samples
     its values one step (a sixth of an axis) apart: where a neighbour of a picked support (one
@@ -660,8 +660,7 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     ok = (m >= 0).reshape(len(ends), k)
     bad = np.where(ok.all(axis=1), k, np.argmin(ok, axis=1))
     wk = np.where(m >= 0, w, np.inf).reshape(len(ends), k)
-    at = np.where(bad > 0, wk[np.arange(len(ends)), np.maximum(bad - 1, 0)],
-                  values[f] if values is not None else np.inf)
+    at = np.where(bad > 0, wk[np.arange(len(ends)), np.maximum(bad - 1, 0)], values[f])
     cut = ((bad < k) | ~feas[g]) & (at < bar * (1 + EDGE_REFINE))
     if cut.any() and not (wk < bar * (1 - 1e-9)).any():
         lo, hi = bad[cut] / EDGE_SAMPLES, (bad[cut] + 1) / EDGE_SAMPLES
