@@ -8,6 +8,7 @@ import argparse
 import functools
 import json
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -109,7 +110,7 @@ def _note_other_run(out: Path, other: str, what: str) -> None:
 
 
 def _run_evaluate(args):
-    from .evaluate import evaluate_spec, l2p_text, past_depth, past_depth_note
+    from .evaluate import evaluate_spec, l2p_text
     from .io import check_output_dir, write_json_atomic, write_text_atomic
     from .model.cases import history
 
@@ -132,8 +133,11 @@ def _run_evaluate(args):
         for i in range(len(ev.cases)):
             write_text_atomic(hist / f"case_{i:02d}.csv", history(ev.cases, i).to_csv(index=False))
     status = EXIT_INFEASIBLE if args.check and doc["summary"]["failing"] else EXIT_OK
+    # the record's notes beyond the spec's (printed by _load) and the evaluation's: what the
+    # l2' mark means, when a case has it
+    past = [n for n in doc["notes"] if n not in spec.notes and n not in ev.notes]
     if args.json:
-        for n in ev.notes:  # on stderr, so that stdout stays one JSON document (and in "notes")
+        for n in [*ev.notes, *past]:  # on stderr: stdout stays one JSON document ("notes")
             print("note:", n, file=sys.stderr)
         json.dump(doc, sys.stdout, indent=2)
         print()
@@ -156,8 +160,8 @@ def _run_evaluate(args):
                        ("peak_contact_force_N", "f peak N"), ("peak_contact_depth_mm", "at mm"),
                        ("chamfer_crossed", "chamfer"), ("wedging", "wedge"), ("jamming", "jam"),
                        ("ok", "ok"), ("configurations", "configurations")])
-    if any(past_depth(c, spec.depth) for c in doc["cases"]):
-        print(past_depth_note(f"{_fmt(spec.depth)} mm"))
+    for n in past:
+        print(n)
     print(f"{spec.name}: {ev.verdict()}")
     if args.history:
         print(f"histories written to {args.history}/case_NN.csv")
@@ -235,9 +239,9 @@ def _run_design(args):
     if args.format:
         _note_other_run(out, "evaluation.json", "design")
     if not spec.design_variables:
-        print("note: every support value (K_x, K_theta, L_g) is fixed in the spec: nothing to "
-              "choose, so this certifies the given support over the error box; `evaluate` "
-              "lists its cases", file=sys.stderr)
+        from .design.record import FIXED_SUPPORT_NOTE
+
+        print(f"note: {FIXED_SUPPORT_NOTE}", file=sys.stderr)
     say = (lambda m: None) if args.quiet or not sys.stderr.isatty() else (
         lambda m: print(f"  {m}", file=sys.stderr))
     from .background import Background
@@ -414,7 +418,7 @@ def _run_trade(args):
 def _setup_yield(p):
     p.add_argument("spec", nargs="?", help="TOML spec (default: the built-in design problem)")
     p.add_argument("--samples", type=int, default=100000, metavar="N",
-                   help="Monte Carlo samples (default 100000)")
+                   help=f"Monte Carlo samples (default 100000, at most {MAX_SAMPLES})")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="random seed (default 0)")
     p.add_argument("--out", metavar="DIR",
                    help="output folder (default reports/<spec name>/yield/) for yield.json and the report")
@@ -424,7 +428,7 @@ def _setup_yield(p):
 
 def _run_yield(args):
     from .io import write_json_atomic
-    from .study.mc import DesignUnavailable, estimate_yield
+    from .study.mc import DesignUnavailable, estimate_yield, yield_line
 
     if not 1 <= args.samples <= MAX_SAMPLES:
         return _arg_error("--samples", args.samples, f"must be 1 to {MAX_SAMPLES} (10^6 samples "
@@ -446,8 +450,7 @@ def _run_yield(args):
         write_yield_report(spec, doc, res.figure, out, formats=args.format)
     write_json_atomic(out / "yield.json", doc)
     y, s, f = doc["yield"], doc["support"], doc["peak_contact_force_N"]
-    print(f"{spec.name}: yield {y['fraction']:.6g} ({y['successes']} of {doc['samples']}), "
-          f"95% Wilson interval [{y['ci95'][0]:.6g}, {y['ci95'][1]:.6g}]")
+    print(f"{spec.name}: {yield_line(doc)}")
     print(f"  support ({doc['support_source']}): {_support_text(s)}")
     print(f"  distribution: {doc['distribution']['kind']}; failures (count, fraction): " + ", ".join(
         f"{k.replace('_', ' ')} {round(v * doc['samples'])} ({_fmt(v)})"
@@ -472,7 +475,8 @@ def _run_yield(args):
         print(f"  inside {where}: {_fmt(100 * box['fraction'])} % of the samples, none crossing "
               f"the chamfer")
     for n in doc["notes"]:
-        print("note:", n)
+        if n not in spec.notes:  # those _load printed
+            print("note:", n)
     print(f"wrote {out / 'yield.json'}" + (f" and the report ({', '.join(args.format)})"
                                           if args.format else ""))
     return EXIT_OK
@@ -492,7 +496,8 @@ def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
     parser = argparse.ArgumentParser(
-        prog="python -m rcc_opt",
+        # as it was run: the console script (pyproject's rcc_opt) or the module
+        prog="rcc_opt" if os.path.basename(sys.argv[0]) == "rcc_opt" else "python -m rcc_opt",
         description="Robust design of Remote Center Compliance supports (Whitney 1982 model).")
     parser.add_argument("--version", action="version", version=f"rcc_opt {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

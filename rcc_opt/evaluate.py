@@ -56,20 +56,28 @@ class Evaluation:
     def verdict(self) -> str:
         """One line: the summary in words (printed by `evaluate` and `report`)."""
         s = self.summary()
+        n = f"{s['cases']} case{'' if s['cases'] == 1 else 's'}"
         if s["worst_peak_contact_force_N"] is None:
-            return f"{s['cases']} cases, none crosses the chamfer"
+            return f"{n}, {'it does not cross' if s['cases'] == 1 else 'none crosses'} the chamfer"
         why = ", ".join(f"{s[k]} {w}" for k, w in (
             ("chamfer_not_crossed", "not crossing the chamfer"), ("wedging", "wedging"),
             ("jamming", "jamming"), ("model_invalid", "outside the model's validity")) if s[k])
-        return (f"{s['cases']} cases, {s['failing']} failing" + (f" ({why})" if why else "")
+        return (f"{n}, {s['failing']} failing" + (f" ({why})" if why else "")
                 + f"; worst peak contact force {s['worst_peak_contact_force_N']:.4g} N")
 
     def record(self) -> dict:
-        """The `evaluate --json` document."""
-        return {"support": self.support.record(),
-                "cases": [case_record(self.cases, i) for i in range(len(self.cases))],
-                "summary": self.summary(),
-                "notes": list(self.notes)}
+        """The `evaluate --json` document.  Each case says whether its l2' lies past the hole
+        depth (``l2p_past_depth``, :func:`past_depth`; the console and the report mark the cell),
+        and ``notes`` holds every note: what parsing the spec assumed, then :attr:`notes`, then
+        what that mark means when a case has it."""
+        depth = self.spec.depth
+        cases = [case_record(self.cases, i) for i in range(len(self.cases))]
+        for c in cases:
+            c["l2p_past_depth"] = past_depth(c, depth)
+        past = [past_depth_note(f"{depth:.6g} mm")] if any(c["l2p_past_depth"] for c in cases) \
+            else []
+        return {"support": self.support.record(), "depth_mm": depth, "cases": cases,
+                "summary": self.summary(), "notes": [*self.spec.notes, *self.notes, *past]}
 
 
 def clearance_varies(cases) -> bool:

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from rcc_opt.units import format_value
-from specs import DRAPER_4B_SUPPORT, WHITNEY_PARTS
+from specs import DRAPER_4B_SUPPORT, WHITNEY_PARTS, spec_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = sorted((ROOT / "problems").glob("*.toml"))
@@ -157,7 +157,10 @@ def test_evaluate_json_and_verify_say_which_support_a_range_gave(tmp_path):
             cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     doc = json.loads(p.stdout)  # stdout stays one JSON document; the notes also on stderr
-    assert len(doc["notes"]) == 3 and all("midpoint" in n for n in doc["notes"])
+    # the three ranges' midpoints, then what the l2' mark of a case past the hole depth means
+    assert len(doc["notes"]) == 4 and all("midpoint" in n for n in doc["notes"][:3])
+    assert doc["notes"][3].startswith("l2' past depth") and any(
+        c["l2p_past_depth"] for c in doc["cases"])
     assert [f"note: {n}" for n in doc["notes"]] == p.stderr.splitlines()
     saved = json.loads((tmp_path / "e" / "evaluation.json").read_text())
     assert saved["notes"] == doc["notes"]
@@ -342,6 +345,30 @@ def test_malformed_scheduler_address_is_a_clear_error(tmp_path):
     with pytest.raises(SpecError) as ei:
         run_study(ROOT / "problems" / "study_pareto.toml", tmp_path / "o", scheduler="nonsense")
     assert ei.value.key == "--scheduler" and not (tmp_path / "o").exists()
+    # said as malformed, at once (it read "no Dask scheduler answered within 30s" after 1 s)
+    assert "is not a Dask scheduler address" in str(ei.value), str(ei.value)
+    assert "answered" not in str(ei.value) and "tcp://127.0.0.1:8786" in str(ei.value)
+
+
+def test_help_names_the_console_script_and_yield_states_its_sample_limit(tmp_path):
+    """`rcc_opt --help` showed "usage: python -m rcc_opt"; yield --help gave no maximum."""
+    script = Path(sys.executable).with_name("rcc_opt")
+    assert script.exists(), "pip install -e . installs the rcc_opt console script"
+    p = subprocess.run([str(script), "--help"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and p.stdout.startswith("usage: rcc_opt "), p.stdout
+    p = cli("yield", "--help", cwd=tmp_path)
+    assert p.returncode == 0 and p.stdout.startswith("usage: python -m rcc_opt yield"), p.stdout
+    assert "at most 2000000" in " ".join(p.stdout.split())
+
+
+def test_verdict_of_one_case_is_singular():
+    from rcc_opt.evaluate import evaluate_spec
+
+    text = (ROOT / "problems" / "whitney1982_lg1.toml").read_text()
+    one = text.replace('[[errors.case]]\nlateral = "0.83 mm"\nangular = "0 deg"\n', "")
+    assert one != text
+    v = evaluate_spec(spec_toml(one)).verdict()
+    assert v.startswith("1 case, 0 failing;"), v
 
 
 def test_report_runs_a_spec_given_twice_once(tmp_path):

@@ -14,7 +14,7 @@ from rcc_opt.design.problem import build_problem
 from rcc_opt.design.nlp import FORCE_BACKOFF
 from rcc_opt.design.solve import certify, design, violated
 from rcc_opt.spec import load_spec
-from specs import PAPER_BOUNDS, assert_same_cases, case_arrays, design_toml
+from specs import NO_SUPPORT_SPEC, PAPER_BOUNDS, assert_same_cases, case_arrays, design_toml
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = sorted(p for p in (ROOT / "problems").glob("design_*.toml") if "infeasible" not in p.name)
@@ -1013,35 +1013,6 @@ def test_fallback_answer_only_taken_when_it_converged(monkeypatch, request):
     limit["exact"] = 1
     sol = DesignNLP(pb, sc, tpl, scale=1.0).solve(x0)
     assert not sol.success and sol.fallbacks >= 1
-
-
-# a random spec (benchmarks/fuzz_design.py --rich, seed 1, case 29): a tilted payload sags the
-# tip off the chamfer for a soft K_x, a stiff K_x wedges, K_theta is fixed.  It came out
-# "failed" (certification violations) with an NLP objective of -3e12 N (t unbounded below
-# when every scenario is blocked on the chamfer)
-NO_SUPPORT_SPEC = """
-name = "no_support"
-[peg]
-diameter = "39.228746645517575 mm"
-[hole]
-diameter = "39.297748749124366 mm"
-chamfer_width = "2.542144616314223 mm"
-chamfer_angle = "38.66449081699852 deg"
-depth = "68.49720842903301 mm"
-[contact]
-friction = {min = 0.27862536275953714, max = 0.31841619495857754}
-[errors]
-lateral = "0.8763158532081265 mm"
-angular = "0.28077970448451994 deg"
-""" + PAPER_BOUNDS.replace('{min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}',
-                          '"31585.63433893295 N*mm/rad"') + """\
-[payload]
-mass = "0.38379490752737305 kg"
-com_distance = "23.054669176974404 mm"
-orientation = "42.59231890842832 deg"
-[objective]
-minimize = "peak_insertion_force"
-"""
 
 
 def test_spec_no_support_satisfies_is_infeasible_not_failed():

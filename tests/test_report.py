@@ -287,6 +287,19 @@ def test_wedging_lines_of_one_friction_share_a_colour_and_variants_are_hatched(d
     assert {k for k, v in hatch.items() if v} == variants & set(hatch), hatch
 
 
+def test_lifecycle_depth_axis_starts_just_below_what_it_draws(designed):
+    """The log depth axis was fixed at 0.01 mm: an empty decade below the histories (0.1 mm)."""
+    result, doc = designed
+    figs = {b.stem: b for b in design_document(result, doc) if isinstance(b, Figure)}
+    ax = figs["fig_lifecycle"].figure().get_axes()[0]
+    least = min(min(x for x in ln.get_xdata() if x > 0) for ln in ax.get_lines()
+                if len(ln.get_xdata()) > 2)  # curves (axvline's data is 2 points in axes units)
+    least = min([least] + [ln.get_xdata()[0] for ln in ax.get_lines()
+                           if ln.get_label().startswith("wedging depth")])
+    lo, hi = ax.get_xlim()
+    assert 0.5 * least <= lo < least and hi / lo >= 10, (lo, least, hi)
+
+
 def test_failed_pdf_leaves_no_report_files(designed, tmp_path, monkeypatch):
     result, doc = designed
 

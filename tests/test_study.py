@@ -65,6 +65,17 @@ def same(a: pd.DataFrame, b: pd.DataFrame):
                                   check_exact=True)
 
 
+def test_report_of_a_study_counts_every_file_it_writes(spec_path, tmp_path, capsys):
+    """`report` of a study spec: "wrote N files" counts study.json and the point files too (it
+    said 2 files with --format none where it wrote study.json, the table and 4 points)."""
+    assert main(["report", str(spec_path), "--format", "none", "--out", str(tmp_path / "r")]) == 0
+    files = {f for f in (tmp_path / "r").rglob("*") if f.is_file()}
+    names = {str(f.relative_to(tmp_path / "r" / "study_test")) for f in files}
+    assert names == {"study.json", "study.csv", "study.parquet",
+                     *(f"points/{i:04d}.json" for i in range(4))}, names
+    assert f"wrote {len(files)} files under" in capsys.readouterr().out
+
+
 def test_plan_chunks_do_not_depend_on_workers(spec_path):
     plan = plan_study(load_spec(spec_path))
     assert [p.index for p in plan.points] == [0, 1, 2, 3]

@@ -167,9 +167,12 @@ def test_negative_seed_is_a_clear_error_not_a_traceback(tmp_path, capsys):
         estimate_yield(spec_with(), samples=10, seed=-3)
 
 
-def test_report_command_adds_the_yield_of_a_spec_with_a_distribution(tmp_path):
+def test_report_command_adds_the_yield_of_a_spec_with_a_distribution(tmp_path, capsys):
     """`report` on a spec with [errors.distribution]: the evaluation or design report and, in
-    yield/, the same yield.json the yield command writes (default samples and seed)."""
+    yield/, the same yield.json the yield command writes (default samples and seed); it prints
+    the yield line `yield` prints (it printed only "Monte Carlo yield") and counts every file."""
+    from rcc_opt.study.mc import yield_line
+
     p = tmp_path / "fixed_dist.toml"
     p.write_text(BASE.replace('name = "yield_test"', 'name = "fixed_dist"')
                  .replace('{min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}', '"53000 N*mm/rad"')
@@ -179,6 +182,10 @@ def test_report_command_adds_the_yield_of_a_spec_with_a_distribution(tmp_path):
     rep = tmp_path / "rep" / "fixed_dist"
     assert (rep / "evaluation.json").exists() and (rep / "report.md").exists()
     doc = json.loads((rep / "yield" / "yield.json").read_text())
+    cap = capsys.readouterr()
+    assert f"fixed_dist: {yield_line(doc)}" in cap.err.splitlines(), cap.err
+    n = sum(1 for f in (tmp_path / "rep").rglob("*") if f.is_file())
+    assert f"wrote {n} files under" in cap.out, (n, cap.out)
     assert main(["yield", str(p), "--out", str(tmp_path / "y"), "--format", "none"]) == 0
     again = json.loads((tmp_path / "y" / "yield.json").read_text())
     assert doc["yield"] == again["yield"] and doc["samples"] == 100000

@@ -53,6 +53,18 @@ def exact_check_record(result: DesignResult) -> dict | None:
                                             result.worst.scenario).items()}
 
 
+#: the note of a design run with nothing to choose (printed by `design`, kept in design.json)
+FIXED_SUPPORT_NOTE = ("every support value (K_x, K_theta, L_g) is fixed in the spec: nothing to "
+                      "choose, so this certifies the given support over the error box; "
+                      "`evaluate` lists its cases")
+
+
+def design_notes(spec) -> list[str]:
+    """design.json's ``notes``: what parsing the spec assumed (an angle without a unit, printed
+    on stderr as it is read) and, where every support value is fixed, FIXED_SUPPORT_NOTE."""
+    return [*spec.notes, *([] if spec.design_variables else [FIXED_SUPPORT_NOTE])]
+
+
 def design_record(result: DesignResult, exact=exact_check_record) -> dict:
     """The design.json document of ``result``.  exact: a callable giving its ``exact_check``
     from ``result`` (the command line passes one that takes it from a child process)."""
@@ -95,6 +107,7 @@ def design_record(result: DesignResult, exact=exact_check_record) -> dict:
         "solver": {k: (_f(v) if isinstance(v, float) else v) for k, v in result.solver.items()},
         "certification": cert,
         "exact_check": exact(result),
+        "notes": design_notes(pb.spec),
         "spec_sha256": pb.spec.sha256,
         "version": __version__,
     }

@@ -1135,6 +1135,7 @@ def _infeasible(problem, seed, log, elapsed, starts, also=(), scenarios=None) ->
                                            "iterations": sum(e.get("iterations", 0) for e in log),
                                            "outer_iterations": len(log),
                                            "scenarios": len(sc), "time_s": elapsed,
+                                           "start": None, "nlp_objective": None,
                                            "fallbacks": _fallbacks(log)})
 
 

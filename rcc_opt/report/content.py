@@ -209,7 +209,8 @@ def figure_blocks(res, idx, labels, what: str) -> list:
         Figure("fig_lifecycle", "Life-cycle plot (Whitney 1982, Figs. 6, 8): |theta| against "
                                 "depth with the two-point geometry theta = cD/l [14], the wobble "
                                 "limit theta_m = sqrt(2c) [15], the wedging angle theta_w = c/mu "
-                                "[50] and l_w = mu d [49]; circles mark the two-point onset l2.",
+                                "[50] and l_w = mu d [49]; circles mark the two-point onset l2. "
+                                "Log axes: the chamfer phase (depth <= 0) is not drawn.",
                Drawing(lambda: F.lifecycle_figure(res, idx, labels, hs()), 4), "75%"),
         Figure("fig_jamming", "Jamming diagram (Whitney 1982, Fig. 11): the parallelograms "
                               "|M/(r F_z) + mu (1 + lambda) F_x/F_z| <= lambda, |F_x/F_z| <= 1/mu "
@@ -289,6 +290,9 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
             ["compliance-centre distance L_g (above the peg tip)", fmt(s["Lg_mm"], "mm")],
             [f"certified worst-case {words(o['name'])}", fmt(o["value"], o["unit"])],
         ], "The chosen support"))
+    if doc.get("notes"):
+        b.append(Heading("Notes"))
+        b.append(Bullets(list(doc["notes"])))
     b.append(Heading("Specification"))
     b.append(spec_table(spec))
 
@@ -472,9 +476,10 @@ def evaluate_document(evaluation) -> list:
     rec = evaluation.record()
     res = evaluation.cases
     b: list = [title_block("evaluation", spec)]
-    if evaluation.notes:
+    notes = [*spec.notes, *evaluation.notes]  # the l2' mark's note is the table's caption
+    if notes:
         b.append(Heading("Notes"))
-        b.append(Bullets(list(evaluation.notes)))
+        b.append(Bullets(notes))
     b.append(Heading("Specification"))
     b.append(spec_table(spec, objective=False))
     s = rec["support"]

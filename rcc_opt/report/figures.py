@@ -129,6 +129,7 @@ def lifecycle_figure(res, idx, labels, histories):
     lines = {}  # each limit drawn once: (kind, value) -> (label, its friction or None)
     fric = {}  # friction -> colour of its wedging lines
     tmax = 0.0
+    lmin = lmax  # the least depth drawn: the axis starts just below it (depths <= 0 are not drawn)
     for k, (i, lab, h) in enumerate(zip(idx, labels, histories)):
         col = CASE_COLORS[k % len(CASE_COLORS)]
         q = case_constants(res, i)
@@ -136,6 +137,8 @@ def lifecycle_figure(res, idx, labels, histories):
         th = np.abs(h["theta"].to_numpy())
         ok = (l > 0) & (th > 1e-9)
         ax.plot(l[ok], th[ok], color=col, lw=1.6, label=lab.split("\n")[0])
+        if ok.any():
+            lmin = min(lmin, float(l[ok].min()))
         if np.isfinite(res.l2[i]):
             ax.plot([res.l2[i]], [abs(res.theta2[i])], "o", color=col, ms=6, mfc="none")
         tmax = max(tmax, q["theta_m"])
@@ -159,8 +162,11 @@ def lifecycle_figure(res, idx, labels, histories):
         if kind == "cD":
             ll = np.geomspace(val / (1.5 * tmax), lmax, 100)
             ax.plot(ll, val / ll, color=col, lw=1.0, ls=ls, label=lab)
+            lmin = min(lmin, float(ll[0]))
         elif kind == "lw":
             ax.axvline(val, color=col, lw=0.9, ls=ls, label=lab)
+            if val > 0:
+                lmin = min(lmin, val)
         else:
             ax.axhline(val, color=col, lw=0.9, ls=ls, label=lab)
     from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
@@ -171,7 +177,9 @@ def lifecycle_figure(res, idx, labels, histories):
         axis.set_major_locator(LogLocator(base=10))
         axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
         axis.set_minor_locator(NullLocator())
-    ax.set_xlim(1e-2, lmax * 1.05)
+    # from just below the least depth drawn (it was fixed at 0.01 mm: an empty decade where the
+    # histories begin at 0.1 mm), but at least a decade wide
+    ax.set_xlim(min(0.7 * lmin, lmax / 10), lmax * 1.05)
     ax.set_ylim(top=3 * tmax)
     ax.set_xlabel("depth l (mm)")
     ax.set_ylabel("peg tilt |theta| (rad)")

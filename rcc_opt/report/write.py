@@ -237,7 +237,7 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
                 written += write_evaluate_report(ev, out, formats)
             written.append(write_json_atomic(out / "evaluation.json", ev.record()))
         if spec.distribution is not None:
-            from ..study.mc import estimate_yield
+            from ..study.mc import estimate_yield, yield_line
             from ..study.report import write_yield_report
 
             if spec.design_variables and result.status != "optimal":
@@ -246,6 +246,7 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             say(f"{spec.name}: Monte Carlo yield")
             y = estimate_yield(spec, figure=bool(formats),
                                designed=result if spec.design_variables else None)
+            say(f"{spec.name}: {yield_line(y.doc)}")
             if formats:
                 written += write_yield_report(spec, y.doc, y.figure, out / "yield", formats)
             written.append(write_json_atomic(out / "yield" / "yield.json", y.doc))

@@ -108,6 +108,13 @@ class YieldResult:
     support: dict
 
 
+def yield_line(doc: dict) -> str:
+    """The yield of a yield.json document ``doc`` in one line (printed by `yield` and `report`)."""
+    y = doc["yield"]
+    return (f"yield {y['fraction']:.6g} ({y['successes']} of {doc['samples']}), "
+            f"95% Wilson interval [{y['ci95'][0]:.6g}, {y['ci95'][1]:.6g}]")
+
+
 def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict | None = None,
                    n_grid: int = 41, figure: bool = True, designed=None) -> YieldResult:
     """The insertion yield of ``spec`` (see the module docstring); ``support`` overrides.
@@ -197,7 +204,7 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
         "peak_contact_force_N": pct,
         "inside_box": box,
         "histogram": {"edges_N": edges.tolist(), "counts": counts.astype(int).tolist()},
-        "notes": notes,
+        "notes": [*spec.notes, *notes],  # what parsing the spec assumed, then the yield's
     }
     fig = None
     if figure and f.size:

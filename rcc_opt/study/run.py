@@ -631,7 +631,12 @@ def _connect(address: str):
 
     try:
         return Client(address, timeout=CONNECT_TIMEOUT)
-    except (OSError, TimeoutError, ValueError, TypeError) as exc:  # unreachable or malformed
+    except (ValueError, TypeError) as exc:  # malformed: refused at once, before any wait
+        raise SpecError("--scheduler", address, f"is not a Dask scheduler address ({exc})",
+                        "give it as host:port or tcp://host:port, e.g. tcp://127.0.0.1:8786 "
+                        "(the address `dask scheduler` prints), or omit --scheduler to use "
+                        "local worker processes") from None
+    except (OSError, TimeoutError) as exc:  # unreachable
         raise SpecError("--scheduler", address, f"no Dask scheduler answered within "
                         f"{CONNECT_TIMEOUT} ({type(exc).__name__})",
                         "check the address and that `dask scheduler` runs there, or omit "
@@ -777,8 +782,9 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
         raise RuntimeError(f"study incomplete: points {missing} missing")
     elapsed = time.perf_counter() - t0  # until every point is solved: the report and CLI's time
     df = study_table(plan, [records[p.index] for p in plan.points])
-    paths = write_outputs(spec, plan, df, out, formats=formats,
-                          info={"executor": executor, "computed": todo, "elapsed_s": elapsed})
+    paths = [manifest, *(point_path(pdir, p.index) for p in plan.points)]  # every file written
+    paths += write_outputs(spec, plan, df, out, formats=formats,
+                           info={"executor": executor, "computed": todo, "elapsed_s": elapsed})
     return StudyResult(plan=plan, table=df, out=out, paths=paths, executor=executor,
                        computed=todo, elapsed_s=elapsed)
 
