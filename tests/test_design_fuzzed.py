@@ -1041,3 +1041,55 @@ def test_brute_force_tries_the_next_candidates_when_none_certifies():
     x, cert = brute_force(r.problem)
     assert x is not None and not violated(cert.margins)
     assert cert.value == pytest.approx(29.6076, abs=1e-3) and r.objective < cert.value
+
+
+# rich seed 229, case 22: the least worst-case peak insertion force lies in a sliver between the
+# wedging limit and another scenario's rise, inside a cell of the start screen's grid
+DIP_SPEC = """
+name = "dip_edge"
+[peg]
+diameter = "34.64201440779314 mm"
+[hole]
+diameter = "34.660077908990516 mm"
+chamfer_width = "2.8033344202059522 mm"
+chamfer_angle = "29.132861257432474 deg"
+depth = "97.95074505132644 mm"
+[contact]
+friction = 0.05432383220898947
+[errors]
+lateral = "1.432579152880801 mm"
+angular = "0.3893438557168888 deg"
+""" + PAPER_BOUNDS + """\
+force_direction_error = "7.058513620789624 deg"
+[objective]
+minimize = "peak_insertion_force"
+[limits]
+max_contact_force = "75.93859218875437 N"
+"""
+
+
+def test_a_dip_below_its_grid_support_is_an_edge_start_that_solves_its_own_nlps(monkeypatch):
+    """Every start ended at L_g = 0 (2.9157 N, 1.7 % above brute force's 2.8675 N); the basin,
+    K_theta 19000 N mm/rad and L_g 43 mm against the wedging limit, lies inside a grid cell.
+    No edge sample beats the starts, but the one at (K_theta 26184, L_g 33.3 mm), 2.924 N on the
+    corners, dips 3.5 % below its step's grid support (3.031 N) and leads there.  Both parts are
+    needed: without the dip rule there is no edge start, and with the NLP solution of the grid
+    support's run (the same NLP) the edge run ends where that run did."""
+    import rcc_opt.design.solve as S
+
+    r = design_toml(DIP_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.objective < 2.8675 and r.solver["start"] == "dip point"  # brute force beaten
+    assert 17000 < r.support["Kt"] < 21000 and 40 < r.support["Lg"] < 45
+    m = {c["name"]: c["margin"] for c in r.constraints}
+    assert 0 <= m["no_wedging"] < 1e-3  # against the wedging limit
+    at_zero = 2.9157 * (1 + 1e-4)
+    with monkeypatch.context() as mp:
+        mp.setattr(S, "EDGE_DIP", 1.0)  # no sample is a dip
+        r1 = design_toml(DIP_SPEC)
+        assert r1.objective > 2.9156 and r1.objective < at_zero and r1.support["Lg"] < 1e-6
+    real = S._exchange
+    monkeypatch.setattr(S, "_exchange", lambda *a, **kw: real(*a, **{**kw, "reuse": True}))
+    # (the same start: the dip, with the NLP solutions of the runs before it)
+    r2 = design_toml(DIP_SPEC)
+    assert r2.objective > 2.9156 and r2.objective < at_zero, r2.objective

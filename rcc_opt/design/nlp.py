@@ -719,7 +719,8 @@ class DesignNLP:
         return keep | (name == "model_validity")
 
     def solve(self, start: dict, radius: float = np.inf, second_try: bool = True,
-              max_iter: int = MAX_ITER, backoff: float = FORCE_BACKOFF) -> NLPSolution:
+              max_iter: int = MAX_ITER, backoff: float = FORCE_BACKOFF,
+              reuse: bool = True) -> NLPSolution:
         """Solve from ``start``; ``radius`` is a trust region on the scaled design variables
         (log K, L_g / L_ref) around the start.  second_try: after an unconverged IPOPT run,
         run again from the same start with the exact Hessian (:meth:`_solver`) and keep that
@@ -745,23 +746,25 @@ class DesignNLP:
         (``NLPSolution.scale``; its multipliers are relative to it, and every use multiplies
         them by it), so its objective and sensitivities in N hold at this NLP's scale too.
         The NLP on fixed templates is smooth but not always convex, so a better given start
-        is solved from.
+        is solved from.  reuse=False: neither take nor keep such a solution (IPOPT from
+        ``start``, whatever this NLP solved before, and nothing left for later solves): an
+        exploring start's own local optimum (see rcc_opt.design.solve, EDGE_DIP).
 
         backoff: the force limits are met ``backoff`` (relative) inside them (FORCE_BACKOFF).
         A solve with a back-off that ends locally infeasible (BACKOFF_RETRY) is run once more
         from the same start with the limits as written, and that answer is returned.
         """
-        sol = self._solve(start, radius, second_try, max_iter, backoff)
+        sol = self._solve(start, radius, second_try, max_iter, backoff, reuse)
         if backoff and self.isforce.any() and sol.status in BACKOFF_RETRY:
-            sol = self._solve(start, radius, second_try, max_iter, 0.0)
+            sol = self._solve(start, radius, second_try, max_iter, 0.0, reuse)
         return sol
 
-    def _solve(self, start, radius, second_try, max_iter, backoff) -> NLPSolution:
+    def _solve(self, start, radius, second_try, max_iter, backoff, reuse=True) -> NLPSolution:
         """:meth:`solve` with the force limits (rows ``isforce``) met ``backoff`` inside."""
         t0 = time.perf_counter()
         p = self.p_all
         key = (self.pval.tobytes(), backoff)
-        known_sol = self._solved.get(key) if not np.isfinite(radius) else None
+        known_sol = self._solved.get(key) if reuse and not np.isfinite(radius) else None
         known = known_sol.support if known_sol is not None else None
         g0 = self.g_at(start)
         t_start = self.start_t(start, g0)
@@ -834,6 +837,6 @@ class DesignNLP:
                           lam=lam, max_violation=viol, scale=self.scale,
                           d_scenarios=_LazySens(self, z, lam_g), bound_sensitivity=bound_sens,
                           fallbacks=fallbacks)
-        if not np.isfinite(radius) and converged(st):
+        if reuse and not np.isfinite(radius) and converged(st):
             self._solved[key] = out
         return out

@@ -327,7 +327,8 @@ def _same_support(problem, a: dict, b: dict, tol: float = 1e-7) -> bool:
             and all(abs(np.log(a[v]) - np.log(b[v])) <= tol for v in ("Kx", "Kt")))
 
 
-def _exchange(problem, start, scenarios, log, n_grid, max_outer=15, paths=None, known=None):
+def _exchange(problem, start, scenarios, log, n_grid, max_outer=15, paths=None, known=None,
+              reuse=True):
     """Exchange loop from one start; returns (support, nlp solution, scenarios, worst, info).
 
     A trust region guards the fixed templates: a step after which a scenario's configuration
@@ -347,15 +348,20 @@ def _exchange(problem, start, scenarios, log, n_grid, max_outer=15, paths=None, 
     IPOPT can wander along a flat direction (60 iterations on a random spec, ending 0.005 %
     higher); a review over 214 designs (problems/ and 200 random specs) found the same statuses,
     that objective lower, the problems/ objectives equal to 1e-12.
+
+    reuse: passed to DesignNLP.solve (False: IPOPT from this run's own points, not another
+    start's solution of the same NLP).
     """
     mine: list = []
-    out = _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, mine, known)
+    out = _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, mine, known,
+                         reuse)
     if paths is not None and out[0] is not None and not out[4].get("joined"):
         paths.extend((x, r, out) for x, r in mine)
     return out
 
 
-def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, mine, known=None):
+def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, mine, known=None,
+                   reuse=True):
     x = dict(start)
     sc = scenarios
     last = None
@@ -384,7 +390,8 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
             sol = known[0]  # this NLP converged at x already (phase 1): no second solve
         else:
             sol = nlp.solve(x, radius, second_try=n_grid is not None,
-                            max_iter=MAX_ITER if n_grid is not None else PHASE1_MAX_ITER)
+                            max_iter=MAX_ITER if n_grid is not None else PHASE1_MAX_ITER,
+                            reuse=reuse)
         total_iter += sol.iterations  # a reused solve: the iterations that found this point
         # phase 1 only ranks the starts: a run whose solve did not converge (its iteration cap,
         # PHASE1_MAX_ITER) stops at the step's outcome, and phase 2 goes on from there if it
@@ -488,8 +495,8 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     picked grid point, from one of the EDGE_ROWS best feasible grid points or from the best
     feasible grid point of an L_g or a K_theta level, to an infeasible neighbour (and, for the
     EDGE_ROWS best and the K_theta levels' best, any L_g neighbour) holds a support better than
-    every start before it, that support (:func:`_edge_starts`).  A warm start is moved
-    onto the support bounds first.
+    every start before it, that support, else possibly a dip below its step's grid point
+    ("dip point", :func:`_edge_starts`).  A warm start is moved onto the support bounds first.
 
     evaluated: if given, filled with start name -> CaseResults of that start on the corner
     scenarios.  The named starts are evaluated in the screen's vectorised call, and each run's
@@ -535,9 +542,9 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
         edge = _edge_starts(problem, sup, feas, corners,
                             [i for i, _ in picked if feas[i]] + best + levels + kt_levels, bar,
                             worst, lg_rows=best + kt_levels)
-        grid += [("edge point", x) for x, _ in edge]
+        grid += [(name, x) for name, x, _ in edge]
         if evaluated is not None:
-            evaluated.update(("edge point", r) for _, r in edge)
+            evaluated.update((name, r) for name, _, r in edge)
     if evaluated is not None:
         m = len(corners)
         rows = [row[("start", j)] for j in range(len(starts))] + [row.get(i) for i, _ in picked]
@@ -580,11 +587,15 @@ EDGE_ROWS = 4
 # the steps whose boundary interval the edge start samples again: last feasible value at most
 # this much (relative) above the best start so far (see _edge_starts)
 EDGE_REFINE = 0.05
+# where no sample beats the best start, a sample this much (relative) below its own step's
+# feasible grid support, and within EDGE_REFINE of that best, is the edge start (see _edge_starts)
+EDGE_DIP = 0.01
 
 
 def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: list,
-                 bar: float, values, lg_rows: list = ()) -> list[tuple[dict, object]]:
-    """One more start (with its CaseResults on ``sc``, for RobustProblem.prime) between the
+                 bar: float, values, lg_rows: list = ()) -> list[tuple[str, dict, object]]:
+    """One more start (its name, "edge point" or "dip point", the support and its CaseResults
+    on ``sc``, for RobustProblem.prime) between the
     screen's picked grid supports (grid indices ``rows`` of ``sup``, feasibility ``feas`` on
     ``sc`` from :func:`_screen`, worst values ``values``) and their infeasible grid neighbours,
     or, for the supports in ``lg_rows``, their L_g neighbours, if that holds a support better
@@ -612,7 +623,9 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     between 16.7 and 33.3 mm, against 0.3701 N at L_g = 0), so the steps of ``lg_rows`` along
     L_g are sampled whatever their neighbours.  Where no sample beats ``bar``, the interval of
     a step before its first infeasible sample is sampled again (see the comment below; a step
-    infeasible at its first sample is judged by its grid support's value in ``values``)."""
+    infeasible at its first sample is judged by its grid support's value in ``values``), and
+    where still none does, the best sample more than EDGE_DIP below its step's grid support (a
+    dip) within EDGE_REFINE of ``bar`` is the start, "dip point" (see the comment there)."""
     if not feas.any() or not rows or (feas.all() and not lg_rows):
         return []
     axes = [np.unique(sup[v]) for v in VARIABLES]
@@ -672,11 +685,37 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
         res2, row2 = None, {}
     w = np.where(m >= 0, w, np.inf)
     j = int(np.argmin(w))
-    if not np.isfinite(w[j]) or w[j] >= bar * (1 - 1e-9):
+    if np.isfinite(w[j]) and w[j] >= bar * (1 - 1e-9):
+        # no sample beats the best start: a dip is a start all the same, the best sample more
+        # than EDGE_DIP below its step's feasible grid support and within EDGE_REFINE of
+        # ``bar``.  The step then falls from its grid support into a region no grid support
+        # samples, and a start there can reach a basin the grid starts' runs jump over (rich
+        # fuzz seed 229, case 22: the best peak insertion force lies in a sliver between the
+        # wedging limit and another scenario's rise, K_theta 19000 N mm/rad and L_g 43 mm,
+        # inside a grid cell; the grid support at (29240, 33.3 mm), 3.031 N on the corners, is
+        # on its slope, but its run jumped to L_g = 0, where every start ended, 2.9157 N, 1.7 %
+        # above brute force's 2.8675 N; the sample at (26184, 33.3 mm), 2.9237 N, leads to
+        # 2.8664 N.  On 198 other fuzz specs a dip start was added to 18, each a phase-1 run,
+        # and no design changed.)  Its run solves its own NLPs (``reuse`` in _design): an NLP it
+        # shares with that grid support's run would give that run's solution (the edge point's
+        # run reuses them: it beats every start, and solving its NLPs anew cost design_paper and
+        # design_uncertain 5 % for the same designs)
+        ref = np.repeat(values[f], k)  # each sample's step's feasible grid support's value
+        if res2 is not None:
+            ref = np.append(ref, np.repeat(values[f[cut]], k))
+        dip = (w < ref * (1 - EDGE_DIP)) & (w < bar * (1 + EDGE_REFINE))
+        if not dip.any():
+            return []
+        j = int(np.argmin(np.where(dip, w, np.inf)))
+        name = "dip point"
+    elif np.isfinite(w[j]):
+        name = "edge point"
+    else:
         return []
     n = len(sc)
     src, jj = (res, row[j]) if j < len(ends) * k else (res2, row2[j - len(ends) * k])
-    return [({v: float(pts[v][j]) for v in VARIABLES}, src.take(np.arange(jj * n, (jj + 1) * n)))]
+    return [(name, {v: float(pts[v][j]) for v in VARIABLES},
+             src.take(np.arange(jj * n, (jj + 1) * n)))]
 
 
 def _step_points(sup: dict, f, g, lo, hi, frac) -> dict:
@@ -902,8 +941,10 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
     for name, start in starts:
         if name in evaluated:  # the run's first evaluation
             problem.prime(start, corners, evaluated[name])
+        # a dip start explores: its solves are its own (an NLP that another start solved
+        # already would return that start's solution, not the dip's basin: EDGE_DIP)
         xn, sol, sc, w, info = _exchange(problem, start, corners, log, None, max_outer=8,
-                                         paths=paths)
+                                         paths=paths, reuse=name != "dip point")
         if xn is None:
             continue
         if info.get("joined"):  # retraced an earlier start's path: its result is in phase1
