@@ -298,6 +298,8 @@ def test_lifecycle_depth_axis_starts_just_below_what_it_draws(designed):
                            if ln.get_label().startswith("wedging depth")])
     lo, hi = ax.get_xlim()
     assert 0.5 * least <= lo < least and hi / lo >= 10, (lo, least, hi)
+    # the legend below the axes, not over the curves' start (that decade was its room)
+    assert ax.get_legend() is None and len(ax.figure.legends) == 1
 
 
 def test_failed_pdf_leaves_no_report_files(designed, tmp_path, monkeypatch):

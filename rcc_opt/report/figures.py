@@ -123,7 +123,9 @@ def lifecycle_figure(res, idx, labels, histories):
     geometry theta = cD/l [14] and the wedging depth l_w = mu d [49] of each case."""
     from .physics import case_constants
 
-    fig = new_figure((6.4, 4.4), left=0.12, right=0.97, top=0.96, bottom=0.12)
+    # the legend below the axes: inside them it covered the start of the curves once the depth
+    # axis began just below them (it had an empty decade to itself)
+    fig = new_figure((6.4, 5.0), left=0.12, right=0.97, top=0.97, bottom=0.23)
     ax = fig.subplots()
     lmax = float(max(res.depth[i] for i in idx))
     lines = {}  # each limit drawn once: (kind, value) -> (label, its friction or None)
@@ -184,7 +186,8 @@ def lifecycle_figure(res, idx, labels, histories):
     ax.set_xlabel("depth l (mm)")
     ax.set_ylabel("peg tilt |theta| (rad)")
     ax.grid(alpha=0.3, lw=0.4)  # major only: minor log gridlines double the drawing time
-    ax.legend(fontsize=6.5, loc="lower left")
+    fig.legend(*ax.get_legend_handles_labels(), fontsize=6.5, loc="lower center", ncol=2,
+               bbox_to_anchor=(0.5, 0.0))
     return fig
 
 
