@@ -1093,3 +1093,38 @@ def test_a_dip_below_its_grid_support_is_an_edge_start_that_solves_its_own_nlps(
     # (the same start: the dip, with the NLP solutions of the runs before it)
     r2 = design_toml(DIP_SPEC)
     assert r2.objective > 2.9156 and r2.objective < at_zero, r2.objective
+
+
+# plain seed 241, case 6: the least worst-case peak contact force lies against the wedging limit
+# between the L_g levels 16.7 and 33.3 mm of the start screen
+LG_LEVEL_SPEC = """
+name = "lg_level_step"
+[peg]
+diameter = "23.000797626343964 mm"
+[hole]
+diameter = "23.00700142297364 mm"
+chamfer_width = "1.494370085535442 mm"
+chamfer_angle = "43.79470147362264 deg"
+depth = "60.997224139050324 mm"
+[contact]
+friction = 0.2572992155733625
+[errors]
+lateral = "0.8274039365825769 mm"
+angular = "0.026435301612911962 deg"
+""" + PAPER_BOUNDS
+
+
+def test_the_l_g_step_of_an_l_g_levels_best_is_sampled():
+    """Every start ended at L_g = 0 (1.6279 N, 0.74 % above brute force's 1.6160 N); the basin,
+    K_theta about 26000 N mm/rad and L_g 27.5 mm against the wedging limit, lies above the
+    16.7 mm level, whose best grid support (K_theta = 70711) has a feasible neighbour at
+    33.3 mm: its L_g step is sampled now, as those of the EDGE_ROWS best and the K_theta
+    levels' best were."""
+    r = design_toml(LG_LEVEL_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.objective < 1.6160 and r.solver["start"] == "edge point"  # brute force beaten
+    assert 20000 < r.support["Kt"] < 32000 and 25 < r.support["Lg"] < 30
+    m = {c["name"]: c["margin"] for c in r.constraints}
+    assert 0 <= m["no_wedging"] < 1e-3  # against the wedging limit
+    at_zero = certify(r.problem, {"Kx": 1.0, "Kt": 10879.46, "Lg": 0.0})
+    assert at_zero.value > r.objective * 1.007

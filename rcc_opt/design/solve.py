@@ -493,8 +493,8 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     and, where that grid's feasible supports cover at most half the L_g range, the best points
     of a second grid over their L_g band (:func:`_zoomed_starts`), and, where a grid step from a
     picked grid point, from one of the EDGE_ROWS best feasible grid points or from the best
-    feasible grid point of an L_g or a K_theta level, to an infeasible neighbour (and, for the
-    EDGE_ROWS best and the K_theta levels' best, any L_g neighbour) holds a support better than
+    feasible grid point of an L_g or a K_theta level, to an infeasible neighbour (and, for
+    every one of those but the picked, any L_g neighbour) holds a support better than
     every start before it, that support, else possibly a dip below its step's grid point
     ("dip point", :func:`_edge_starts`).  A warm start is moved onto the support bounds first.
 
@@ -539,9 +539,15 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
         # 5000 level's best grid support, L_g = 0, is 1.0518 N, its neighbour at 16.7 mm lies
         # past the kink)
         kt_levels = _level_best(sup, order, feas, "Kt")
+        # the L_g levels' best too: a basin can lie between an L_g level's best and its
+        # feasible neighbour one level up (plain seed 241, case 6: every start ended at L_g = 0,
+        # 1.6279 N, 0.74 % above brute force's 1.6160 N at K_theta 29000 N mm/rad, L_g 28 mm
+        # against infeasibility; the 16.7 mm level's best, K_theta = 70711, has a feasible
+        # neighbour at 33.3 mm, and the sample at 24 mm, 1.626 N, leads to 1.6158 N; 1 of 400
+        # fuzz designs changed, 0.28 % lower)
         edge = _edge_starts(problem, sup, feas, corners,
                             [i for i, _ in picked if feas[i]] + best + levels + kt_levels, bar,
-                            worst, lg_rows=best + kt_levels)
+                            worst, lg_rows=best + levels + kt_levels)
         grid += [(name, x) for name, x, _ in edge]
         if evaluated is not None:
             evaluated.update((name, r) for name, _, r in edge)
