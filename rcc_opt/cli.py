@@ -8,7 +8,6 @@ import argparse
 import functools
 import json
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -42,7 +41,7 @@ def _out_dir(args, spec, *sub: str) -> Path:
 def _fmt(x, nd=4):
     """A table cell: numbers as the reports print them (report.fmt.num), so that the console,
     the markdown and the PDF show the same digits."""
-    from .report.fmt import num
+    from .numfmt import num
 
     if x is None:
         return "-"
@@ -497,7 +496,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = argparse.ArgumentParser(
         # as it was run: the console script (pyproject's rcc_opt) or the module
-        prog="rcc_opt" if os.path.basename(sys.argv[0]) == "rcc_opt" else "python -m rcc_opt",
+        prog="rcc_opt" if Path(sys.argv[0]).stem == "rcc_opt" else "python -m rcc_opt",
         description="Robust design of Remote Center Compliance supports (Whitney 1982 model).")
     parser.add_argument("--version", action="version", version=f"rcc_opt {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from .model.cases import CaseResults, case_record, evaluate_cases
+from .numfmt import num
 from .spec import Spec
 
 
@@ -74,7 +75,7 @@ class Evaluation:
         cases = [case_record(self.cases, i) for i in range(len(self.cases))]
         for c in cases:
             c["l2p_past_depth"] = past_depth(c, depth)
-        past = [past_depth_note(f"{depth:.6g} mm")] if any(c["l2p_past_depth"] for c in cases) \
+        past = [past_depth_note(f"{num(depth)} mm")] if any(c["l2p_past_depth"] for c in cases) \
             else []
         return {"support": self.support.record(), "depth_mm": depth, "cases": cases,
                 "summary": self.summary(), "notes": [*self.spec.notes, *self.notes, *past]}

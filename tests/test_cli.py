@@ -348,6 +348,10 @@ def test_malformed_scheduler_address_is_a_clear_error(tmp_path):
     # said as malformed, at once (it read "no Dask scheduler answered within 30s" after 1 s)
     assert "is not a Dask scheduler address" in str(ei.value), str(ei.value)
     assert "answered" not in str(ei.value) and "tcp://127.0.0.1:8786" in str(ei.value)
+    with pytest.raises(SpecError, match="port 99999 is not 1 to 65535"):  # waited 30 s
+        run_study(ROOT / "problems" / "study_pareto.toml", tmp_path / "o",
+                  scheduler="tcp://127.0.0.1:99999")
+    assert not (tmp_path / "o").exists()
 
 
 def test_help_names_the_console_script_and_yield_states_its_sample_limit(tmp_path):

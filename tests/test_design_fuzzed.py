@@ -1068,21 +1068,29 @@ max_contact_force = "75.93859218875437 N"
 """
 
 
+def _against_wedging(text, brute, start, kt, lg):
+    """Design ``text``: optimal below brute force's certified ``brute`` N, won by the start
+    named ``start``, with K_theta and L_g in the (lo, hi) ranges ``kt``, ``lg``, against the
+    wedging limit."""
+    r = design_toml(text)
+    assert r.status == "optimal", r.message
+    assert r.objective < brute and r.solver["start"] == start, (r.objective, r.solver["start"])
+    assert kt[0] < r.support["Kt"] < kt[1] and lg[0] < r.support["Lg"] < lg[1], r.support
+    m = {c["name"]: c["margin"] for c in r.constraints}
+    assert 0 <= m["no_wedging"] < 1e-3
+    return r
+
+
 def test_a_dip_below_its_grid_support_is_an_edge_start_that_solves_its_own_nlps(monkeypatch):
     """Every start ended at L_g = 0 (2.9157 N, 1.7 % above brute force's 2.8675 N); the basin,
     K_theta 19000 N mm/rad and L_g 43 mm against the wedging limit, lies inside a grid cell.
     No edge sample beats the starts, but the one at (K_theta 26184, L_g 33.3 mm), 2.924 N on the
-    corners, dips 3.5 % below its step's grid support (3.031 N) and leads there.  Both parts are
+    corners, dips 5.2 % below its step's grid support (3.085 N) and leads there.  Both parts are
     needed: without the dip rule there is no edge start, and with the NLP solution of the grid
     support's run (the same NLP) the edge run ends where that run did."""
     import rcc_opt.design.solve as S
 
-    r = design_toml(DIP_SPEC)
-    assert r.status == "optimal", r.message
-    assert r.objective < 2.8675 and r.solver["start"] == "dip point"  # brute force beaten
-    assert 17000 < r.support["Kt"] < 21000 and 40 < r.support["Lg"] < 45
-    m = {c["name"]: c["margin"] for c in r.constraints}
-    assert 0 <= m["no_wedging"] < 1e-3  # against the wedging limit
+    _against_wedging(DIP_SPEC, 2.8675, "dip point", (17000, 21000), (40, 45))
     at_zero = 2.9157 * (1 + 1e-4)
     with monkeypatch.context() as mp:
         mp.setattr(S, "EDGE_DIP", 1.0)  # no sample is a dip
@@ -1093,6 +1101,46 @@ def test_a_dip_below_its_grid_support_is_an_edge_start_that_solves_its_own_nlps(
     # (the same start: the dip, with the NLP solutions of the runs before it)
     r2 = design_toml(DIP_SPEC)
     assert r2.objective > 2.9156 and r2.objective < at_zero, r2.objective
+
+
+# plain seed 223, case 31: a dip among the samples of a step's interval sampled again
+SECOND_DIP_SPEC = """
+name = "second_dip"
+[peg]
+diameter = "37.78971485248267 mm"
+[hole]
+diameter = "37.79442437744064 mm"
+chamfer_width = "2.4802827515464534 mm"
+chamfer_angle = "43.35328714291555 deg"
+depth = "60.01303238925149 mm"
+[contact]
+friction = 0.29606994606870163
+[errors]
+lateral = "0.45316829897254696 mm"
+angular = "0.018005034685236464 deg"
+""" + PAPER_BOUNDS
+
+
+def test_a_dip_from_a_step_sampled_again_has_its_own_evaluation():
+    """The dip's CaseResults, which prime its run, are bitwise those of evaluating it alone
+    when it comes from the second evaluation (a 256th of its step), as an edge point's are."""
+    from rcc_opt.design.problem import build_problem
+    from rcc_opt.design.solve import SCREEN_GRID, design_starts, run_seed
+    from specs import assert_same_cases, spec_toml
+
+    spec = spec_toml(SECOND_DIP_SPEC)
+    pb = build_problem(spec)
+    evaluated: dict = {}
+    starts = dict(design_starts(pb, run_seed(spec, pb).get("support_internal"), None, evaluated))
+    assert "edge point" not in starts
+    x = starts["dip point"]
+    assert_same_cases(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], pb.corner_scenarios()),
+                      evaluated["dip point"])
+    lv = np.unique(support_grid(pb, SCREEN_GRID)["Lg"])
+    assert np.isclose(np.unique(support_grid(pb, SCREEN_GRID)["Kt"]), x["Kt"], rtol=1e-12).any()
+    i = int(np.searchsorted(lv, x["Lg"]))
+    t = (x["Lg"] - lv[i - 1]) / (lv[i] - lv[i - 1]) * 256
+    assert abs(t - round(t)) < 1e-6 and round(t) % 16 != 0  # a 256th: the second evaluation
 
 
 # plain seed 241, case 6: the least worst-case peak contact force lies against the wedging limit
@@ -1120,11 +1168,6 @@ def test_the_l_g_step_of_an_l_g_levels_best_is_sampled():
     16.7 mm level, whose best grid support (K_theta = 70711) has a feasible neighbour at
     33.3 mm: its L_g step is sampled now, as those of the EDGE_ROWS best and the K_theta
     levels' best were."""
-    r = design_toml(LG_LEVEL_SPEC)
-    assert r.status == "optimal", r.message
-    assert r.objective < 1.6160 and r.solver["start"] == "edge point"  # brute force beaten
-    assert 20000 < r.support["Kt"] < 32000 and 25 < r.support["Lg"] < 30
-    m = {c["name"]: c["margin"] for c in r.constraints}
-    assert 0 <= m["no_wedging"] < 1e-3  # against the wedging limit
+    r = _against_wedging(LG_LEVEL_SPEC, 1.6160, "edge point", (20000, 32000), (25, 30))
     at_zero = certify(r.problem, {"Kx": 1.0, "Kt": 10879.46, "Lg": 0.0})
     assert at_zero.value > r.objective * 1.007

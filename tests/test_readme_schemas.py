@@ -12,6 +12,7 @@ import pytest
 from rcc_opt.design.record import FIXED_SUPPORT_NOTE, design_record
 from rcc_opt.design.solve import design
 from rcc_opt.evaluate import evaluate_spec, past_depth_note
+from rcc_opt.numfmt import num
 from rcc_opt.spec import load_spec
 from specs import NO_SUPPORT_SPEC, readme_schema, schema_problems, spec_toml
 
@@ -75,7 +76,7 @@ def test_evaluate_json_has_the_readme_keys_and_marks_l2p_past_depth(tmp_path):
     flags = [c["l2p_past_depth"] for c in doc["cases"]]
     assert flags == [c["l2p_mm"] is not None and c["l2p_mm"] > depth for c in doc["cases"]]
     assert any(flags) and not all(flags)
-    note = past_depth_note(f"{depth:.6g} mm")
+    note = past_depth_note(f"{num(depth)} mm")  # the digits of the console and the report
     assert doc["notes"][-1] == note and doc["notes"][:-1] == list(ev.notes)
     p = subprocess.run([sys.executable, "-m", "rcc_opt", "evaluate",
                         str(PROBLEMS / "design_uncertain.toml"), "--json", "--format", "none",
@@ -100,3 +101,40 @@ def test_verify_json_has_the_readme_keys():
 
     rows = verify_spec(load_spec(PROBLEMS / "whitney1982_lg1.toml"))
     assert rows and schema_problems(json.loads(json.dumps(rows)), readme_schema("verify --json")) == []
+
+
+def _bare_angle(name: str, tmp_path, value: str) -> Path:
+    """problems/<name>.toml with its [errors] angular given without a unit (a parse note)."""
+    text = (PROBLEMS / f"{name}.toml").read_text()
+    i = text.index("[errors]")
+    j = text.index("angular = ", i)
+    k = text.index("\n", j)
+    p = tmp_path / f"{name}.toml"
+    p.write_text(text[:j] + f'angular = "{value}"' + text[k:])
+    return p
+
+
+def _run(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "rcc_opt", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=600)
+
+
+def test_evaluate_and_yield_print_each_note_once_and_keep_it(tmp_path):
+    """The parse note (printed as the spec is read), the evaluation's notes and the past-depth
+    note: each once on the console, each in the JSON (a review's mutants printed one twice
+    and dropped the parse note from yield.json unnoticed)."""
+    spec = _bare_angle("design_uncertain", tmp_path, "0.0035")
+    p = _run("evaluate", str(spec), "--format", "none", "--out", str(tmp_path / "e"), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads((tmp_path / "e" / "evaluation.json").read_text())
+    assert doc["notes"][0].startswith("errors.angular") and doc["notes"][-1].startswith("l2'")
+    for n in doc["notes"]:
+        assert (p.stdout + p.stderr).count(n) == 1, (n, p.stdout, p.stderr)
+    spec = _bare_angle("yield_paper", tmp_path, "0.0017")
+    p = _run("yield", str(spec), "--samples", "2000", "--format", "none", "--out",
+             str(tmp_path / "y"), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads((tmp_path / "y" / "yield.json").read_text())
+    assert doc["notes"][0].startswith("errors.angular") and "rad" in doc["notes"][0]
+    for n in doc["notes"]:
+        assert (p.stdout + p.stderr).count(n) == 1, (n, p.stdout, p.stderr)

@@ -594,7 +594,8 @@ EDGE_ROWS = 4
 # this much (relative) above the best start so far (see _edge_starts)
 EDGE_REFINE = 0.05
 # where no sample beats the best start, a sample this much (relative) below its own step's
-# feasible grid support, and within EDGE_REFINE of that best, is the edge start (see _edge_starts)
+# feasible grid support, and within EDGE_REFINE of that best, is a start, "dip point" (see
+# _edge_starts)
 EDGE_DIP = 0.01
 
 
@@ -698,12 +699,13 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
         # samples, and a start there can reach a basin the grid starts' runs jump over (rich
         # fuzz seed 229, case 22: the best peak insertion force lies in a sliver between the
         # wedging limit and another scenario's rise, K_theta 19000 N mm/rad and L_g 43 mm,
-        # inside a grid cell; the grid support at (29240, 33.3 mm), 3.031 N on the corners, is
+        # inside a grid cell; the grid support at (29240, 33.3 mm), 3.085 N on the corners, is
         # on its slope, but its run jumped to L_g = 0, where every start ended, 2.9157 N, 1.7 %
         # above brute force's 2.8675 N; the sample at (26184, 33.3 mm), 2.9237 N, leads to
-        # 2.8664 N.  On 198 other fuzz specs a dip start was added to 18, each a phase-1 run,
-        # and no design changed.)  Its run solves its own NLPs (``reuse`` in _design): an NLP it
-        # shares with that grid support's run would give that run's solution (the edge point's
+        # 2.8664 N, 5.2 % below its grid support.  On 198 other fuzz specs a dip start was
+        # added to 18, each a phase-1 run, and no design changed.)  Its run solves its own NLPs
+        # and joins no other run's path (``reuse`` and ``paths`` in _design): an NLP it shares
+        # with that grid support's run would give that run's solution (the edge point's
         # run reuses them: it beats every start, and solving its NLPs anew cost design_paper and
         # design_uncertain 5 % for the same designs)
         ref = np.repeat(values[f], k)  # each sample's step's feasible grid support's value
@@ -948,9 +950,13 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         if name in evaluated:  # the run's first evaluation
             problem.prime(start, corners, evaluated[name])
         # a dip start explores: its solves are its own (an NLP that another start solved
-        # already would return that start's solution, not the dip's basin: EDGE_DIP)
+        # already would return that start's solution, not the dip's basin: EDGE_DIP), and so
+        # is its path (a run retraced from another's point would take that run's NLP
+        # solutions; on 35 fuzz specs with a dip, 5 dip runs joined such a path, and running
+        # them on changed none of those designs)
+        dip = name == "dip point"
         xn, sol, sc, w, info = _exchange(problem, start, corners, log, None, max_outer=8,
-                                         paths=paths, reuse=name != "dip point")
+                                         paths=None if dip else paths, reuse=not dip)
         if xn is None:
             continue
         if info.get("joined"):  # retraced an earlier start's path: its result is in phase1

@@ -33,6 +33,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import sys
 import time
 from dataclasses import dataclass
@@ -630,6 +631,9 @@ def _connect(address: str):
     from distributed import Client
 
     try:
+        port = re.search(r":(\d+)/?$", address)
+        if port and not 1 <= int(port.group(1)) <= 65535:  # Dask would try it for 30 s
+            raise ValueError(f"port {port.group(1)} is not 1 to 65535")
         return Client(address, timeout=CONNECT_TIMEOUT)
     except (ValueError, TypeError) as exc:  # malformed: refused at once, before any wait
         raise SpecError("--scheduler", address, f"is not a Dask scheduler address ({exc})",
@@ -782,7 +786,8 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
         raise RuntimeError(f"study incomplete: points {missing} missing")
     elapsed = time.perf_counter() - t0  # until every point is solved: the report and CLI's time
     df = study_table(plan, [records[p.index] for p in plan.points])
-    paths = [manifest, *(point_path(pdir, p.index) for p in plan.points)]  # every file written
+    # every file of the study (a --resume's kept point files too: the folder holds them all)
+    paths = [manifest, *(point_path(pdir, p.index) for p in plan.points)]
     paths += write_outputs(spec, plan, df, out, formats=formats,
                            info={"executor": executor, "computed": todo, "elapsed_s": elapsed})
     return StudyResult(plan=plan, table=df, out=out, paths=paths, executor=executor,
