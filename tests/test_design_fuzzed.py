@@ -1171,3 +1171,35 @@ def test_the_l_g_step_of_an_l_g_levels_best_is_sampled():
     r = _against_wedging(LG_LEVEL_SPEC, 1.6160, "edge point", (20000, 32000), (25, 30))
     at_zero = certify(r.problem, {"Kx": 1.0, "Kt": 10879.46, "Lg": 0.0})
     assert at_zero.value > r.objective * 1.007
+
+
+# plain seed 271, case 6: a valley of kinks from K_theta = 5000 N mm/rad, L_g = 33 mm up to the
+# L_g = 100 mm bound, which it meets between two K_theta levels of the start screen
+KINK_AT_BOUND_SPEC = """
+name = "kink_at_bound"
+[peg]
+diameter = "12.719484621034843 mm"
+[hole]
+diameter = "12.740410400617433 mm"
+chamfer_width = "0.6445113317001465 mm"
+chamfer_angle = "36.11842448625334 deg"
+depth = "15.127757385664395 mm"
+[contact]
+friction = 0.17654886654378987
+[errors]
+lateral = "0.567944980846358 mm"
+angular = "0.045886200435283936 deg"
+""" + PAPER_BOUNDS
+
+
+def test_every_step_of_a_picked_grid_point_is_sampled():
+    """Along L_g = 100 mm the value falls from 1.1109 N at the picked grid point (K_theta =
+    70711) to 1.0904 N near 60000, then jumps past a kink (1.649 N at 45471, a feasible grid
+    neighbour); that run stays at its start and the others end at the valley's far end, 1.0962 N
+    at K_theta = 5000, L_g = 33.6 mm, 0.54 % above brute force's 1.0904 N."""
+    r = design_toml(KINK_AT_BOUND_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.objective < 1.0903 and r.solver["start"] == "edge point", (r.objective, r.solver)
+    assert 55000 < r.support["Kt"] < 65000 and r.support["Lg"] == pytest.approx(100.0)
+    far = certify(r.problem, {"Kx": 1.0, "Kt": 5000.0, "Lg": 33.556})
+    assert not violated(far.margins) and far.value > r.objective * 1.005

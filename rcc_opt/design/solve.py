@@ -493,8 +493,8 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     and, where that grid's feasible supports cover at most half the L_g range, the best points
     of a second grid over their L_g band (:func:`_zoomed_starts`), and, where a grid step from a
     picked grid point, from one of the EDGE_ROWS best feasible grid points or from the best
-    feasible grid point of an L_g or a K_theta level, to an infeasible neighbour (and, for
-    every one of those but the picked, any L_g neighbour) holds a support better than
+    feasible grid point of an L_g or a K_theta level, to an infeasible neighbour (and, for the
+    picked, any neighbour; for the others, any L_g neighbour) holds a support better than
     every start before it, that support, else possibly a dip below its step's grid point
     ("dip point", :func:`_edge_starts`).  A warm start is moved onto the support bounds first.
 
@@ -545,9 +545,15 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
         # against infeasibility; the 16.7 mm level's best, K_theta = 70711, has a feasible
         # neighbour at 33.3 mm, and the sample at 24 mm, 1.626 N, leads to 1.6158 N; 1 of 400
         # fuzz designs changed, 0.28 % lower)
-        edge = _edge_starts(problem, sup, feas, corners,
-                            [i for i, _ in picked if feas[i]] + best + levels + kt_levels, bar,
-                            worst, lg_rows=best + levels + kt_levels)
+        # and every step of the picked grid points, along each axis both ways: a valley of
+        # kinks can end at a bound between a picked point and a feasible neighbour (plain seed
+        # 271, case 6: along L_g = 100 mm the value falls from 1.1109 N at the picked K_theta =
+        # 70711 to 1.0904 N near 60000 and jumps past the kink, 1.649 N at 45471; that run
+        # stayed at its start, and every other start ended at the valley's far end, 1.0962 N
+        # at K_theta = 5000, L_g = 33.6 mm; now 1.0896 N; 400 fuzz designs unchanged)
+        mine = [i for i, _ in picked if feas[i]]
+        edge = _edge_starts(problem, sup, feas, corners, mine + best + levels + kt_levels, bar,
+                            worst, lg_rows=best + levels + kt_levels, all_rows=mine)
         grid += [(name, x) for name, x, _ in edge]
         if evaluated is not None:
             evaluated.update((name, r) for name, _, r in edge)
@@ -600,12 +606,14 @@ EDGE_DIP = 0.01
 
 
 def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: list,
-                 bar: float, values, lg_rows: list = ()) -> list[tuple[str, dict, object]]:
+                 bar: float, values, lg_rows: list = (),
+                 all_rows: list = ()) -> list[tuple[str, dict, object]]:
     """One more start (its name, "edge point" or "dip point", the support and its CaseResults
     on ``sc``, for RobustProblem.prime) between the
     screen's picked grid supports (grid indices ``rows`` of ``sup``, feasibility ``feas`` on
     ``sc`` from :func:`_screen`, worst values ``values``) and their infeasible grid neighbours,
-    or, for the supports in ``lg_rows``, their L_g neighbours, if that holds a support better
+    or, for the supports in ``lg_rows``, their L_g neighbours, and for those in ``all_rows``
+    every neighbour, if that holds a support better
     on ``sc`` than ``bar`` (the best feasible start so far: the named starts and the grid);
     else none.
 
@@ -633,7 +641,7 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     infeasible at its first sample is judged by its grid support's value in ``values``), and
     where still none does, the best sample more than EDGE_DIP below its step's grid support (a
     dip) within EDGE_REFINE of ``bar`` is the start, "dip point" (see the comment there)."""
-    if not feas.any() or not rows or (feas.all() and not lg_rows):
+    if not feas.any() or not rows or (feas.all() and not lg_rows and not all_rows):
         return []
     axes = [np.unique(sup[v]) for v in VARIABLES]
     shape = tuple(len(a) for a in axes)
@@ -649,8 +657,8 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
                     j = int(np.ravel_multi_index(tuple(a + d * (k == ax) for k, a in enumerate(at)),
                                                  shape))
                     step = frozenset((i, j))
-                    if (not feas[j] or (i in lg_rows and VARIABLES[ax] == "Lg")) \
-                            and step not in seen:
+                    along = i in all_rows or (i in lg_rows and VARIABLES[ax] == "Lg")
+                    if (not feas[j] or along) and step not in seen:
                         seen.add(step)
                         ends.append((i, j))
     if not ends:
@@ -701,8 +709,8 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
         # wedging limit and another scenario's rise, K_theta 19000 N mm/rad and L_g 43 mm,
         # inside a grid cell; the grid support at (29240, 33.3 mm), 3.085 N on the corners, is
         # on its slope, but its run jumped to L_g = 0, where every start ended, 2.9157 N, 1.7 %
-        # above brute force's 2.8675 N; the sample at (26184, 33.3 mm), 2.9237 N, leads to
-        # 2.8664 N, 5.2 % below its grid support.  On 198 other fuzz specs a dip start was
+        # above brute force's 2.8675 N; the sample at (26184, 33.3 mm), 2.9237 N, 5.2 % below
+        # its grid support, leads to 2.8664 N.  On 198 other fuzz specs a dip start was
         # added to 18, each a phase-1 run, and no design changed.)  Its run solves its own NLPs
         # and joins no other run's path (``reuse`` and ``paths`` in _design): an NLP it shares
         # with that grid support's run would give that run's solution (the edge point's
