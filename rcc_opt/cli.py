@@ -39,7 +39,7 @@ def _out_dir(args, spec, *sub: str) -> Path:
 
 
 def _fmt(x, nd=4):
-    """A table cell: numbers as the reports print them (report.fmt.num), so that the console,
+    """A table cell: numbers as the reports print them (numfmt.num), so that the console,
     the markdown and the PDF show the same digits."""
     from .numfmt import num
 
@@ -109,7 +109,7 @@ def _note_other_run(out: Path, other: str, what: str) -> None:
 
 
 def _run_evaluate(args):
-    from .evaluate import evaluate_spec, l2p_text
+    from .evaluate import evaluate_spec, l2p_text, past_depth_notes
     from .io import check_output_dir, write_json_atomic, write_text_atomic
     from .model.cases import history
 
@@ -132,9 +132,7 @@ def _run_evaluate(args):
         for i in range(len(ev.cases)):
             write_text_atomic(hist / f"case_{i:02d}.csv", history(ev.cases, i).to_csv(index=False))
     status = EXIT_INFEASIBLE if args.check and doc["summary"]["failing"] else EXIT_OK
-    # the record's notes beyond the spec's (printed by _load) and the evaluation's: what the
-    # l2' mark means, when a case has it
-    past = [n for n in doc["notes"] if n not in spec.notes and n not in ev.notes]
+    past = past_depth_notes(doc["cases"], spec.depth)  # the spec's notes _load printed
     if args.json:
         for n in [*ev.notes, *past]:  # on stderr: stdout stays one JSON document ("notes")
             print("note:", n, file=sys.stderr)

@@ -75,10 +75,9 @@ class Evaluation:
         cases = [case_record(self.cases, i) for i in range(len(self.cases))]
         for c in cases:
             c["l2p_past_depth"] = past_depth(c, depth)
-        past = [past_depth_note(f"{num(depth)} mm")] if any(c["l2p_past_depth"] for c in cases) \
-            else []
         return {"support": self.support.record(), "depth_mm": depth, "cases": cases,
-                "summary": self.summary(), "notes": [*self.spec.notes, *self.notes, *past]}
+                "summary": self.summary(),
+                "notes": [*self.spec.notes, *self.notes, *past_depth_notes(cases, depth)]}
 
 
 def clearance_varies(cases) -> bool:
@@ -107,6 +106,13 @@ def past_depth_note(depth_text: str) -> str:
     """What the mark means, for a hole ``depth_text`` deep (console line, report caption)."""
     return (f"l2' past depth: the two-point contact lasts to the hole depth {depth_text}, and "
             f"l2' is where it would end in a deeper hole")
+
+
+def past_depth_notes(cases: list, depth: float) -> list[str]:
+    """[:func:`past_depth_note`] when a case record of ``cases`` is :func:`past_depth` in a hole
+    ``depth`` mm deep, else [] (evaluation.json's notes, the console, the report's caption)."""
+    return ([past_depth_note(f"{num(depth)} mm")] if any(past_depth(c, depth) for c in cases)
+            else [])
 
 
 def spec_support(spec: Spec) -> tuple[Support, list[str]]:

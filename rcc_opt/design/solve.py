@@ -551,9 +551,10 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
         # 70711 to 1.0904 N near 60000 and jumps past the kink, 1.649 N at 45471; that run
         # stayed at its start, and every other start ended at the valley's far end, 1.0962 N
         # at K_theta = 5000, L_g = 33.6 mm; now 1.0896 N; 400 fuzz designs unchanged)
-        mine = [i for i, _ in picked if feas[i]]
-        edge = _edge_starts(problem, sup, feas, corners, mine + best + levels + kt_levels, bar,
-                            worst, lg_rows=best + levels + kt_levels, all_rows=mine)
+        picked_rows = [i for i, _ in picked if feas[i]]
+        edge = _edge_starts(problem, sup, feas, corners,
+                            picked_rows + best + levels + kt_levels, bar, worst,
+                            lg_rows=best + levels + kt_levels, all_rows=picked_rows)
         grid += [(name, x) for name, x, _ in edge]
         if evaluated is not None:
             evaluated.update((name, r) for name, _, r in edge)
@@ -700,7 +701,10 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
         res2, row2 = None, {}
     w = np.where(m >= 0, w, np.inf)
     j = int(np.argmin(w))
-    if np.isfinite(w[j]) and w[j] >= bar * (1 - 1e-9):
+    if not np.isfinite(w[j]):
+        return []
+    name = "edge point"
+    if w[j] >= bar * (1 - 1e-9):
         # no sample beats the best start: a dip is a start all the same, the best sample more
         # than EDGE_DIP below its step's feasible grid support and within EDGE_REFINE of
         # ``bar``.  The step then falls from its grid support into a region no grid support
@@ -724,10 +728,6 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
             return []
         j = int(np.argmin(np.where(dip, w, np.inf)))
         name = "dip point"
-    elif np.isfinite(w[j]):
-        name = "edge point"
-    else:
-        return []
     n = len(sc)
     src, jj = (res, row[j]) if j < len(ends) * k else (res2, row2[j - len(ends) * k])
     return [(name, {v: float(pts[v][j]) for v in VARIABLES},

@@ -16,7 +16,7 @@ from .. import __version__
 from ..design.record import status_detail
 from ..design.seed import LG_FLOOR_MM
 from ..design.solve import cost_verb
-from ..evaluate import clearance_varies, l2p_text, past_depth, past_depth_note
+from ..evaluate import clearance_varies, l2p_text, past_depth_notes
 from . import figures as F
 from . import physics as P
 from .doc import Bullets, Drawing, Equation, Equations, Figure, Heading, Para, Table, Title
@@ -503,9 +503,8 @@ def evaluate_document(evaluation) -> list:
          fmt(c["lstar_mm"], "mm")]
         for k, c in enumerate(cases)], "Cases: contact sequence and two-point events "
                                        "(l2, l2' [23], [24], theta2 = cD/l2 [14], l* [82])"
-                                       + (f"; {past_depth_note(fmt(spec.depth, 'mm'))}"
-                                          if any(past_depth(c, spec.depth) for c in cases)
-                                          else "")))
+                                       + "".join(f"; {n}" for n in
+                                                 past_depth_notes(cases, spec.depth))))
     yn = lambda v: "yes" if v else "no"  # noqa: E731
     b.append(Table(["#", "peak F_z", "at", "peak normal force", "at", "chamfer crossed",
                     "wedging [49]", "wedging (cone)", "jamming", "wobble ok", "jamming angle",
