@@ -1203,3 +1203,108 @@ def test_every_step_of_a_picked_grid_point_is_sampled():
     assert 55000 < r.support["Kt"] < 65000 and r.support["Lg"] == pytest.approx(100.0)
     far = certify(r.problem, {"Kx": 1.0, "Kt": 5000.0, "Lg": 33.556})
     assert not violated(far.margins) and far.value > r.objective * 1.005
+
+
+# rich fuzz seed 107, case 11 (16 corner scenarios): of its 645 edge samples 491 meet the
+# constraints on the first pass at a worst value already EDGE_REFINE above the best start, no
+# sample beats that start, and where steps turn infeasible needs 24 of the 491 on all scenarios
+SETTLE_SPEC = """
+name = "settle"
+[peg]
+diameter = {min = "37.613603417063395 mm", max = "37.61846449542241 mm"}
+[hole]
+diameter = {min = "37.70060994919327 mm", max = "37.705471027552285 mm"}
+chamfer_width = "1.4503543595359774 mm"
+chamfer_angle = "33.842911293142166 deg"
+depth = "70.80032767048489 mm"
+[contact]
+friction = 0.28700939056967295
+[errors]
+lateral = "1.0400306631614222 mm"
+angular = "0.28133738802671077 deg"
+[payload]
+mass = "0.06252037008155865 kg"
+com_distance = "12.75053348742152 mm"
+orientation = "83.0167120585177 deg"
+""" + PAPER_BOUNDS
+
+
+@pytest.mark.parametrize("path", ["problems/design_uncertain.toml", SETTLE_SPEC])
+def test_the_bounded_edge_screen_gives_the_starts_of_evaluating_every_sample(path, monkeypatch):
+    """On more than SCREEN_SPLIT scenarios the edge samples already EDGE_REFINE above the best
+    start on the first pass are not evaluated on the rest (_bounded_screen, _settle): the
+    starts and the CaseResults that prime their runs are bitwise those of evaluating every
+    sample (the bound at inf), and samples were left open (and, on SETTLE_SPEC, settled)."""
+    import rcc_opt.design.solve as solve
+    from rcc_opt.design.problem import build_problem
+    from rcc_opt.spec import load_spec
+    from specs import assert_same_cases, spec_toml
+
+    spec = (load_spec(Path(__file__).resolve().parents[1] / path) if path.endswith(".toml")
+            else spec_toml(path))
+    pb = build_problem(spec)
+    seed = solve.run_seed(spec, pb).get("support_internal")
+    bounded, settle = solve._bounded_screen, solve._settle
+    seen = {"open": 0, "settled": 0}
+
+    def counting(problem, pts, sc, bound):
+        out = bounded(problem, pts, sc, bound)
+        seen["open"] += int(out[4].sum())
+        return out
+
+    def counting_settle(*args):
+        out = settle(*args)
+        seen["settled"] += 0 if out is None else len(out[1])
+        return out
+
+    monkeypatch.setattr(solve, "_bounded_screen", counting)
+    monkeypatch.setattr(solve, "_settle", counting_settle)
+    got: dict = {}
+    starts = solve.design_starts(pb, seed, None, got)
+    monkeypatch.setattr(solve, "_bounded_screen",
+                        lambda problem, pts, sc, bound: bounded(problem, pts, sc, np.inf))
+    full: dict = {}
+    assert starts == solve.design_starts(pb, seed, None, full)
+    assert got.keys() == full.keys() and {"edge point", "dip point"} & got.keys()
+    for name in got:
+        assert_same_cases(got[name], full[name], name)
+    assert seen["open"] > 0
+    assert seen["settled"] > 0 or path.endswith(".toml")
+
+
+def test_settled_steps_turn_infeasible_where_evaluating_every_sample_says(monkeypatch):
+    """_settle with _boundary_steps against the full truth, on random steps: the samples left
+    open (feasible on the first pass at a value thr or more) are evaluated where their
+    feasibility can move a step's first infeasible sample that decides its interval sampled
+    again, so which steps are sampled again, and from where, is what every sample's
+    evaluation gives.  Counting open samples feasible without _settle gives another answer
+    on some of these draws (checked below), so the test can fail."""
+    import rcc_opt.design.solve as solve
+
+    rng = np.random.default_rng(5)
+    k, n_steps, thr = 6, 5, 1.0
+    wrong_without = 0
+    for _ in range(400):
+        n = k * n_steps
+        m_true = np.where(rng.random(n) < 0.3, -rng.random(n), rng.random(n))
+        w_true = rng.uniform(0.3, 1.6, n)
+        # the first pass: margins no lower, values no higher (fewer scenarios)
+        m1 = m_true + np.where(rng.random(n) < 0.5, rng.random(n), 0.0)
+        w1 = w_true - np.where(rng.random(n) < 0.5, rng.uniform(0, 0.4, n), 0.0)
+        low = (m1 >= 0) & (w1 < thr)
+        unk = (m1 >= 0) & (w1 >= thr)
+        w, m = np.where(low, w_true, np.inf), np.where(low, m_true, m1)
+        start_values = rng.uniform(0.5, 1.5, n_steps)
+        far_ok = rng.random(n_steps) < 0.5
+        truth = solve._boundary_steps(w_true, m_true, start_values, far_ok, k, thr)
+        naive = solve._boundary_steps(w, m, start_values, far_ok, k, thr)
+        monkeypatch.setattr(solve, "_robust_eval", lambda problem, sub, sc: (
+            w_true[sub["Kx"].astype(int)], m_true[sub["Kx"].astype(int)], None))
+        pts = {v: np.arange(n, dtype=float) for v in ("Kx", "Kt", "Lg")}
+        solve._settle(None, pts, None, thr, start_values, far_ok, w, m, unk, k)
+        bad, cut = solve._boundary_steps(w, m, start_values, far_ok, k, thr)
+        assert np.array_equal(cut, truth[1])
+        assert np.array_equal(bad[cut], truth[0][cut])
+        wrong_without += not (np.array_equal(naive[1], truth[1])
+                              and np.array_equal(naive[0][truth[1]], truth[0][truth[1]]))
+    assert wrong_without > 0

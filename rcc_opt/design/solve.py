@@ -668,10 +668,17 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     k = EDGE_SAMPLES - 1  # samples per step
     frac = np.arange(1, EDGE_SAMPLES) / EDGE_SAMPLES
     pts = _step_points(sup, f, g, np.zeros(len(ends)), np.ones(len(ends)), frac)
-    # evaluated as the screen's grid (with its prefilter on more than SCREEN_SPLIT scenarios:
-    # design_uncertain's 345 samples x 32 scenarios took 41 ms, prefiltered 32 ms, the same
-    # verdicts and values); row: sample -> its block of res (every feasible sample has one)
-    w, m, res, row = _screen(problem, pts, [], sc)
+    # evaluated as the screen's grid, with its prefilter on more than SCREEN_SPLIT scenarios,
+    # and only the samples below ``thr`` there are evaluated on the rest (_bounded_screen): a
+    # sample is a start only below ``bar`` (an edge point) or ``thr`` (a dip point), and the
+    # others matter only by where a step turns infeasible, which is settled below where it
+    # counts (design_uncertain, 32 scenarios: of 465 samples 310 pass the prefilter and 13 of
+    # those lie below ``thr``)
+    thr = bar * (1 + EDGE_REFINE)
+    # (the argument needs thr >= bar, as for every objective, a force; else all are evaluated)
+    bound = thr if bar >= 0 else np.inf
+    w, m, res, row, unk = _bounded_screen(problem, pts, sc, bound)
+    found = np.where(m >= 0, w, np.inf) < bar * (1 - 1e-9)  # samples better than every start
     # each step's first infeasible sample (k: none) and the interval before it, from the last
     # feasible sample (or the grid support) to it (or the infeasible far end), sampled at its
     # sixteenths again: where the objective falls toward the infeasible side the best support
@@ -686,19 +693,20 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     # interval can improve on it by about one sample's change.  Each evaluation has a fixed
     # cost of a few ms, and the second one, where the first finds a start, a phase-1 run (in a
     # review's 199 fuzz designs it then ended bitwise where they did without it)
-    ok = (m >= 0).reshape(len(ends), k)
-    bad = np.where(ok.all(axis=1), k, np.argmin(ok, axis=1))
-    wk = np.where(m >= 0, w, np.inf).reshape(len(ends), k)
-    at = np.where(bad > 0, wk[np.arange(len(ends)), np.maximum(bad - 1, 0)], values[f])
-    cut = ((bad < k) | ~feas[g]) & (at < bar * (1 + EDGE_REFINE))
-    if cut.any() and not (wk < bar * (1 - 1e-9)).any():
+    settled = None if found.any() else _settle(problem, pts, sc, thr, values[f], feas[g],
+                                                w, m, unk, k)
+    bad, cut = _boundary_steps(w, m, values[f], feas[g], k, thr)
+    n = len(sc)
+    blocks = [(res, row)]  # sample index -> (results, block) of the evaluations on all of sc
+    if cut.any() and not found.any():
         lo, hi = bad[cut] / EDGE_SAMPLES, (bad[cut] + 1) / EDGE_SAMPLES
         p2 = _step_points(sup, f[cut], g[cut], lo, hi, frac)
-        w2, m2, res2, row2 = _screen(problem, p2, [], sc)
+        w2, m2, res2, row2, _ = _bounded_screen(problem, p2, sc, bound)
+        blocks.append((res2, {len(w) + i: j for i, j in row2.items()}))
         pts = {v: np.append(pts[v], p2[v]) for v in VARIABLES}
         w, m = np.append(w, w2), np.append(m, m2)
-    else:
-        res2, row2 = None, {}
+    if settled is not None:
+        blocks.append(settled)
     w = np.where(m >= 0, w, np.inf)
     j = int(np.argmin(w))
     if not np.isfinite(w[j]):
@@ -721,17 +729,63 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
         # run reuses them: it beats every start, and solving its NLPs anew cost design_paper and
         # design_uncertain 5 % for the same designs)
         ref = np.repeat(values[f], k)  # each sample's step's feasible grid support's value
-        if res2 is not None:
+        if len(w) > len(ends) * k:
             ref = np.append(ref, np.repeat(values[f[cut]], k))
-        dip = (w < ref * (1 - EDGE_DIP)) & (w < bar * (1 + EDGE_REFINE))
+        dip = (w < ref * (1 - EDGE_DIP)) & (w < thr)
         if not dip.any():
             return []
         j = int(np.argmin(np.where(dip, w, np.inf)))
         name = "dip point"
-    n = len(sc)
-    src, jj = (res, row[j]) if j < len(ends) * k else (res2, row2[j - len(ends) * k])
+    src, jj = next((r, rw[j]) for r, rw in blocks if j in rw)
     return [(name, {v: float(pts[v][j]) for v in VARIABLES},
              src.take(np.arange(jj * n, (jj + 1) * n)))]
+
+
+def _boundary_steps(w, m, start_values, far_ok, k: int, thr: float):
+    """Per step of k samples (worst values w and margins m, step-major; its grid support's
+    value start_values, its far end feasible if far_ok): the index of its first infeasible
+    sample (k: none), and whether _edge_starts samples the interval before it again: where it
+    has one or an infeasible far end, and the value before it (the sample's, or the grid
+    support's) is below thr.  A sample _bounded_screen left open counts as feasible (inf)."""
+    ok = (m >= 0).reshape(-1, k)
+    bad = np.where(ok.all(axis=1), k, np.argmin(ok, axis=1))
+    wk = np.where(m >= 0, w, np.inf).reshape(-1, k)
+    at = np.where(bad > 0, wk[np.arange(len(bad)), np.maximum(bad - 1, 0)], start_values)
+    return bad, ((bad < k) | ~far_ok) & (at < thr)
+
+
+def _settle(problem: RobustProblem, pts: dict, sc: Scenarios, thr: float, start_values,
+            far_ok, w, m, unk, k: int):
+    """Evaluate on all of ``sc`` the samples left open by :func:`_bounded_screen` (``unk``,
+    their values ``thr`` or more) whose feasibility can decide whether _edge_starts samples a
+    step's boundary interval again; w, m and unk are updated in place.  Returns (results, row)
+    of those samples, or None if there are none.
+
+    ``pts`` holds k samples per step, step-major; a step's grid support has the value
+    start_values[s], its far end is feasible if far_ok[s].  A step is sampled again where its
+    first infeasible sample c (k: none) has c < k or an infeasible far end, and the value
+    before it (sample c - 1's; the grid support's where c = 0) is below ``thr``.  The known
+    infeasible samples put c at or before the first of them, b, and an open sample before b
+    may be c.  Where no such candidate (nor b) has a value below ``thr`` before it, an open
+    sample's being ``thr`` or more, the verdict is the same whatever the open samples are, and
+    counting them feasible (as _edge_starts does) gives it; else the step's open samples
+    before b are evaluated, and its c is then exact."""
+    uk = unk.reshape(len(start_values), k)
+    b, _ = _boundary_steps(w, m, start_values, far_ok, k, thr)  # the first known infeasible
+    wk = np.where(m >= 0, w, np.inf).reshape(len(start_values), k)
+    need = []
+    for s in np.flatnonzero(uk.any(axis=1)):
+        cands = [c for c in range(b[s]) if uk[s, c]]
+        if cands and any((c < k or not far_ok[s])
+                         and (start_values[s] if c == 0 else wk[s, c - 1]) < thr
+                         for c in cands + [b[s]]):
+            need += [s * k + c for c in cands]
+    if not need:
+        return None
+    idx = np.array(need)
+    w[idx], m[idx], res = _robust_eval(problem, {v: pts[v][idx] for v in VARIABLES}, sc)
+    unk[idx] = False
+    return res, {int(i): j for j, i in enumerate(idx)}
 
 
 def _step_points(sup: dict, f, g, lo, hi, frac) -> dict:
@@ -787,12 +841,8 @@ def _screen(problem: RobustProblem, sup: dict, extra: list, sc: Scenarios):
         row.update({("start", j): len(idx) + j for j in range(len(extra))})
         return w[:len(idx)], m[:len(idx)], res, row
 
-    first = None
-    if len(sc) > SCREEN_SPLIT:
-        tight = min(problem.radii, key=lambda rR: rR[1] - rR[0])
-        first = np.flatnonzero((sc.mu == max(problem.mu)) & (sc.r == tight[0])
-                               & (sc.R == tight[1]))
-    if first is not None and 0 < len(first) < len(sc):
+    first = _first_scenarios(problem, sc)
+    if first is not None:
         _, m1, _ = _robust_eval(problem, sup, sc.take(first))
         keep = np.flatnonzero(m1 >= 0)
         w2, m2, res, row = on_all(keep)
@@ -801,6 +851,43 @@ def _screen(problem: RobustProblem, sup: dict, extra: list, sc: Scenarios):
             worst[keep], marg[keep] = w2, m2
             return worst, marg, res, row
     return on_all(np.arange(n))
+
+
+def _first_scenarios(problem: RobustProblem, sc: Scenarios):
+    """Indices into ``sc`` of the scenarios the screen's first pass evaluates (at the largest
+    friction and the smallest clearance, see :func:`_screen`), or None where ``sc`` has at most
+    SCREEN_SPLIT scenarios or those are all of ``sc`` or none of it."""
+    if len(sc) <= SCREEN_SPLIT:
+        return None
+    tight = min(problem.radii, key=lambda rR: rR[1] - rR[0])
+    first = np.flatnonzero((sc.mu == max(problem.mu)) & (sc.r == tight[0]) & (sc.R == tight[1]))
+    return first if 0 < len(first) < len(sc) else None
+
+
+def _bounded_screen(problem: RobustProblem, pts: dict, sc: Scenarios, bound: float):
+    """:func:`_screen` of the supports ``pts`` on ``sc`` for a caller that needs the worst value
+    only below ``bound``: a support that meets the constraints on the first pass's scenarios
+    with a worst value there of ``bound`` or more is not evaluated on the others.  Its worst on
+    ``sc`` is then ``bound`` or more too (a maximum over more scenarios), but its feasibility
+    is unknown.
+
+    Returns (worst, margin, results, row, open): as :func:`_screen`'s, except that for a
+    support marked in ``open`` worst is inf and margin its first pass's (>= 0); ``row`` maps
+    the supports evaluated on all of ``sc`` to their blocks of ``results`` (None if there are
+    none).  Without a first pass (:func:`_first_scenarios`) every support is evaluated."""
+    n = len(pts["Kx"])
+    first = _first_scenarios(problem, sc)
+    if first is None:
+        w, m, res = _robust_eval(problem, pts, sc)
+        return w, m, res, {i: i for i in range(n)}, np.zeros(n, bool)
+    w1, m1, _ = _robust_eval(problem, pts, sc.take(first))
+    low = np.flatnonzero((m1 >= 0) & (w1 < bound))
+    worst, marg = np.full(n, np.inf), m1.copy()
+    res, row = None, {}
+    if len(low):
+        worst[low], marg[low], res = _robust_eval(problem, {v: pts[v][low] for v in VARIABLES}, sc)
+        row = {int(i): j for j, i in enumerate(low)}
+    return worst, marg, res, row, (m1 >= 0) & (w1 >= bound)
 
 
 def _level_best(sup: dict, order, feas, v: str) -> list[int]:
