@@ -234,6 +234,53 @@ def test_infeasible_verdict_judges_the_reached_designs_on_the_box_scenarios_foun
     assert n == 0
 
 
+# rich seed 311, case 12 (K_theta fixed): the peg wedges inside the error box, at no corner;
+# the phase-1 designs are feasible on the corners, and the verdict was "failed: certification
+# found violations: no_wedging by 0.08611 mm"
+INTERIOR_WEDGE_SPEC = """
+name = "interior_wedge"
+[peg]
+diameter = "24.15949308402408 mm"
+[hole]
+diameter = "24.16310145915248 mm"
+chamfer_width = "0.44955626202788457 mm"
+chamfer_angle = "33.64280480881862 deg"
+depth = "31.583173863189188 mm"
+[contact]
+friction = 0.14225696548340447
+[errors]
+lateral = "0.3811290438513808 mm"
+angular = "0.013930181601763673 deg"
+[support]
+lateral_stiffness = {min = "1 N/mm", max = "100 N/mm"}
+angular_stiffness = "325053.5140005801 N*mm/rad"
+compliance_center = {min = "0 mm", max = "100 mm"}
+[machine]
+max_insertion_force = "100 N"
+force_direction_error = "4.14973787177141 deg"
+[payload]
+mass = "0.47608854225681496 kg"
+com_distance = "58.37032997837195 mm"
+orientation = "84.097220241044 deg"
+"""
+
+
+def test_a_spec_feasible_on_the_corners_only_is_infeasible_not_failed():
+    """Where the designs feasible on the corners are infeasible on the box scenarios the runs
+    found, and the restoration screen finds no support feasible there, the verdict is
+    infeasible, naming the constraint; a dense check agrees: no support of a 40 x 41 grid over
+    (K_x, L_g) is feasible on a 21 x 21 grid of the box, while 4 are on the corners."""
+    r = design_toml(INTERIOR_WEDGE_SPEC)
+    assert r.status == "infeasible" and r.support is None, r.message
+    assert "still violates no_wedging by" in r.message, r.message
+    pb = r.problem
+    kx, lg = np.meshgrid(np.geomspace(1, 100, 40), np.linspace(0, 100, 41), indexing="ij")
+    sup = {"Kx": kx.ravel(), "Kt": np.full(kx.size, pb.bounds["Kt"][0]), "Lg": lg.ravel()}
+    assert (robust_value(pb, sup, pb.corner_scenarios())[1] >= 0).any()
+    _, m = robust_value(pb, sup, pb.grid_scenarios(21))
+    assert not (m >= 0).any()
+
+
 # rich seed 4, case 83: theta0 = 3.7 deg against c = 0.0046 and mu = 0.054 (theta0/mu = 1.2).
 # The closed forms had certified 202 N at a support where the peg tilts beyond theta_m; the
 # exact geometry at that worst case met an unnamed contact pair (the far corner still on the
