@@ -234,51 +234,46 @@ def test_infeasible_verdict_judges_the_reached_designs_on_the_box_scenarios_foun
     assert n == 0
 
 
-# rich seed 311, case 12 (K_theta fixed): the peg wedges inside the error box, at no corner;
-# the phase-1 designs are feasible on the corners, and the verdict was "failed: certification
-# found violations: no_wedging by 0.08611 mm"
-INTERIOR_WEDGE_SPEC = """
-name = "interior_wedge"
+# rich seed 461, case 11 (a review's): the feasible region is thin (no support of a 25^3 grid is
+# feasible on a 9 x 9 box grid), the runs' designs are feasible on the corners but not on the
+# box, and no design the search reaches certifies, while the support below does (28.97 N).  A
+# verdict rule that called "infeasible" what no support of the 15^3 screen meets on the box
+# scenarios found said infeasible here: the search failed, and the status must say so
+THIN_FEASIBLE_SPEC = """
+name = "thin_feasible"
 [peg]
-diameter = "24.15949308402408 mm"
+diameter = "31.16507860707193 mm"
 [hole]
-diameter = "24.16310145915248 mm"
-chamfer_width = "0.44955626202788457 mm"
-chamfer_angle = "33.64280480881862 deg"
-depth = "31.583173863189188 mm"
+diameter = "31.21985619871015 mm"
+chamfer_width = "0.5035464625204881 mm"
+chamfer_angle = "33.73768713385519 deg"
+depth = "88.42647269556312 mm"
 [contact]
-friction = 0.14225696548340447
+friction = {min = 0.11940170651024735, max = 0.15119424005717458}
 [errors]
-lateral = "0.3811290438513808 mm"
-angular = "0.013930181601763673 deg"
-[support]
-lateral_stiffness = {min = "1 N/mm", max = "100 N/mm"}
-angular_stiffness = "325053.5140005801 N*mm/rad"
-compliance_center = {min = "0 mm", max = "100 mm"}
-[machine]
-max_insertion_force = "100 N"
-force_direction_error = "4.14973787177141 deg"
+lateral = "0.4167432204340993 mm"
+angular = "0.16686561894338198 deg"
+""" + PAPER_BOUNDS + """\
+force_direction_error = "7.235021072435153 deg"
 [payload]
-mass = "0.47608854225681496 kg"
-com_distance = "58.37032997837195 mm"
-orientation = "84.097220241044 deg"
+mass = "0.9380259711763796 kg"
+com_distance = "21.952518591855245 mm"
+orientation = "154.68675381852196 deg"
+[limits]
+max_contact_force = "29.367353931062826 N"
 """
 
 
-def test_a_spec_feasible_on_the_corners_only_is_infeasible_not_failed():
-    """Where the designs feasible on the corners are infeasible on the box scenarios the runs
-    found, and the restoration screen finds no support feasible there, the verdict is
-    infeasible, naming the constraint; a dense check agrees: no support of a 40 x 41 grid over
-    (K_x, L_g) is feasible on a 21 x 21 grid of the box, while 4 are on the corners."""
-    r = design_toml(INTERIOR_WEDGE_SPEC)
-    assert r.status == "infeasible" and r.support is None, r.message
-    assert "still violates no_wedging by" in r.message, r.message
-    pb = r.problem
-    kx, lg = np.meshgrid(np.geomspace(1, 100, 40), np.linspace(0, 100, 41), indexing="ij")
-    sup = {"Kx": kx.ravel(), "Kt": np.full(kx.size, pb.bounds["Kt"][0]), "Lg": lg.ravel()}
-    assert (robust_value(pb, sup, pb.corner_scenarios())[1] >= 0).any()
-    _, m = robust_value(pb, sup, pb.grid_scenarios(21))
-    assert not (m >= 0).any()
+def test_a_thin_feasible_region_the_search_misses_is_failed_not_infeasible():
+    """A spec that has a certified support is never called infeasible: where the search finds
+    none, its status is failed."""
+    r = design_toml(THIN_FEASIBLE_SPEC)
+    x = {"Kx": 20.77272617869219, "Kt": 27333.30700726026, "Lg": 24.420787241723854}
+    cert = certify(r.problem, x, 41)
+    assert not violated(cert.margins) and cert.value < 29.0, cert.margins
+    assert r.status != "infeasible", r.message
+    if r.status == "optimal":  # a future search that finds the thin region
+        assert r.objective <= cert.value * (1 + 1e-6)
 
 
 # rich seed 4, case 83: theta0 = 3.7 deg against c = 0.0046 and mu = 0.054 (theta0/mu = 1.2).

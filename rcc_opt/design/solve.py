@@ -1081,7 +1081,6 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
     # certifies a design.
     aug, done_runs = corners, 0
     corner_feasible = any(not p[0] for p in phase1)  # some design feasible on the corners
-    screened_out = False  # the last restoration screen found no support feasible on aug
     for rnd in range(1, RESTORE_ROUNDS + 1):
         if best is not None and best[0]:
             break
@@ -1094,7 +1093,6 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         picks = _screen_starts(problem, aug, [x for x, _ in tried], rnd)
         corner_feasible |= bool(picks)  # aug holds the corners
         if not picks:
-            screened_out = True
             break
         for name, x1 in picks:
             best, done = _phase2(problem, x1, aug, log, n_grid, name, best, tried)
@@ -1107,30 +1105,15 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
     # "failed" instead of "infeasible").  The verdict rests on the phase-1 results and the
     # restoration screen (tests/test_design_fuzzed.py)
     reached = [out[0] for _, out in tried if out[0] is not None]
-    if screened_out and corner_feasible:
-        # the designs feasible on the corners judged again on aug, the corners and the box
-        # scenarios the runs found: where none is feasible there either, and the restoration
-        # screen on aug found no support, the evidence is the corners' kind on more scenarios
-        # of the box (a support infeasible on some scenarios is infeasible on the box), and the
-        # verdict is "infeasible".  Rich fuzz seed 311, case 12: a wedge inside the error box,
-        # at no corner; the phase-1 designs were feasible on the corners and the verdict was
-        # "failed: certification found violations: no_wedging by 0.08611 mm", while no support
-        # of a 40 x 41 grid over (K_x, L_g) is feasible on a 21 x 21 grid of the box (the least
-        # violated misses no_wedging by 0.067 mm) and brute force certifies none
-        xs = [p[3] for p in phase1] + [x for x, _ in tried]
-        _, m = robust_value(problem, {v: np.array([x[v] for x in xs]) for v in VARIABLES}, aug)
-        corner_feasible = bool((m >= 0).any())
-        reached += [p[3] for p in phase1]
     elapsed = time.perf_counter() - t0
     if best is None:
         return _infeasible(problem, seed, log, elapsed, starts, also=reached, scenarios=aug)
     if violated(best[2].margins) and not corner_feasible:
         # no start and no support of the restoration screen is feasible even on the corner
-        # scenarios (or on aug, above), and no design found passes the certification: the
-        # spec is reported infeasible with the constraint nearest to satisfiable, not as a
-        # solver failure (a search result, not a proof; the message says "found").  Where
-        # some design was feasible on those scenarios the search failed, and the status says
-        # so ("failed").
+        # scenarios, and no design found passes the certification: the spec is reported
+        # infeasible with the constraint nearest to satisfiable, not as a solver failure (a
+        # search result, not a proof; the message says "found").  Where some design was
+        # feasible on the corners the search failed, and the status says so ("failed").
         return _infeasible(problem, seed, log, elapsed, starts, also=reached, scenarios=aug)
     good, (xn, sol, sc, w, info), cert = best
     if info.get("not_converged") and not _same_support(problem, sol.support, xn):
@@ -1268,8 +1251,7 @@ def sensitivities(problem: RobustProblem, sol, sc: Scenarios) -> list:
 
 
 def _infeasible(problem, seed, log, elapsed, starts, also=(), scenarios=None) -> DesignResult:
-    """No design found passes the certification and none is feasible even on the corners (or
-    on the corners and the box scenarios found, ``scenarios``):
+    """No design found passes the certification and none is feasible even on the corners:
     report the constraint nearest to satisfiable at the least-violated support of the
     restoration grid and of ``also`` (designs the search reached), on ``scenarios`` (the
     corners and the scenarios the search added; default the corners)."""
