@@ -1276,7 +1276,10 @@ def test_the_bounded_edge_screen_gives_the_starts_of_evaluating_every_sample(pat
     """On more than SCREEN_SPLIT scenarios the edge samples already EDGE_REFINE above the best
     start on the first pass are not evaluated on the rest (_bounded_screen, _settle): the
     starts and the CaseResults that prime their runs are bitwise those of evaluating every
-    sample (the bound at inf), and samples were left open (and, on SETTLE_SPEC, settled)."""
+    sample on every scenario, and samples were left open (and, on SETTLE_SPEC, settled).
+    Each bounded screen's values and margins are those of that full evaluation where it
+    evaluated a sample, infeasible where it ruled one out, and at least its bound where it
+    left one open."""
     import rcc_opt.design.solve as solve
     from rcc_opt.design.problem import build_problem
     from rcc_opt.spec import load_spec
@@ -1291,8 +1294,19 @@ def test_the_bounded_edge_screen_gives_the_starts_of_evaluating_every_sample(pat
 
     def counting(problem, pts, sc, bound):
         out = bounded(problem, pts, sc, bound)
-        seen["open"] += int(out[4].sum())
+        w, m, _, row, unk = out
+        seen["open"] += int(unk.sum())
+        wf, mf, _ = solve._robust_eval(problem, pts, sc)
+        done = np.zeros(len(w), bool)
+        done[list(row)] = True
+        assert np.array_equal(w[done], wf[done]) and np.array_equal(m[done], mf[done])
+        assert (m[~done & ~unk] < 0).all() and (mf[~done & ~unk] < 0).all()
+        assert (wf[unk] >= bound).all()
         return out
+
+    def every(problem, pts, sc, bound):  # every sample on every scenario
+        w, m, res = solve._robust_eval(problem, pts, sc)
+        return w, m, res, {i: i for i in range(len(w))}, np.zeros(len(w), bool)
 
     def counting_settle(*args):
         out = settle(*args)
@@ -1303,8 +1317,7 @@ def test_the_bounded_edge_screen_gives_the_starts_of_evaluating_every_sample(pat
     monkeypatch.setattr(solve, "_settle", counting_settle)
     got: dict = {}
     starts = solve.design_starts(pb, seed, None, got)
-    monkeypatch.setattr(solve, "_bounded_screen",
-                        lambda problem, pts, sc, bound: bounded(problem, pts, sc, np.inf))
+    monkeypatch.setattr(solve, "_bounded_screen", every)
     full: dict = {}
     assert starts == solve.design_starts(pb, seed, None, full)
     assert got.keys() == full.keys() and {"edge point", "dip point"} & got.keys()
@@ -1350,3 +1363,50 @@ def test_settled_steps_turn_infeasible_where_evaluating_every_sample_says(monkey
         wrong_without += not (np.array_equal(naive[1], truth[1])
                               and np.array_equal(naive[0][truth[1]], truth[0][truth[1]]))
     assert wrong_without > 0
+
+
+def test_boundary_steps_find_each_steps_first_infeasible_sample_and_its_refined_interval():
+    """_boundary_steps on hand-made steps of 4 samples (thr 2.5): the first infeasible sample,
+    and a refined interval where there is one (or an infeasible far end) and the value before
+    it, the sample's or, at the first sample, the grid support's, is below thr."""
+    from rcc_opt.design.solve import _boundary_steps
+
+    ok, no = 1.0, -1.0
+    m = np.array([[ok, ok, no, ok],   # infeasible at 2, 2.0 before it: refined
+                  [no, ok, ok, ok],   # infeasible at 0: the grid support's 2.0 decides
+                  [ok, ok, ok, ok],   # no infeasible sample, far end feasible: none
+                  [ok, ok, ok, ok],   # none, but the far end is infeasible: 2.4 before it
+                  [ok, no, ok, ok]])  # infeasible at 1, 3.0 before it: not below thr
+    w = np.array([[1.0, 2.0, 3.0, 4.0], [9.0, 1.0, 1.0, 1.0], [1.0, 1.0, 1.0, 1.0],
+                  [3.0, 3.0, 3.0, 2.4], [3.0, 1.0, 1.0, 1.0]])
+    start = np.array([5.0, 2.0, 1.0, 1.0, 1.0])
+    far_ok = np.array([True, True, True, False, True])
+    bad, cut = _boundary_steps(w.ravel(), m.ravel(), start, far_ok, 4, 2.5)
+    assert bad.tolist() == [2, 0, 4, 4, 1]
+    assert cut.tolist() == [True, True, False, True, False]
+
+
+def test_bounded_screen_evaluates_on_every_scenario_only_what_lies_below_its_bound(monkeypatch):
+    """_bounded_screen with a stand-in evaluation (one first-pass scenario of four): a sample
+    feasible there below the bound gets its values and margins on all four, one infeasible
+    there keeps its first-pass margin, and one feasible there at the bound or above is left
+    open (inf) with its first-pass margin."""
+    import rcc_opt.design.solve as solve
+    from rcc_opt.design.problem import Scenarios
+
+    w1, m1 = np.array([1.0, 3.0, 1.0, 1.0, 2.0, 5.0]), np.array([1.0, 1.0, -1.0, 1.0, 1.0, 1.0])
+    wf, mf = np.array([1.5, 4.0, 2.0, 1.2, 2.5, 6.0]), np.array([0.5, 1.0, -2.0, -0.1, 0.2, 0.3])
+
+    def fake(problem, sub, sc):
+        i = sub["Kx"].astype(int)
+        return (w1[i], m1[i], None) if len(sc) == 1 else (wf[i], mf[i], "all")
+
+    monkeypatch.setattr(solve, "_first_scenarios", lambda problem, sc: np.array([0]))
+    monkeypatch.setattr(solve, "_robust_eval", fake)
+    pts = {v: np.arange(6, dtype=float) for v in ("Kx", "Kt", "Lg")}
+    sc = Scenarios(*(np.arange(4.0) for _ in range(5)))
+    w, m, res, row, unk = solve._bounded_screen(None, pts, sc, 2.0)
+    assert w.tolist() == [1.5, np.inf, np.inf, 1.2, np.inf, np.inf]
+    assert m.tolist() == [0.5, 1.0, -1.0, -0.1, 1.0, 1.0]
+    assert unk.tolist() == [False, True, False, False, True, True]
+    assert row == {0: 0, 3: 1} and res == "all"
