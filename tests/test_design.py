@@ -433,7 +433,8 @@ def test_the_screen_gives_each_start_its_own_evaluation(name):
     assert [n for n, _ in starts][:3] == ["warm start", "seed", "bound midpoint"]
     # (an edge point, where one is found, is primed from the evaluation that found it)
     assert set(evaluated) == {n for n, _ in starts}
-    assert len(starts) == 5 + sum(n in ("edge point", "dip point") for n, _ in starts)
+    assert len(starts) == 5 + sum(n in ("edge point", "dip point", "boundary point")
+                                  for n, _ in starts)
     sc = pb.corner_scenarios()
     for n, x in starts:
         assert_same_cases(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], sc), evaluated[n], n)

@@ -1128,12 +1128,14 @@ def test_a_dip_below_its_grid_support_is_an_edge_start_that_solves_its_own_nlps(
     K_theta 19000 N mm/rad and L_g 43 mm against the wedging limit, lies inside a grid cell.
     No edge sample beats the starts, but the one at (K_theta 26184, L_g 33.3 mm), 2.924 N on the
     corners, dips 5.2 % below its step's grid support (3.085 N) and leads there.  Both parts are
-    needed: without the dip rule there is no edge start, and with the NLP solution of the grid
-    support's run (the same NLP) the edge run ends where that run did."""
+    needed: without the dip rule (and the boundary start, whose run reaches the basin as well)
+    there is no edge start, and with the NLP solution of the grid support's run (the same NLP)
+    the edge run ends where that run did."""
     import rcc_opt.design.solve as S
 
     _against_wedging(DIP_SPEC, 2.8675, "dip point", (17000, 21000), (40, 45))
     at_zero = 2.9157 * (1 + 1e-4)
+    monkeypatch.setattr(S, "EDGE_BOUNDARY", 0.0)  # no boundary point: the dip alone
     with monkeypatch.context() as mp:
         mp.setattr(S, "EDGE_DIP", 1.0)  # no sample is a dip
         r1 = design_toml(DIP_SPEC)
@@ -1410,3 +1412,40 @@ def test_bounded_screen_evaluates_on_every_scenario_only_what_lies_below_its_bou
     assert m.tolist() == [0.5, 1.0, -1.0, -0.1, 1.0, 1.0]
     assert unk.tolist() == [False, True, False, False, True, True]
     assert row == {0: 0, 3: 1} and res == "all"
+
+
+# rich seed 347, case 28: the least worst-case peak insertion force lies against the wedging
+# limit in a valley that crosses the start screen's cell K_theta 12070-29240 N mm/rad, L_g
+# 16.7-33.3 mm diagonally
+BOUNDARY_SPEC = """
+name = "boundary_valley"
+[peg]
+diameter = "18.523225629010316 mm"
+[hole]
+diameter = "18.54568429009735 mm"
+chamfer_width = "2.178000209717588 mm"
+chamfer_angle = "28.897282156684952 deg"
+depth = "36.29466987998034 mm"
+[contact]
+friction = 0.1507615524134424
+[errors]
+lateral = "1.4626475659913065 mm"
+angular = "0.33007199964664985 deg"
+[objective]
+minimize = "peak_insertion_force"
+[limits]
+max_contact_force = "63.06652179588719 N"
+""" + PAPER_BOUNDS
+
+
+def test_a_valley_along_the_wedging_limit_across_a_grid_cell_is_reached(monkeypatch):
+    """Every start ended at L_g = 0 (3.9187 N, 1.24 % above brute force's 3.8707 N); no edge
+    sample beats them and the dip start's run ends there too, but the boundary sample at
+    (K_theta 12091, L_g 23.6 mm), 0.28 % above them on the corners, leads down the valley.
+    Without the boundary start (EDGE_BOUNDARY 0) the design stays at L_g = 0."""
+    import rcc_opt.design.solve as S
+
+    _against_wedging(BOUNDARY_SPEC, 3.8707, "boundary point", (15000, 19000), (29, 34))
+    monkeypatch.setattr(S, "EDGE_BOUNDARY", 0.0)
+    r = design_toml(BOUNDARY_SPEC)
+    assert r.objective > 3.9186 and r.support["Lg"] < 1e-6, (r.objective, r.support)

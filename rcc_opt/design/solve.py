@@ -496,7 +496,9 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     feasible grid point of an L_g or a K_theta level, to an infeasible neighbour (and, for the
     picked, any neighbour; for the others, any L_g neighbour) holds a support better than
     every start before it, that support, else possibly a dip below its step's grid point
-    ("dip point", :func:`_edge_starts`).  A warm start is moved onto the support bounds first.
+    ("dip point") and a sample on the feasible region's boundary near the best start's value
+    ("boundary point", :func:`_edge_starts`).  A warm start is moved onto the support bounds
+    first.
 
     evaluated: if given, filled with start name -> CaseResults of that start on the corner
     scenarios.  The named starts are evaluated in the screen's vectorised call, and each run's
@@ -604,13 +606,17 @@ EDGE_REFINE = 0.05
 # feasible grid support, and within EDGE_REFINE of that best, is a start, "dip point" (see
 # _edge_starts)
 EDGE_DIP = 0.01
+# where no sample beats the best start, the best sample of a step's interval sampled again that
+# has an infeasible neighbour there and lies at most this much (relative) above that best is a
+# start too, "boundary point" (see _edge_starts)
+EDGE_BOUNDARY = 0.005
 
 
 def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: list,
                  bar: float, values, lg_rows: list = (),
                  all_rows: list = ()) -> list[tuple[str, dict, object]]:
     """One more start (its name, "edge point" or "dip point", the support and its CaseResults
-    on ``sc``, for RobustProblem.prime) between the
+    on ``sc``, for RobustProblem.prime; and possibly a "boundary point") between the
     screen's picked grid supports (grid indices ``rows`` of ``sup``, feasibility ``feas`` on
     ``sc`` from :func:`_screen`, worst values ``values``) and their infeasible grid neighbours,
     or, for the supports in ``lg_rows``, their L_g neighbours, and for those in ``all_rows``
@@ -641,7 +647,9 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     a step before its first infeasible sample is sampled again (see the comment below; a step
     infeasible at its first sample is judged by its grid support's value in ``values``), and
     where still none does, the best sample more than EDGE_DIP below its step's grid support (a
-    dip) within EDGE_REFINE of ``bar`` is the start, "dip point" (see the comment there)."""
+    dip) within EDGE_REFINE of ``bar`` is the start, "dip point" (see the comment there); and
+    the best sample of those intervals next to an infeasible one within EDGE_BOUNDARY of
+    ``bar``, "boundary point", is one more (see the comment there): up to two starts then."""
     if not feas.any() or not rows or (feas.all() and not lg_rows and not all_rows):
         return []
     axes = [np.unique(sup[v]) for v in VARIABLES]
@@ -698,11 +706,30 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
     bad, cut = _boundary_steps(w, m, values[f], feas[g], k, thr)
     n = len(sc)
     blocks = [(res, row)]  # sample index -> (results, block) of the evaluations on all of sc
+    boundary = None
     if cut.any() and not found.any():
         lo, hi = bad[cut] / EDGE_SAMPLES, (bad[cut] + 1) / EDGE_SAMPLES
         p2 = _step_points(sup, f[cut], g[cut], lo, hi, frac)
         w2, m2, res2, row2, _ = _bounded_screen(problem, p2, sc, bound)
         blocks.append((res2, {len(w) + i: j for i, j in row2.items()}))
+        # a sample of this interval next to an infeasible one (the next sample, or for the last
+        # the step's first infeasible sample or its infeasible far end) lies on the feasible
+        # region's boundary: a constrained optimum's valley can run along it across a grid
+        # cell, between the steps, and a run started on it follows it down, while a run from a
+        # grid support jumps to another basin.  Rich fuzz seed 347, case 28 (peak insertion
+        # force, against the wedging limit): every start ended at L_g = 0, 3.9187 N, 1.24 % above
+        # brute force's 3.8707 N at K_theta 16907 N mm/rad, L_g 31.6 mm; no sample beats the
+        # starts and none dips 1 % below its grid support, but the boundary sample at (12091,
+        # 23.6 mm), 3.9297 N on the corners (0.28 % above), leads to 3.8697 N.  Over 400 fuzz
+        # specs a boundary start was added to 24 (a phase-1 run each), and one design changed,
+        # 0.033 % lower.  Within EDGE_BOUNDARY of ``bar`` only: a start no better than the
+        # others costs a run, and one far above rarely ends lower.  Its run is a dip's (_design)
+        near = (m2 >= 0) & (w2 < bar * (1 + EDGE_BOUNDARY))
+        nxt = np.concatenate([(m2 < 0).reshape(-1, k)[:, 1:],
+                              np.ones((int(cut.sum()), 1), bool)], axis=1).ravel()
+        cand = np.flatnonzero(near & nxt)
+        if len(cand):
+            boundary = len(w) + int(cand[np.argmin(w2[cand])])
         pts = {v: np.append(pts[v], p2[v]) for v in VARIABLES}
         w, m = np.append(w, w2), np.append(m, m2)
     if settled is not None:
@@ -732,13 +759,18 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
         if len(w) > len(ends) * k:
             ref = np.append(ref, np.repeat(values[f[cut]], k))
         dip = (w < ref * (1 - EDGE_DIP)) & (w < thr)
-        if not dip.any():
-            return []
-        j = int(np.argmin(np.where(dip, w, np.inf)))
+        j = int(np.argmin(np.where(dip, w, np.inf))) if dip.any() else None
         name = "dip point"
-    src, jj = next((r, rw[j]) for r, rw in blocks if j in rw)
-    return [(name, {v: float(pts[v][j]) for v in VARIABLES},
-             src.take(np.arange(jj * n, (jj + 1) * n)))]
+    picks = [] if j is None else [(name, j)]
+    if boundary is not None and boundary != j and name != "edge point":
+        picks.append(("boundary point", boundary))
+
+    def start(name: str, j: int):
+        src, jj = next((r, rw[j]) for r, rw in blocks if j in rw)
+        return (name, {v: float(pts[v][j]) for v in VARIABLES},
+                src.take(np.arange(jj * n, (jj + 1) * n)))
+
+    return [start(name, j) for name, j in picks]
 
 
 def _boundary_steps(w, m, start_values, far_ok, k: int, thr: float):
@@ -1049,7 +1081,8 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         # is its path (a run retraced from another's point would take that run's NLP
         # solutions; on 35 fuzz specs with a dip, 5 dip runs joined such a path, and running
         # them on changed none of those designs)
-        dip = name == "dip point"
+        dip = name in ("dip point", "boundary point")  # a boundary point's run too (its
+        # joined path on rich seed 347, case 28 ended at L_g = 0, its own at the optimum)
         xn, sol, sc, w, info = _exchange(problem, start, corners, log, None, max_outer=8,
                                          paths=None if dip else paths, reuse=not dip)
         if xn is None:
