@@ -274,6 +274,63 @@ def test_a_thin_feasible_region_the_search_misses_is_failed_not_infeasible():
     assert r.status != "infeasible", r.message
     if r.status == "optimal":  # a future search that finds the thin region
         assert r.objective <= cert.value * (1 + 1e-6)
+        return
+    # the failed message's hint: narrower support bounds around a candidate find it
+    assert "or feasible only in a region too thin for the search" in r.message, r.message
+    narrow = THIN_FEASIBLE_SPEC.replace(PAPER_BOUNDS, PAPER_BOUNDS.replace(
+        '{min = "1 N/mm", max = "100 N/mm"}', '{min = "10 N/mm", max = "40 N/mm"}').replace(
+        '{min = "5000 N*mm/rad", max = "1000000 N*mm/rad"}',
+        '{min = "15000 N*mm/rad", max = "50000 N*mm/rad"}').replace(
+        '{min = "0 mm", max = "100 mm"}', '{min = "10 mm", max = "40 mm"}'))
+    assert narrow != THIN_FEASIBLE_SPEC
+    r2 = design_toml(narrow)
+    assert r2.status == "optimal" and r2.objective <= cert.value, (r2.status, r2.objective)
+
+
+# rich seed 311, case 12 (K_theta fixed): the peg wedges inside the error box, at no corner; a
+# run's design is feasible on the corners, and no support of the restoration screen meets the
+# scenarios found: "failed", with that evidence in the message
+INTERIOR_WEDGE_SPEC = """
+name = "interior_wedge"
+[peg]
+diameter = "24.15949308402408 mm"
+[hole]
+diameter = "24.16310145915248 mm"
+chamfer_width = "0.44955626202788457 mm"
+chamfer_angle = "33.64280480881862 deg"
+depth = "31.583173863189188 mm"
+[contact]
+friction = 0.14225696548340447
+[errors]
+lateral = "0.3811290438513808 mm"
+angular = "0.013930181601763673 deg"
+[support]
+lateral_stiffness = {min = "1 N/mm", max = "100 N/mm"}
+angular_stiffness = "325053.5140005801 N*mm/rad"
+compliance_center = {min = "0 mm", max = "100 mm"}
+[machine]
+max_insertion_force = "100 N"
+force_direction_error = "4.14973787177141 deg"
+[payload]
+mass = "0.47608854225681496 kg"
+com_distance = "58.37032997837195 mm"
+orientation = "84.097220241044 deg"
+"""
+
+
+def test_a_spec_feasible_on_the_corners_only_fails_saying_it_may_be_infeasible():
+    """The message gives the violation and the screen's evidence; a dense check agrees that no
+    support is feasible on the box: none of a 40 x 41 grid over (K_x, L_g) on a 21 x 21 grid
+    of the box, while 4 are on the corners."""
+    r = design_toml(INTERIOR_WEDGE_SPEC)
+    assert r.status == "failed", r.message
+    assert r.message.startswith("certification found violations: no_wedging by"), r.message
+    assert "the spec may be infeasible inside the error box" in r.message, r.message
+    pb = r.problem
+    kx, lg = np.meshgrid(np.geomspace(1, 100, 40), np.linspace(0, 100, 41), indexing="ij")
+    sup = {"Kx": kx.ravel(), "Kt": np.full(kx.size, pb.bounds["Kt"][0]), "Lg": lg.ravel()}
+    assert (robust_value(pb, sup, pb.corner_scenarios())[1] >= 0).any()
+    assert not (robust_value(pb, sup, pb.grid_scenarios(21))[1] >= 0).any()
 
 
 # rich seed 4, case 83: theta0 = 3.7 deg against c = 0.0046 and mu = 0.054 (theta0/mu = 1.2).

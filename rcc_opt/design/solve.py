@@ -1113,6 +1113,7 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
     # unconverged and the one phase-2 run without a solution; the first restoration round
     # certifies a design.
     aug, done_runs = corners, 0
+    screened_out = 0  # scenarios of a restoration screen that found no feasible support
     corner_feasible = any(not p[0] for p in phase1)  # some design feasible on the corners
     for rnd in range(1, RESTORE_ROUNDS + 1):
         if best is not None and best[0]:
@@ -1126,6 +1127,7 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         picks = _screen_starts(problem, aug, [x for x, _ in tried], rnd)
         corner_feasible |= bool(picks)  # aug holds the corners
         if not picks:
+            screened_out = len(aug)  # (the failed message below says so)
             break
         for name, x1 in picks:
             best, done = _phase2(problem, x1, aug, log, n_grid, name, best, tried)
@@ -1162,6 +1164,17 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         v = violated(cert.margins)
         msg = "certification found violations: " + ", ".join(
             f"{k} by {-m:.4g} {UNIT_OF[k]}" for k, (m, _) in v.items())
+        if screened_out:
+            # the evidence the search has, not a verdict: a design feasible on the corners
+            # fails inside the box, and no support of the restoration screen meets the
+            # scenarios found (rich fuzz seeds 311/12 and 9/59: a wedge at no corner, and
+            # brute force certifies none; but a feasible region can be too thin for that
+            # screen, rich 461/11, so the status stays "failed")
+            msg += (f"; no support of a {RESTORE_GRID}^3 grid over the bounds meets the "
+                    f"{screened_out} scenarios checked (the corners and the box's worst found): "
+                    f"the spec may be infeasible inside the error box, or feasible only in a "
+                    f"region too thin for the search (narrower support bounds around a "
+                    f"candidate let it look closer)")
     elif info.get("not_converged"):
         msg = "the exchange loop did not converge; the design is certified but not proven optimal"
     else:
