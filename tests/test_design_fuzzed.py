@@ -1502,7 +1502,35 @@ def test_a_valley_along_the_wedging_limit_across_a_grid_cell_is_reached(monkeypa
     Without the boundary start (EDGE_BOUNDARY 0) the design stays at L_g = 0."""
     import rcc_opt.design.solve as S
 
+    from rcc_opt.design.problem import build_problem
+    from specs import assert_same_cases, spec_toml
+
     _against_wedging(BOUNDARY_SPEC, 3.8707, "boundary point", (15000, 19000), (29, 34))
+    # its run is primed with its own evaluation on the corners
+    spec = spec_toml(BOUNDARY_SPEC)
+    pb = build_problem(spec)
+    evaluated: dict = {}
+    x = dict(S.design_starts(pb, S.run_seed(spec, pb).get("support_internal"), None,
+                             evaluated))["boundary point"]
+    assert_same_cases(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], pb.corner_scenarios()),
+                      evaluated["boundary point"])
     monkeypatch.setattr(S, "EDGE_BOUNDARY", 0.0)
     r = design_toml(BOUNDARY_SPEC)
     assert r.objective > 3.9186 and r.support["Lg"] < 1e-6, (r.objective, r.support)
+
+
+def test_the_boundary_sample_is_the_best_feasible_one_next_to_an_infeasible_one():
+    """_boundary_sample on three hand-made intervals of 4 samples (limit 2.5): the best of the
+    feasible samples below the limit whose next sample is infeasible, an interval's last
+    sample counting (its next, beyond the interval, is infeasible); the lowest sample, 0.5,
+    has a feasible next one and is not taken."""
+    from rcc_opt.design.solve import _boundary_sample
+
+    ok, no, inf = 1.0, -1.0, np.inf
+    m = np.array([ok, ok, no, no,  ok, no, ok, ok,  ok, ok, ok, ok])
+    w = np.array([3.0, 2.0, inf, inf,  1.5, inf, 1.2, 1.1,  0.5, 0.6, 0.7, 5.0])
+    assert _boundary_sample(w, m, 4, 2.5) == 7  # 1.1, the last of the second interval
+    assert _boundary_sample(w, m, 4, 1.15) == 7
+    assert _boundary_sample(w, m, 4, 1.1) is None  # below the limit only
+    w[7] = 1.6  # now the first of that interval, next to its infeasible second
+    assert _boundary_sample(w, m, 4, 2.5) == 4

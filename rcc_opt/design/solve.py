@@ -724,12 +724,8 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
         # specs a boundary start was added to 24 (a phase-1 run each), and one design changed,
         # 0.033 % lower.  Within EDGE_BOUNDARY of ``bar`` only: a start no better than the
         # others costs a run, and one far above rarely ends lower.  Its run is a dip's (_design)
-        near = (m2 >= 0) & (w2 < bar * (1 + EDGE_BOUNDARY))
-        nxt = np.concatenate([(m2 < 0).reshape(-1, k)[:, 1:],
-                              np.ones((int(cut.sum()), 1), bool)], axis=1).ravel()
-        cand = np.flatnonzero(near & nxt)
-        if len(cand):
-            boundary = len(w) + int(cand[np.argmin(w2[cand])])
+        b = _boundary_sample(w2, m2, k, bar * (1 + EDGE_BOUNDARY))
+        boundary = None if b is None else len(w) + b
         pts = {v: np.append(pts[v], p2[v]) for v in VARIABLES}
         w, m = np.append(w, w2), np.append(m, m2)
     if settled is not None:
@@ -771,6 +767,19 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
                 src.take(np.arange(jj * n, (jj + 1) * n)))
 
     return [start(name, j) for name, j in picks]
+
+
+def _boundary_sample(w, m, k: int, limit: float):
+    """Index of the best sample of intervals sampled again (k samples each, step-major; worst
+    values w, margins m) that is feasible, below ``limit`` and next to an infeasible sample:
+    the next one, or for an interval's last sample the step's first infeasible sample or its
+    infeasible far end, beyond the interval (always infeasible); None if there is none.  An
+    open sample (_bounded_screen: inf, margin >= 0) is neither."""
+    near = (m >= 0) & (w < limit)
+    nxt = np.concatenate([(m < 0).reshape(-1, k)[:, 1:], np.ones((len(w) // k, 1), bool)],
+                         axis=1).ravel()
+    cand = np.flatnonzero(near & nxt)
+    return int(cand[np.argmin(w[cand])]) if len(cand) else None
 
 
 def _boundary_steps(w, m, start_values, far_ok, k: int, thr: float):
@@ -965,15 +974,16 @@ RESTORE_ROUNDS = 3  # screen-and-run rounds of the restoration
 
 
 def _screen_starts(problem: RobustProblem, sc: Scenarios, avoid: list, rnd: int = 1,
-                   k: int = 2) -> list:
+                   k: int = 2) -> tuple[list, int]:
     """Up to k supports of a RESTORE_GRID^3 support grid feasible on ``sc``, best first, in
-    distinct L_g regions and not at a support in ``avoid``; named by restoration round rnd."""
+    distinct L_g regions and not at a support in ``avoid``; named by restoration round rnd.
+    Also how many supports of the grid are feasible on ``sc`` (those in ``avoid`` too)."""
     sup = support_grid(problem, RESTORE_GRID)
     worst, marg = robust_value(problem, sup, sc)
     order = np.argsort(np.where(marg >= 0, worst, np.inf))
     order = order[marg[order] >= 0]  # feasible on sc, best first
-    return [(f"restoration {rnd}, grid point {j + 1}", x)
-            for j, x in enumerate(_distinct_lg(problem, sup, order, k, avoid))]
+    return ([(f"restoration {rnd}, grid point {j + 1}", x)
+             for j, x in enumerate(_distinct_lg(problem, sup, order, k, avoid))], len(order))
 
 
 def _phase2(problem, x1, scenarios, log, n_grid, name, best, tried, known=None):
@@ -1124,10 +1134,12 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
                 sets += [out[2], search_worst(problem, out[0], n_grid)[1]]
         done_runs = len(tried)
         aug = Scenarios.concat(*sets).unique()
-        picks = _screen_starts(problem, aug, [x for x, _ in tried], rnd)
+        picks, n_ok = _screen_starts(problem, aug, [x for x, _ in tried], rnd)
         corner_feasible |= bool(picks)  # aug holds the corners
         if not picks:
-            screened_out = len(aug)  # (the failed message below says so)
+            # (the failed message below says so where no grid support is feasible at all, not
+            # where the feasible ones were all tried: a pick of an earlier round can be)
+            screened_out = 0 if n_ok else len(aug)
             break
         for name, x1 in picks:
             best, done = _phase2(problem, x1, aug, log, n_grid, name, best, tried)
@@ -1170,7 +1182,7 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
             # scenarios found (rich fuzz seeds 311/12 and 9/59: a wedge at no corner, and
             # brute force certifies none; but a feasible region can be too thin for that
             # screen, rich 461/11, so the status stays "failed")
-            msg += (f"; no support of a {RESTORE_GRID}^3 grid over the bounds meets the "
+            msg += (f"; no support of a {RESTORE_GRID}-per-axis grid over the bounds meets the "
                     f"{screened_out} scenarios checked (the corners and the box's worst found): "
                     f"the spec may be infeasible inside the error box, or feasible only in a "
                     f"region too thin for the search (narrower support bounds around a "
