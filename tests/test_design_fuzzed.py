@@ -1453,7 +1453,8 @@ def test_bounded_screen_evaluates_on_every_scenario_only_what_lies_below_its_bou
     import rcc_opt.design.solve as solve
     from rcc_opt.design.problem import Scenarios
 
-    w1, m1 = np.array([1.0, 3.0, 1.0, 1.0, 2.0, 5.0]), np.array([1.0, 1.0, -1.0, 1.0, 1.0, 1.0])
+    # (sample 0 meets the first pass's constraints exactly: a margin of 0 is met)
+    w1, m1 = np.array([1.0, 3.0, 1.0, 1.0, 2.0, 5.0]), np.array([0.0, 1.0, -1.0, 1.0, 1.0, 1.0])
     wf, mf = np.array([1.5, 4.0, 2.0, 1.2, 2.5, 6.0]), np.array([0.5, 1.0, -2.0, -0.1, 0.2, 0.3])
 
     def fake(problem, sub, sc):
