@@ -820,23 +820,33 @@ minimize = "peak_insertion_force"
 """ + PAPER_BOUNDS
 
 
-@pytest.mark.parametrize("text, last", [(SAG_EDGE_SPEC, False), (LAST_SIXTEENTH_SPEC, True)])
-def test_the_edge_start_from_a_step_sampled_again_has_its_own_evaluation(text, last):
-    """Where no edge sample beats the other starts, the interval of a step before its first
-    infeasible sample (or before an infeasible far end) is sampled at its sixteenths again:
-    the edge point is then a 256th of its step, not a 16th, next to the infeasible side, and
-    the CaseResults that prime its run are bitwise those of evaluating it alone."""
+def _primed_start(text: str, name: str):
+    """(problem, start list, support) of the start ``name`` of ``text``'s design_starts, after
+    checking that the CaseResults priming its run are bitwise those of evaluating it alone."""
     from rcc_opt.design.problem import build_problem
-    from rcc_opt.design.solve import SCREEN_GRID, design_starts, run_seed
+    from rcc_opt.design.solve import design_starts, run_seed
     from specs import assert_same_cases, spec_toml
 
     spec = spec_toml(text)
     pb = build_problem(spec)
     evaluated: dict = {}
     starts = dict(design_starts(pb, run_seed(spec, pb).get("support_internal"), None, evaluated))
-    x = starts["edge point"]
+    x = starts[name]
+    assert_same_cases(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], pb.corner_scenarios()),
+                      evaluated[name])
+    return pb, starts, x
+
+
+@pytest.mark.parametrize("text, last", [(SAG_EDGE_SPEC, False), (LAST_SIXTEENTH_SPEC, True)])
+def test_the_edge_start_from_a_step_sampled_again_has_its_own_evaluation(text, last):
+    """Where no edge sample beats the other starts, the interval of a step before its first
+    infeasible sample (or before an infeasible far end) is sampled at its sixteenths again:
+    the edge point is then a 256th of its step, not a 16th, next to the infeasible side, and
+    the CaseResults that prime its run are bitwise those of evaluating it alone."""
+    from rcc_opt.design.solve import SCREEN_GRID
+
+    pb, _, x = _primed_start(text, "edge point")
     sc = pb.corner_scenarios()
-    assert_same_cases(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], sc), evaluated["edge point"])
     # its step: the one variable off the screen grid's levels, between two adjacent levels
     grid = support_grid(pb, SCREEN_GRID)
     off = [v for v in ("Kx", "Kt", "Lg") if not np.isclose(np.unique(grid[v]), x[v],
@@ -1225,18 +1235,10 @@ angular = "0.018005034685236464 deg"
 def test_a_dip_from_a_step_sampled_again_has_its_own_evaluation():
     """The dip's CaseResults, which prime its run, are bitwise those of evaluating it alone
     when it comes from the second evaluation (a 256th of its step), as an edge point's are."""
-    from rcc_opt.design.problem import build_problem
-    from rcc_opt.design.solve import SCREEN_GRID, design_starts, run_seed
-    from specs import assert_same_cases, spec_toml
+    from rcc_opt.design.solve import SCREEN_GRID
 
-    spec = spec_toml(SECOND_DIP_SPEC)
-    pb = build_problem(spec)
-    evaluated: dict = {}
-    starts = dict(design_starts(pb, run_seed(spec, pb).get("support_internal"), None, evaluated))
+    pb, starts, x = _primed_start(SECOND_DIP_SPEC, "dip point")
     assert "edge point" not in starts
-    x = starts["dip point"]
-    assert_same_cases(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], pb.corner_scenarios()),
-                      evaluated["dip point"])
     lv = np.unique(support_grid(pb, SCREEN_GRID)["Lg"])
     assert np.isclose(np.unique(support_grid(pb, SCREEN_GRID)["Kt"]), x["Kt"], rtol=1e-12).any()
     i = int(np.searchsorted(lv, x["Lg"]))
@@ -1503,18 +1505,8 @@ def test_a_valley_along_the_wedging_limit_across_a_grid_cell_is_reached(monkeypa
     Without the boundary start (EDGE_BOUNDARY 0) the design stays at L_g = 0."""
     import rcc_opt.design.solve as S
 
-    from rcc_opt.design.problem import build_problem
-    from specs import assert_same_cases, spec_toml
-
     _against_wedging(BOUNDARY_SPEC, 3.8707, "boundary point", (15000, 19000), (29, 34))
-    # its run is primed with its own evaluation on the corners
-    spec = spec_toml(BOUNDARY_SPEC)
-    pb = build_problem(spec)
-    evaluated: dict = {}
-    x = dict(S.design_starts(pb, S.run_seed(spec, pb).get("support_internal"), None,
-                             evaluated))["boundary point"]
-    assert_same_cases(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], pb.corner_scenarios()),
-                      evaluated["boundary point"])
+    _primed_start(BOUNDARY_SPEC, "boundary point")  # its run is primed with its own evaluation
     monkeypatch.setattr(S, "EDGE_BOUNDARY", 0.0)
     r = design_toml(BOUNDARY_SPEC)
     assert r.objective > 3.9186 and r.support["Lg"] < 1e-6, (r.objective, r.support)

@@ -610,6 +610,8 @@ EDGE_DIP = 0.01
 # has an infeasible neighbour there and lies at most this much (relative) above that best is a
 # start too, "boundary point" (see _edge_starts)
 EDGE_BOUNDARY = 0.005
+# the edge starts whose phase-1 runs solve their own NLPs and join no other run's path (_design)
+EXPLORING_STARTS = ("dip point", "boundary point")
 
 
 def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: list,
@@ -1091,8 +1093,9 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         # is its path (a run retraced from another's point would take that run's NLP
         # solutions; on 35 fuzz specs with a dip, 5 dip runs joined such a path, and running
         # them on changed none of those designs)
-        dip = name in ("dip point", "boundary point")  # a boundary point's run too (its
-        # joined path on rich seed 347, case 28 ended at L_g = 0, its own at the optimum)
+        # (a boundary point's too: its joined path on rich seed 347, case 28 ended at L_g = 0,
+        # its own at the optimum)
+        dip = name in EXPLORING_STARTS
         xn, sol, sc, w, info = _exchange(problem, start, corners, log, None, max_outer=8,
                                          paths=None if dip else paths, reuse=not dip)
         if xn is None:
