@@ -296,14 +296,20 @@ def _preload(report: bool) -> None:
 
 
 def print_design_summary(doc: dict, spec) -> None:
-    from .design.record import status_detail
+    from .design.record import status_detail, worst_case_name
 
     print(f"{spec.name}: {doc['status']} - {status_detail(doc['status'], doc['message'])}")
+    cert = doc.get("certification")
+    # a failed design that violates the box is the support found, not a certified one
+    worst = worst_case_name(cert is not None and not cert["violations"])
     s = doc["support"]
     if s:
         print(f"  support: {_support_text(s)}")
         o = doc["objective"]
-        print(f"  certified worst-case {o['name'].replace('_', ' ')}: {_fmt(o['value'])} {o['unit']}")
+        print(f"  {worst} (not certified): {o['name'].replace('_', ' ')} {_fmt(o['value'])} "
+              f"{o['unit']}"
+              if cert and cert["violations"] else
+              f"  certified worst-case {o['name'].replace('_', ' ')}: {_fmt(o['value'])} {o['unit']}")
         w = doc["worst_case"]
         print(f"  worst case: eps0 = {_fmt(w['eps0_mm'])} mm, theta0 = "
               f"{_fmt(math.degrees(w['theta0_rad']))} "
@@ -321,7 +327,7 @@ def print_design_summary(doc: dict, spec) -> None:
         print(f"  sensitivity: {sens['text']}")
     xc = doc.get("exact_check") or {}
     if xc.get("warning"):
-        print(f"  warning: at the certified worst case {xc['warning']}")
+        print(f"  warning: at the {worst} {xc['warning']}")
     sv = doc["solver"]
     if sv.get("time_s") is not None and sv.get("status") != "not run":
         print(f"  solver: {sv['status']}, {sv['iterations']} IPOPT iterations, "

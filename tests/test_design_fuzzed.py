@@ -3,6 +3,7 @@
 Each test names the seed and case that exposed the defect, what went wrong and checks the
 design now ends as it must; where it claims a status the test checks it independently (a
 support grid over the box) rather than trusting the search."""
+import re
 from pathlib import Path
 
 import numpy as np
@@ -318,11 +319,16 @@ orientation = "84.097220241044 deg"
 """
 
 
-def test_a_spec_feasible_on_the_corners_only_fails_saying_it_may_be_infeasible():
+@pytest.fixture(scope="module")
+def interior_wedge():
+    return design_toml(INTERIOR_WEDGE_SPEC)
+
+
+def test_a_spec_feasible_on_the_corners_only_fails_saying_it_may_be_infeasible(interior_wedge):
     """The message gives the violation and the screen's evidence; a dense check agrees that no
     support is feasible on the box: none of a 40 x 41 grid over (K_x, L_g) on a 21 x 21 grid
     of the box, while 4 are on the corners."""
-    r = design_toml(INTERIOR_WEDGE_SPEC)
+    r = interior_wedge
     assert r.status == "failed", r.message
     assert r.message.startswith("certification found violations: no_wedging by"), r.message
     assert "the spec may be infeasible inside the error box" in r.message, r.message
@@ -331,6 +337,41 @@ def test_a_spec_feasible_on_the_corners_only_fails_saying_it_may_be_infeasible()
     sup = {"Kx": kx.ravel(), "Kt": np.full(kx.size, pb.bounds["Kt"][0]), "Lg": lg.ravel()}
     assert (robust_value(pb, sup, pb.corner_scenarios())[1] >= 0).any()
     assert not (robust_value(pb, sup, pb.grid_scenarios(21))[1] >= 0).any()
+
+
+def test_a_failed_design_that_violates_the_box_is_not_called_certified(interior_wedge, capsys):
+    """Its report and summary call it the support found and its worst case the worst case
+    found, never certified, and it has no sensitivities (the NLP whose multipliers they would
+    be misses the box scenarios it violates).  The optimal counterpart's words are checked in
+    tests/test_report.py (sections "Certified worst case", row "certified worst-case ...")."""
+    from rcc_opt.cli import print_design_summary
+    from rcc_opt.design.record import design_record
+    from rcc_opt.report import design_document
+    from rcc_opt.report.doc import Figure, Heading, Para, Table
+
+    r = interior_wedge
+    assert r.status == "failed" and not r.certified
+    assert r.sensitivities == [] and all(c["sensitivity"] is None for c in r.constraints)
+    doc = design_record(r)
+    assert doc["sensitivities"] == [] and doc["certification"]["violations"]
+    blocks = design_document(r, doc)
+    texts = [t for b in blocks for t in (
+        [b.text] if isinstance(b, (Heading, Para)) else [b.caption] + [c for row in b.rows
+                                                                      for c in row]
+        if isinstance(b, Table) else [b.caption] if isinstance(b, Figure) else [])]
+    assert not [t for t in texts if re.search(r"certified worst|chosen support|chosen \(", t)]
+    heads = [b.text for b in blocks if isinstance(b, Heading)]
+    assert "Worst case found (not certified)" in heads and "Certified worst case" not in heads
+    assert "Equations at the worst case found" in heads
+    tables = [b for b in blocks if isinstance(b, Table)]
+    assert tables[0].caption.startswith("The best support found, not certified")
+    assert tables[0].rows[-1][0] == "worst-case peak contact force (not certified)"
+    refs = next(t for t in tables if t.caption.startswith("Reference supports"))
+    assert refs.rows[0][0] == "found (not certified)" and refs.rows[0][6] == "no wedging"
+    print_design_summary(doc, r.problem.spec)
+    out = capsys.readouterr().out
+    assert "  worst case found (not certified): peak contact force " in out, out
+    assert "certified worst" not in out and "sensitivity:" not in out, out
 
 
 # rich seed 4, case 83: theta0 = 3.7 deg against c = 0.0046 and mu = 0.054 (theta0/mu = 1.2).

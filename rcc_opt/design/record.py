@@ -24,6 +24,17 @@ def status_detail(status: str, message: str) -> str:
     return message
 
 
+def worst_case_name(certified: bool) -> str:
+    """What the texts call a design's worst case: "certified worst case", or, for a support
+    whose certification found violations (a failed design), "worst case found"."""
+    return "certified worst case" if certified else "worst case found"
+
+
+def support_name(certified: bool) -> str:
+    """What the texts call the design's support (see :func:`worst_case_name`)."""
+    return "chosen support" if certified else "support found"
+
+
 def support_record(s: dict | None) -> dict | None:
     return None if s is None else Support(s["Kx"], s["Kt"], s["Lg"]).record()
 

@@ -67,6 +67,14 @@ class DesignResult:
     sensitivities: list = field(default_factory=list)
     history: list = field(default_factory=list)
 
+    @property
+    def certified(self) -> bool:
+        """A support whose certification found no violation: status optimal, or failed only
+        because the exchange loop did not converge.  A failed design that violates the box is
+        the best support found, not a certified one, and its texts say so (rcc_opt/report)."""
+        return self.support is not None and self.worst is not None \
+            and not violated(self.worst.margins)
+
 
 def _scenario_record(sc: Scenarios, i: int) -> dict:
     return {"eps0": float(sc.eps0[i]), "theta0": float(sc.theta0[i]), "mu": float(sc.mu[i]),
@@ -1172,8 +1180,12 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         sol = None
     # multipliers are sensitivities only at a converged solve: a locally infeasible IPOPT
     # answer's gave "0.1 mm more lateral error costs 1.02e+03 N" on a 2.06 N design
-    sens_sol = sol if sol is not None and sol.success else None
     feasible = not violated(cert.margins)
+    # ... and only of a certified design: the NLP of a design that violates box scenarios
+    # its scenarios miss is not the robust problem, so its multipliers say nothing of what
+    # more error or friction costs (rich fuzz 311/12 printed "0.1 mm more lateral error
+    # costs 92.7 N" for a design that wedges)
+    sens_sol = sol if sol is not None and sol.success and feasible else None
     status = "optimal" if good else "failed"
     if not feasible:
         v = violated(cert.margins)

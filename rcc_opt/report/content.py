@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .. import __version__
-from ..design.record import status_detail
+from ..design.record import status_detail, support_name, worst_case_name
 from ..design.seed import LG_FLOOR_MM
 from ..design.solve import cost_verb
 from ..evaluate import clearance_varies, l2p_text, past_depth_notes
@@ -249,7 +249,7 @@ def design_figures(result) -> dict | None:
     pb, x = result.problem, result.support
     grid = pb.grid_scenarios(N_GRID)
     gres = pb.evaluate(x, grid)
-    box = P.box_map(pb, x, gres, N_GRID, result.worst)
+    box = P.box_map(pb, x, gres, N_GRID, result.worst, result.certified)
     sc, labels = P.worst_scenarios(pb, result, grid, gres)
     wres = pb.evaluate(x, sc)
     # the error box: 1 or 2 panels (zoomed) and a colour bar
@@ -257,7 +257,7 @@ def design_figures(result) -> dict | None:
             "error_box": Drawing(lambda: F.error_box_figure(box), 6 if F.box_zoomed(box) else 5),
             "wres": wres,
             "cases": figure_blocks(wres, list(range(len(sc))), labels,
-                                   "the worst cases of the chosen support")}
+                                   f"the worst cases of the {support_name(result.certified)}")}
 
 
 def figure_drawings(figures: dict | None) -> list:
@@ -274,22 +274,26 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
     spec = pb.spec
     b: list = [title_block("design", spec)]
     status = doc["status"]
+    ok = result.certified  # a failed design that violates the box is not called certified
+    worst_name, sup_name = worst_case_name(ok), support_name(ok)
     b.append(Heading("Summary"))
     msg = status_detail(status, doc["message"].rstrip())  # without a repeat of the status
     msg = msg[:1].upper() + msg[1:]
     b.append(Para(f"Status: {status}. {msg}{'' if msg.endswith('.') else '.'}"))
     xc = doc["exact_check"]  # design_record's exact-geometry check (None without a design)
     if xc and xc["warning"]:  # at a glance: the same warning as under the worst case
-        b.append(Para(f"Warning: at the certified worst case {xc['warning']}. Details under "
-                      f"\"Certified worst case\"."))
+        b.append(Para(f"Warning: at the {worst_name} {xc['warning']}. Details under "
+                      f"\"{'Certified worst case' if ok else 'Worst case found'}\"."))
     s, o = doc["support"], doc["objective"]
     if s is not None:
         b.append(Table(["quantity", "value"], [
             ["lateral stiffness K_x", fmt(s["Kx_N_per_mm"], "N/mm")],
             ["angular stiffness K_theta", fmt(s["Ktheta_Nmm_per_rad"], "N mm/rad")],
             ["compliance-centre distance L_g (above the peg tip)", fmt(s["Lg_mm"], "mm")],
-            [f"certified worst-case {words(o['name'])}", fmt(o["value"], o["unit"])],
-        ], "The chosen support"))
+            [f"certified worst-case {words(o['name'])}" if ok else
+             f"worst-case {words(o['name'])} (not certified)", fmt(o["value"], o["unit"])],
+        ], "The chosen support" if ok else "The best support found, not certified: it violates "
+                                           "the constraints under \"Certification\""))
     if doc.get("notes"):
         b.append(Heading("Notes"))
         b.append(Bullets(list(doc["notes"])))
@@ -306,7 +310,7 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
                      "-" if c.get("sensitivity") is None else num(c["sensitivity"])]
                     + ([c.get("reason", "")] if reasons else []))
     b.append(Table(["constraint", "margin (>= 0 holds)", "active", "d objective / d limit (N per unit)"]
-                   + (["reason"] if reasons else []), rows, "Every constraint at the chosen support (smallest margin over "
+                   + (["reason"] if reasons else []), rows, f"Every constraint at the {sup_name} (smallest margin over "
                                      "the certification grid)" if s is not None else
                    "The constraints no support can meet, with the reason (no support was chosen)"))
     b.append(Heading("Active constraints and sensitivities"))
@@ -329,7 +333,7 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
     if sd.get("status") == "not run" and sv.get("status") == "not run":
         b.append(Para("Neither the seed nor the NLP ran: the prechecks found the spec infeasible."))
     else:
-        _seed_vs_nlp(b, sd, sv, s, o, status, pb.bounds["Lg"][0])
+        _seed_vs_nlp(b, sd, sv, s, o, status, pb.bounds["Lg"][0], ok)
     cert = doc.get("certification")
     b.append(Heading("Certification"))
     if cert is None:
@@ -344,7 +348,7 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
             ["worst peak contact force", fmt(cert["worst_peak_contact_force_N"], "N")]]) + [
             ["violated constraints", ", ".join(f"{words(x['name'])} by {num(-x['margin'])}"
                                               for x in viol) or "none"],
-        ], "Certification of the chosen support"))
+        ], f"Certification of the {sup_name}"))
 
     if result.support is None:
         return b
@@ -354,7 +358,7 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
     x = result.support
     grid, gres = figs["grid"], figs["gres"]
     wc = doc["worst_case"]
-    b.append(Heading("Certified worst case"))
+    b.append(Heading("Certified worst case" if ok else "Worst case found (not certified)"))
     def within(v, lo, hi, what):
         return "fixed" if lo == hi else f"{P.box_position(v, lo, hi)} of the {what}"
 
@@ -390,7 +394,7 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
                     f"({N_GRID} x {N_GRID} grid, worst of the friction and clearance extremes), the "
                     f"wedging limit |theta0 + s eps0| = c/mu [53], [54] (s = {fmt(box['s'], '1/mm')}, "
                     f"c = {num(box['c'])}, mu = {num(box['mu'])}), the chamfer limits "
-                    f"|eps0| = w + cR [51] and the certified worst case (star)"
+                    f"|eps0| = w + cR [51] and the {worst_name} (star)"
                     + (f"; the limits are shifted by the payload sag (tip {fmt(box['sag'][0], 'mm')}, "
                        f"tilt {angle(box['sag'][1])})" if any(box["sag"]) else "")
                     + ("; right: the box alone, zoomed." if zoomed else "."),
@@ -402,7 +406,7 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
         if sup is None:
             rows.append([name, "-", "-", "-", "-", "-", "-", note])
             continue
-        r = gres if name.startswith("chosen") else pb.evaluate(sup, grid)
+        r = gres if name.startswith(("chosen", "found")) else pb.evaluate(sup, grid)
         g = P.grid_summary(pb, sup, r)
         rows.append([name] + _support_cells({"Kx_N_per_mm": sup["Kx"], "Ktheta_Nmm_per_rad": sup["Kt"],
                                              "Lg_mm": sup["Lg"]})
@@ -411,13 +415,13 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
     b.append(Table(["support", "K_x", "K_theta", "L_g", f"worst {words(pb.objective)}",
                     "worst insertion force", "violated", "note"], rows,
                    f"Reference supports on the {N_GRID} x {N_GRID} grid of the box at the friction "
-                   f"and clearance extremes (no local polish, so the chosen support's value may sit "
-                   f"slightly below its certified {fmt(o['value'], 'N')})"))
+                   f"and clearance extremes (no local polish, so the {sup_name}'s value may sit "
+                   f"slightly below its {'certified' if ok else 'worst case found,'} {fmt(o['value'], 'N')})"))
 
     wres = figs["wres"]
-    b.extend(equations(wres, 0, "Equations at the certified worst case"))
+    b.extend(equations(wres, 0, f"Equations at the {worst_name}"))
     b.append(Heading("Insertion at the worst cases"))
-    b.append(Para("Case A is the certified worst case; case B is the worst point of the "
+    b.append(Para(f"Case A is the {worst_name}; case B is the worst point of the "
                   f"{N_GRID} x {N_GRID} grid in the other sign family (aligned: eps0 theta0 >= 0, "
                   "opposed: eps0 theta0 < 0; the mirror image (eps0, theta0) -> (-eps0, -theta0) "
                   "of a case behaves the same without payload)."))
@@ -425,8 +429,9 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
     return b
 
 
-def _seed_vs_nlp(b, sd, sv, s, o, status, lg_min: float):
-    """The seed-versus-NLP table and the gap; lg_min: the lower bound of L_g (mm)."""
+def _seed_vs_nlp(b, sd, sv, s, o, status, lg_min: float, ok: bool = True):
+    """The seed-versus-NLP table and the gap; lg_min: the lower bound of L_g (mm); ok: the
+    design is certified (DesignResult.certified)."""
     b.append(Table(["stage", "objective", "K_x", "K_theta", "L_g", "status", "iterations",
                     "time"], [
         ["GP seed (closed-form bound)", fmt(sd["objective"], "N")]
@@ -435,12 +440,14 @@ def _seed_vs_nlp(b, sd, sv, s, o, status, lg_min: float):
         + _support_cells(s) + [str(sv.get("status")),
                                f"{sv.get('iterations')} IPOPT, {sv.get('outer_iterations')} outer",
                                fmt(sv.get("time_s"), "s", 3)],
-        ["certified (dense grid)", fmt(o["value"], "N")] + _support_cells(s)
+        ["certified (dense grid)" if ok else "dense grid (not certified)", fmt(o["value"], "N")]
+        + _support_cells(s)
         + [status, "-", "-"],
     ], "The GP seed against the NLP (the NLP time is that of the whole design run)"))
     gap = sd.get("gap")
-    b.append(Para(f"Gap, seed minus certified objective: {fmt(gap, 'N')}"
-                  + (f" ({num(100 * gap / o['value'], 3)} % of the certified value)"
+    what = "certified" if ok else "dense-grid"
+    b.append(Para(f"Gap, seed minus {what} objective: {fmt(gap, 'N')}"
+                  + (f" ({num(100 * gap / o['value'], 3)} % of the {what} value)"
                      if gap is not None and o["value"] else "")
                   + f"; the NLP used {sv.get('scenarios')} scenarios. Seed: {sd.get('bound') or '-'}."))
     notes = []

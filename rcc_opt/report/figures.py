@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..design.record import worst_case_name
+
 # One colour per configuration, shared by every figure (the near family warm, far family cool).
 CONFIG_COLORS = {
     "chamfer": "#f4c27a",
@@ -293,7 +295,8 @@ def error_box_figure(box):
         w = box["worst"]
         if w is not None:
             a.plot([w[0]], [np.degrees(w[1])], marker="*", color="#d62728", ms=14, mec="w",
-                   label="certified worst case" if a is ax else None, ls="none", clip_on=False)
+                   label=worst_case_name(box["worst_certified"]) if a is ax else None,
+                   ls="none", clip_on=False)
         a.set_xlabel("initial lateral error eps0 (mm)")
         a.set_ylabel("initial angular error theta0 (deg)")
     cb = fig.colorbar(m, ax=[a for a in (ax, az) if a is not None], fraction=0.05, pad=0.03)

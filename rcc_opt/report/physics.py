@@ -50,7 +50,8 @@ def box_position(value: float, lo: float, hi: float) -> str:
     return f"interior, {100 * (value - lo) / (hi - lo):.0f} % of the way from the lower bound"
 
 
-def box_map(problem, support: dict, grid_res: CaseResults, n: int, worst=None) -> dict:
+def box_map(problem, support: dict, grid_res: CaseResults, n: int, worst=None,
+            certified: bool = True) -> dict:
     """The (eps0, theta0) map of the peak contact force over the n x n grid of
     ``problem.grid_scenarios(n)`` (largest over the friction and clearance extremes; not crossed
     -> nan), with the design's wedging and chamfer limits at the tightest corner (smallest c,
@@ -70,7 +71,8 @@ def box_map(problem, support: dict, grid_res: CaseResults, n: int, worst=None) -
     lim = q["w"] + q["cR"]
     return {"eps0": e, "theta0": t, "peak_contact_force": Fm, "theta_w": q["theta_w"],
             "s": q["s"], "c": q["c"], "mu": q["mu"], "sag": (float(de), float(dt)),
-            "chamfer_limit": (-lim - de, lim - de), "worst": wpt}
+            "chamfer_limit": (-lim - de, lim - de), "worst": wpt,
+            "worst_certified": certified}
 
 
 def grid_summary(problem, support: dict, res: CaseResults) -> dict:
@@ -95,7 +97,8 @@ def reference_supports(result) -> list[tuple[str, dict | None, str]]:
 
     pb = result.problem
     x = result.support
-    out = [("chosen (certified design)", dict(x), "")]
+    out = [("chosen (certified design)" if result.certified else "found (not certified)",
+            dict(x), "")]
     seed = result.seed.get("support_internal")
     out.append(("GP seed", dict(seed) if seed else None,
                 "" if seed else f"seed not available ({result.seed.get('status')})"))
@@ -121,7 +124,8 @@ def worst_scenarios(problem, result, grid, grid_res: CaseResults, max_cases: int
     def label(tag, e, t, m):
         return f"{tag}\neps0 = {e:.3g} mm, theta0 = {np.degrees(t):.3g} deg, mu = {m:.3g}"
 
-    labels = [label("A: certified worst", w["eps0"], w["theta0"], w["mu"])]
+    labels = [label("A: certified worst" if result.certified else "A: worst (not certified)",
+                    w["eps0"], w["theta0"], w["mu"])]
     obj = np.where(np.isfinite(problem.objective_values(grid_res)),
                    problem.objective_values(grid_res), -np.inf)
     aligned = grid.eps0 * grid.theta0 >= 0
