@@ -1568,3 +1568,19 @@ def test_the_boundary_sample_is_the_best_feasible_one_next_to_an_infeasible_one(
     assert _boundary_sample(w, m, 4, 1.1) is None  # below the limit only
     w[7] = 1.6  # now the first of that interval, next to its infeasible second
     assert _boundary_sample(w, m, 4, 2.5) == 4
+
+
+def test_a_boundary_start_goes_beside_a_dip_point_or_alone_never_beside_an_edge_point():
+    """_edge_picks: the boundary sample is a second start beside a dip point, the only one
+    where there is neither, and none beside an edge point (one found in the intervals sampled
+    again: that run moves to the boundary itself) or where it is the best sample itself.  On
+    SAG_EDGE_SPEC and LAST_SIXTEENTH_SPEC the edge point of an interval sampled again is the
+    boundary sample, so those specs cannot tell the edge-point rule apart."""
+    from rcc_opt.design.solve import _edge_picks
+
+    assert _edge_picks("dip point", 3, 7) == [("dip point", 3), ("boundary point", 7)]
+    assert _edge_picks("dip point", None, 7) == [("boundary point", 7)]
+    assert _edge_picks("edge point", 3, 7) == [("edge point", 3)]
+    assert _edge_picks("dip point", 7, 7) == [("dip point", 7)]
+    assert _edge_picks("edge point", 3, None) == [("edge point", 3)]
+    assert _edge_picks("dip point", None, None) == []

@@ -767,9 +767,7 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
         dip = (w < ref * (1 - EDGE_DIP)) & (w < thr)
         j = int(np.argmin(np.where(dip, w, np.inf))) if dip.any() else None
         name = "dip point"
-    picks = [] if j is None else [(name, j)]
-    if boundary is not None and boundary != j and name != "edge point":
-        picks.append(("boundary point", boundary))
+    picks = _edge_picks(name, j, boundary)
 
     def start(name: str, j: int):
         src, jj = next((r, rw[j]) for r, rw in blocks if j in rw)
@@ -777,6 +775,18 @@ def _edge_starts(problem: RobustProblem, sup: dict, feas, sc: Scenarios, rows: l
                 src.take(np.arange(jj * n, (jj + 1) * n)))
 
     return [start(name, j) for name, j in picks]
+
+
+def _edge_picks(name: str, j: int | None, boundary: int | None) -> list[tuple[str, int]]:
+    """The starts of :func:`_edge_starts` as (name, sample index): the best sample j (an "edge
+    point", beating every start, or a "dip point"; None: neither), and the boundary sample
+    beside a dip point or where there is neither, not where it is j: an edge point's run moves
+    to the boundary itself (the boundary sample exists only where no first sample beat the
+    starts, so an edge point beside it comes from the intervals sampled again)."""
+    picks = [] if j is None else [(name, j)]
+    if boundary is not None and boundary != j and name != "edge point":
+        picks.append(("boundary point", boundary))
+    return picks
 
 
 def _boundary_sample(w, m, k: int, limit: float):
