@@ -159,7 +159,7 @@ def slsqp_design(problem, start: dict, *, n_scen: int = 41, maxiter: int = 100, 
     from scipy.optimize import minimize
 
     from rcc_opt.design.problem import VARIABLES
-    from rcc_opt.design.solve import robust_value
+    from rcc_opt.design.screen import robust_value
 
     sc = problem.grid_scenarios(n_scen)
     free = problem.design_variables
@@ -207,7 +207,9 @@ def bench_design(spec_path, *, repeat: int = 3, brute_kw: dict | None = None,
     """One row per method on one spec: median time, certified objective, ratios vs rcc_opt."""
     from rcc_opt.design.brute import brute_force
     from rcc_opt.design.problem import build_problem
-    from rcc_opt.design.solve import certify, design, midpoint, run_seed, violated
+    from rcc_opt.design.solve import design, run_seed
+    from rcc_opt.design.screen import midpoint
+    from rcc_opt.design.worst import certify, violated
     from rcc_opt.spec import load_spec
 
     spec = load_spec(spec_path)
@@ -264,7 +266,7 @@ def bench_design(spec_path, *, repeat: int = 3, brute_kw: dict | None = None,
 
     # SLSQP from every start rcc_opt's multi-start uses (seed, bound midpoint, screened grid
     # points; the screening is timed, the seed's solve is not): the like-for-like comparison
-    from rcc_opt.design.solve import design_starts
+    from rcc_opt.design.starts import design_starts
 
     def run_slsqp_multi():
         best, nit = None, 0

@@ -10,7 +10,9 @@ import time
 from pathlib import Path
 
 from rcc_opt.design.problem import build_problem
-from rcc_opt.design.solve import _exchange, certify, design, midpoint, run_seed, violated
+from rcc_opt.design.solve import _exchange, design, run_seed
+from rcc_opt.design.screen import midpoint
+from rcc_opt.design.worst import certify, violated
 from rcc_opt.spec import load_spec
 
 ROOT = Path(__file__).resolve().parents[1]

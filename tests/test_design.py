@@ -12,7 +12,8 @@ import pytest
 from rcc_opt.design.brute import brute_force
 from rcc_opt.design.problem import build_problem
 from rcc_opt.design.nlp import FORCE_BACKOFF
-from rcc_opt.design.solve import certify, design, violated
+from rcc_opt.design.solve import design
+from rcc_opt.design.worst import certify, violated
 from rcc_opt.spec import load_spec
 from specs import NO_SUPPORT_SPEC, PAPER_BOUNDS, assert_same_cases, case_arrays, design_toml
 
@@ -318,7 +319,8 @@ def test_working_set_solution_solves_the_full_nlp(name):
     """DesignNLP.solve gives IPOPT only the rows near binding; its answer must be the answer
     of the NLP with every row (same objective, every row feasible, zero multipliers off-set)."""
     from rcc_opt.design.nlp import DesignNLP, identify_templates
-    from rcc_opt.design.solve import evaluate_worst, midpoint
+    from rcc_opt.design.screen import midpoint
+    from rcc_opt.design.worst import evaluate_worst
 
     pb = build_problem(load_spec(ROOT / "problems" / f"{name}.toml"))
     sc = pb.corner_scenarios()
@@ -349,7 +351,7 @@ def test_nlp_rows_are_the_numeric_models_values(name, change):
     template) give the numeric model's worst force per scenario and its peak insertion and
     contact forces over the limits, each scenario's objective rows attributed to it."""
     from rcc_opt.design.nlp import DesignNLP, identify_templates
-    from rcc_opt.design.solve import midpoint, support_grid
+    from rcc_opt.design.screen import midpoint, support_grid
 
     spec = dataclasses.replace(load_spec(ROOT / "problems" / f"{name}.toml"), **change)
     pb = build_problem(spec)
@@ -385,7 +387,9 @@ def test_nlp_rows_are_the_numeric_models_values(name, change):
 
 
 def test_line_search_only_accepts_feasible_improvements():
-    from rcc_opt.design.solve import _line_search, evaluate_worst, midpoint
+    from rcc_opt.design.solve import _line_search
+    from rcc_opt.design.screen import midpoint
+    from rcc_opt.design.worst import evaluate_worst
 
     pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
     sc = pb.corner_scenarios()
@@ -422,7 +426,8 @@ def test_the_screen_gives_each_start_its_own_evaluation(name):
     """design_starts evaluates the named starts in the screen's vectorised call, and a run's
     first evaluation is its start's rows of it (RobustProblem.prime): those rows must be
     bitwise the results of evaluating the start alone, for every start, every field."""
-    from rcc_opt.design.solve import design_starts, midpoint
+    from rcc_opt.design.screen import midpoint
+    from rcc_opt.design.starts import design_starts
 
     pb = build_problem(load_spec(ROOT / "problems" / f"{name}.toml"))
     mid = midpoint(pb)
@@ -439,8 +444,8 @@ def test_the_screen_gives_each_start_its_own_evaluation(name):
     for n, x in starts:
         assert_same_cases(pb._evaluate(x["Kx"], x["Kt"], x["Lg"], sc), evaluated[n], n)
     # the screen picks the grid points of one evaluation of the whole grid on every corner
-    from rcc_opt.design.solve import (SCREEN_GRID, _distinct_lg, _screen, robust_value,
-                                      support_grid)
+    from rcc_opt.design.screen import SCREEN_GRID, _screen, robust_value, support_grid
+    from rcc_opt.design.starts import _distinct_lg
 
     for change in ({}, {"max_insertion_force": 1e-3}):  # the second: nothing feasible
         p2 = build_problem(dataclasses.replace(pb.spec, **change))
@@ -455,7 +460,7 @@ def test_the_screen_gives_each_start_its_own_evaluation(name):
         assert picks == _distinct_lg(p2, grid, order, 2) and len(picks) == 2
     # the box search's polished scenario is memoised from the polish's own evaluation: bitwise
     # the evaluation of that scenario alone
-    from rcc_opt.design.solve import search_worst
+    from rcc_opt.design.worst import search_worst
 
     calls = []
     real = pb._evaluate
@@ -683,7 +688,8 @@ def test_a_solved_nlp_returns_its_solution_without_ipopt(monkeypatch):
     than its solution with that solution, without an IPOPT call; from a better start, or inside
     a trust region, IPOPT runs."""
     from rcc_opt.design.nlp import DesignNLP, identify_templates
-    from rcc_opt.design.solve import evaluate_worst, midpoint
+    from rcc_opt.design.screen import midpoint
+    from rcc_opt.design.worst import evaluate_worst
 
     pb = build_problem(load_spec(ROOT / "problems" / "design_uncertain.toml"))
     sc = pb.corner_scenarios()
@@ -733,7 +739,7 @@ def test_a_design_result_pickles_without_the_problem_caches(results):
     problem's caches (CasADi objects in the NLP solutions) are left out and rebuilt on use."""
     import pickle
 
-    from rcc_opt.design.solve import evaluate_worst
+    from rcc_opt.design.worst import evaluate_worst
 
     r = results["design_uncertain"]
     assert r.problem._memo and r.problem._nlps  # the design filled them
@@ -882,7 +888,7 @@ def test_reused_nlp_solution_never_replaces_a_better_start():
     """An NLP on fixed templates can have two solutions (design_loose_fit's corner scenarios at
     these templates do); a re-solve from the better one must not return the stored worse one."""
     from rcc_opt.design.nlp import DesignNLP, identify_templates
-    from rcc_opt.design.solve import evaluate_worst
+    from rcc_opt.design.worst import evaluate_worst
 
     pb = build_problem(load_spec(ROOT / "problems" / "design_loose_fit.toml"))
     sc = pb.corner_scenarios()
@@ -1017,7 +1023,7 @@ def test_fallback_answer_only_taken_when_it_converged(monkeypatch, request):
 
 
 def test_spec_no_support_satisfies_is_infeasible_not_failed():
-    from rcc_opt.design.solve import robust_value, support_grid
+    from rcc_opt.design.screen import robust_value, support_grid
 
     r = design_toml(NO_SUPPORT_SPEC)
     assert r.status == "infeasible", r.message
@@ -1092,7 +1098,7 @@ def _fake_phase2(pb, cert, info, best):
 
 
 def test_certified_design_beats_an_uncertified_one_and_converged_wins_ties():
-    from rcc_opt.design.solve import Worst
+    from rcc_opt.design.worst import Worst
 
     pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
 
@@ -1117,7 +1123,7 @@ def test_certified_design_beats_an_uncertified_one_and_converged_wins_ties():
 
 
 def test_less_violated_uncertified_design_is_kept():
-    from rcc_opt.design.solve import Worst
+    from rcc_opt.design.worst import Worst
 
     pb = build_problem(load_spec(ROOT / "problems" / "design_paper.toml"))
 

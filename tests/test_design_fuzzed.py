@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from rcc_opt.design.problem import RobustProblem
-from rcc_opt.design.solve import certify, design, robust_value, support_grid, violated
+from rcc_opt.design.solve import design
+from rcc_opt.design.screen import robust_value, support_grid
+from rcc_opt.design.worst import certify, violated
 from specs import FREE_SUPPORT, PAPER_BOUNDS, WHITNEY_PARTS, design_toml
 
 
@@ -186,7 +188,8 @@ def test_restoration_steps_reach_a_narrow_feasible_band():
 
 
 def test_line_search_from_an_infeasible_point_takes_a_step_that_raises_the_margin():
-    from rcc_opt.design.solve import _line_search, _worst_margin, evaluate_worst
+    from rcc_opt.design.solve import _line_search
+    from rcc_opt.design.worst import _worst_margin, evaluate_worst
 
     r = design_toml(BAND_SPEC)
     pb, sc = r.problem, r.problem.corner_scenarios()
@@ -482,7 +485,7 @@ def test_a_solve_stopped_by_its_trust_region_does_not_end_the_search():
 
 # rich seed 3, case 2: a support can wedge at the least friction (0.247) and not at the largest
 # (the full model's wedging is not monotone in friction); the start screen's first pass on the
-# largest-friction, smallest-clearance corners (design/solve.py, _screen) must not call such a
+# largest-friction, smallest-clearance corners (design/screen.py, _screen) must not call such a
 # support feasible
 LOW_FRICTION_WEDGE_SPEC = """
 name = "wedges_at_low_friction"
@@ -510,7 +513,7 @@ def test_start_screen_is_one_evaluation_of_every_corner():
     import tomllib
 
     from rcc_opt.design.problem import build_problem
-    from rcc_opt.design.solve import SCREEN_GRID, _screen
+    from rcc_opt.design.screen import SCREEN_GRID, _screen
     from rcc_opt.spec import parse_spec
 
     pb = build_problem(parse_spec(tomllib.loads(LOW_FRICTION_WEDGE_SPEC)))
@@ -627,7 +630,7 @@ def test_a_narrow_feasible_l_g_band_is_screened_again_for_starts():
     start screen's L_g levels (0, 16.7, ...) left one feasible level, and every start ended in
     the L_g = 0 basin at 29.05 N, 0.66 % above brute force (28.857 N at L_g = 4.6 mm).  The
     zoomed screen's starts reach the basin at L_g = 6.1 mm."""
-    from rcc_opt.design.solve import design_starts
+    from rcc_opt.design.starts import design_starts
 
     r = design_toml(FIXED_KX_SPEC)
     assert r.status == "optimal", r.message
@@ -865,7 +868,8 @@ def _primed_start(text: str, name: str):
     """(problem, start list, support) of the start ``name`` of ``text``'s design_starts, after
     checking that the CaseResults priming its run are bitwise those of evaluating it alone."""
     from rcc_opt.design.problem import build_problem
-    from rcc_opt.design.solve import design_starts, run_seed
+    from rcc_opt.design.solve import run_seed
+    from rcc_opt.design.starts import design_starts
     from specs import assert_same_cases, spec_toml
 
     spec = spec_toml(text)
@@ -884,7 +888,7 @@ def test_the_edge_start_from_a_step_sampled_again_has_its_own_evaluation(text, l
     infeasible sample (or before an infeasible far end) is sampled at its sixteenths again:
     the edge point is then a 256th of its step, not a 16th, next to the infeasible side, and
     the CaseResults that prime its run are bitwise those of evaluating it alone."""
-    from rcc_opt.design.solve import SCREEN_GRID
+    from rcc_opt.design.screen import SCREEN_GRID
 
     pb, _, x = _primed_start(text, "edge point")
     sc = pb.corner_scenarios()
@@ -1240,12 +1244,13 @@ def test_a_dip_below_its_grid_support_is_an_edge_start_that_solves_its_own_nlps(
     there is no edge start, and with the NLP solution of the grid support's run (the same NLP)
     the edge run ends where that run did."""
     import rcc_opt.design.solve as S
+    import rcc_opt.design.starts as starts
 
     _against_wedging(DIP_SPEC, 2.8675, "dip point", (17000, 21000), (40, 45))
     at_zero = 2.9157 * (1 + 1e-4)
-    monkeypatch.setattr(S, "EDGE_BOUNDARY", 0.0)  # no boundary point: the dip alone
+    monkeypatch.setattr(starts, "EDGE_BOUNDARY", 0.0)  # no boundary point: the dip alone
     with monkeypatch.context() as mp:
-        mp.setattr(S, "EDGE_DIP", 1.0)  # no sample is a dip
+        mp.setattr(starts, "EDGE_DIP", 1.0)  # no sample is a dip
         r1 = design_toml(DIP_SPEC)
         assert r1.objective > 2.9156 and r1.objective < at_zero and r1.support["Lg"] < 1e-6
     real = S._exchange
@@ -1276,7 +1281,7 @@ angular = "0.018005034685236464 deg"
 def test_a_dip_from_a_step_sampled_again_has_its_own_evaluation():
     """The dip's CaseResults, which prime its run, are bitwise those of evaluating it alone
     when it comes from the second evaluation (a 256th of its step), as an edge point's are."""
-    from rcc_opt.design.solve import SCREEN_GRID
+    from rcc_opt.design.screen import SCREEN_GRID
 
     pb, starts, x = _primed_start(SECOND_DIP_SPEC, "dip point")
     assert "edge point" not in starts
@@ -1383,6 +1388,7 @@ def test_the_bounded_edge_screen_gives_the_starts_of_evaluating_every_sample(pat
     evaluated a sample, infeasible where it ruled one out, and at least its bound where it
     left one open."""
     import rcc_opt.design.solve as solve
+    import rcc_opt.design.starts as starts_mod
     from rcc_opt.design.problem import build_problem
     from rcc_opt.spec import load_spec
     from specs import assert_same_cases, spec_toml
@@ -1391,14 +1397,14 @@ def test_the_bounded_edge_screen_gives_the_starts_of_evaluating_every_sample(pat
             else spec_toml(path))
     pb = build_problem(spec)
     seed = solve.run_seed(spec, pb).get("support_internal")
-    bounded, settle = solve._bounded_screen, solve._settle
+    bounded, settle = starts_mod._bounded_screen, starts_mod._settle
     seen = {"open": 0, "settled": 0}
 
     def counting(problem, pts, sc, bound):
         out = bounded(problem, pts, sc, bound)
         w, m, _, row, unk = out
         seen["open"] += int(unk.sum())
-        wf, mf, _ = solve._robust_eval(problem, pts, sc)
+        wf, mf, _ = starts_mod._robust_eval(problem, pts, sc)
         done = np.zeros(len(w), bool)
         done[list(row)] = True
         assert np.array_equal(w[done], wf[done]) and np.array_equal(m[done], mf[done])
@@ -1407,7 +1413,7 @@ def test_the_bounded_edge_screen_gives_the_starts_of_evaluating_every_sample(pat
         return out
 
     def every(problem, pts, sc, bound):  # every sample on every scenario
-        w, m, res = solve._robust_eval(problem, pts, sc)
+        w, m, res = starts_mod._robust_eval(problem, pts, sc)
         return w, m, res, {i: i for i in range(len(w))}, np.zeros(len(w), bool)
 
     def counting_settle(*args):
@@ -1415,13 +1421,13 @@ def test_the_bounded_edge_screen_gives_the_starts_of_evaluating_every_sample(pat
         seen["settled"] += 0 if out is None else len(out[1])
         return out
 
-    monkeypatch.setattr(solve, "_bounded_screen", counting)
-    monkeypatch.setattr(solve, "_settle", counting_settle)
+    monkeypatch.setattr(starts_mod, "_bounded_screen", counting)
+    monkeypatch.setattr(starts_mod, "_settle", counting_settle)
     got: dict = {}
-    starts = solve.design_starts(pb, seed, None, got)
-    monkeypatch.setattr(solve, "_bounded_screen", every)
+    starts = starts_mod.design_starts(pb, seed, None, got)
+    monkeypatch.setattr(starts_mod, "_bounded_screen", every)
     full: dict = {}
-    assert starts == solve.design_starts(pb, seed, None, full)
+    assert starts == starts_mod.design_starts(pb, seed, None, full)
     assert got.keys() == full.keys() and {"edge point", "dip point"} & got.keys()
     for name in got:
         assert_same_cases(got[name], full[name], name)
@@ -1436,7 +1442,7 @@ def test_settled_steps_turn_infeasible_where_evaluating_every_sample_says(monkey
     again, so which steps are sampled again, and from where, is what every sample's
     evaluation gives.  Counting open samples feasible without _settle gives another answer
     on some of these draws (checked below), so the test can fail."""
-    import rcc_opt.design.solve as solve
+    import rcc_opt.design.starts as starts
 
     rng = np.random.default_rng(5)
     k, n_steps, thr = 6, 5, 1.0
@@ -1453,13 +1459,13 @@ def test_settled_steps_turn_infeasible_where_evaluating_every_sample_says(monkey
         w, m = np.where(low, w_true, np.inf), np.where(low, m_true, m1)
         start_values = rng.uniform(0.5, 1.5, n_steps)
         far_ok = rng.random(n_steps) < 0.5
-        truth = solve._boundary_steps(w_true, m_true, start_values, far_ok, k, thr)
-        naive = solve._boundary_steps(w, m, start_values, far_ok, k, thr)
-        monkeypatch.setattr(solve, "_robust_eval", lambda problem, sub, sc: (
+        truth = starts._boundary_steps(w_true, m_true, start_values, far_ok, k, thr)
+        naive = starts._boundary_steps(w, m, start_values, far_ok, k, thr)
+        monkeypatch.setattr(starts, "_robust_eval", lambda problem, sub, sc: (
             w_true[sub["Kx"].astype(int)], m_true[sub["Kx"].astype(int)], None))
         pts = {v: np.arange(n, dtype=float) for v in ("Kx", "Kt", "Lg")}
-        solve._settle(None, pts, None, thr, start_values, far_ok, w, m, unk, k)
-        bad, cut = solve._boundary_steps(w, m, start_values, far_ok, k, thr)
+        starts._settle(None, pts, None, thr, start_values, far_ok, w, m, unk, k)
+        bad, cut = starts._boundary_steps(w, m, start_values, far_ok, k, thr)
         assert np.array_equal(cut, truth[1])
         assert np.array_equal(bad[cut], truth[0][cut])
         wrong_without += not (np.array_equal(naive[1], truth[1])
@@ -1471,7 +1477,7 @@ def test_boundary_steps_find_each_steps_first_infeasible_sample_and_its_refined_
     """_boundary_steps on hand-made steps of 4 samples (thr 2.5): the first infeasible sample,
     and a refined interval where there is one (or an infeasible far end) and the value before
     it, the sample's or, at the first sample, the grid support's, is below thr."""
-    from rcc_opt.design.solve import _boundary_steps
+    from rcc_opt.design.starts import _boundary_steps
 
     ok, no = 1.0, -1.0
     m = np.array([[ok, ok, no, ok],   # infeasible at 2, 2.0 before it: refined
@@ -1493,7 +1499,7 @@ def test_bounded_screen_evaluates_on_every_scenario_only_what_lies_below_its_bou
     feasible there below the bound gets its values and margins on all four, one infeasible
     there keeps its first-pass margin, and one feasible there at the bound or above is left
     open (inf) with its first-pass margin."""
-    import rcc_opt.design.solve as solve
+    import rcc_opt.design.screen as screen
     from rcc_opt.design.problem import Scenarios
 
     # (sample 0 meets the first pass's constraints exactly: a margin of 0 is met)
@@ -1504,11 +1510,11 @@ def test_bounded_screen_evaluates_on_every_scenario_only_what_lies_below_its_bou
         i = sub["Kx"].astype(int)
         return (w1[i], m1[i], None) if len(sc) == 1 else (wf[i], mf[i], "all")
 
-    monkeypatch.setattr(solve, "_first_scenarios", lambda problem, sc: np.array([0]))
-    monkeypatch.setattr(solve, "_robust_eval", fake)
+    monkeypatch.setattr(screen, "_first_scenarios", lambda problem, sc: np.array([0]))
+    monkeypatch.setattr(screen, "_robust_eval", fake)
     pts = {v: np.arange(6, dtype=float) for v in ("Kx", "Kt", "Lg")}
     sc = Scenarios(*(np.arange(4.0) for _ in range(5)))
-    w, m, res, row, unk = solve._bounded_screen(None, pts, sc, 2.0)
+    w, m, res, row, unk = screen._bounded_screen(None, pts, sc, 2.0)
     assert w.tolist() == [1.5, np.inf, np.inf, 1.2, np.inf, np.inf]
     assert m.tolist() == [0.5, 1.0, -1.0, -0.1, 1.0, 1.0]
     assert unk.tolist() == [False, True, False, False, True, True]
@@ -1544,11 +1550,11 @@ def test_a_valley_along_the_wedging_limit_across_a_grid_cell_is_reached(monkeypa
     sample beats them and the dip start's run ends there too, but the boundary sample at
     (K_theta 12091, L_g 23.6 mm), 0.28 % above them on the corners, leads down the valley.
     Without the boundary start (EDGE_BOUNDARY 0) the design stays at L_g = 0."""
-    import rcc_opt.design.solve as S
+    import rcc_opt.design.starts as starts
 
     _against_wedging(BOUNDARY_SPEC, 3.8707, "boundary point", (15000, 19000), (29, 34))
     _primed_start(BOUNDARY_SPEC, "boundary point")  # its run is primed with its own evaluation
-    monkeypatch.setattr(S, "EDGE_BOUNDARY", 0.0)
+    monkeypatch.setattr(starts, "EDGE_BOUNDARY", 0.0)
     r = design_toml(BOUNDARY_SPEC)
     assert r.objective > 3.9186 and r.support["Lg"] < 1e-6, (r.objective, r.support)
 
@@ -1558,7 +1564,7 @@ def test_the_boundary_sample_is_the_best_feasible_one_next_to_an_infeasible_one(
     feasible samples below the limit whose next sample is infeasible, an interval's last
     sample counting (its next, beyond the interval, is infeasible); the lowest sample, 0.5,
     has a feasible next one and is not taken."""
-    from rcc_opt.design.solve import _boundary_sample
+    from rcc_opt.design.starts import _boundary_sample
 
     ok, no, inf = 1.0, -1.0, np.inf
     m = np.array([ok, ok, no, no,  ok, no, ok, ok,  ok, ok, ok, ok])
@@ -1576,7 +1582,7 @@ def test_a_boundary_start_goes_beside_a_dip_point_or_alone_never_beside_an_edge_
     again: that run moves to the boundary itself) or where it is the best sample itself.  On
     SAG_EDGE_SPEC and LAST_SIXTEENTH_SPEC the edge point of an interval sampled again is the
     boundary sample, so those specs cannot tell the edge-point rule apart."""
-    from rcc_opt.design.solve import _edge_picks
+    from rcc_opt.design.starts import _edge_picks
 
     assert _edge_picks("dip point", 3, 7) == [("dip point", 3), ("boundary point", 7)]
     assert _edge_picks("dip point", None, 7) == [("boundary point", 7)]

@@ -524,7 +524,7 @@ def test_template_graphs_built_fast_equal_the_operator_built_ones():
 
     from rcc_opt.design import nlp
     from rcc_opt.design.problem import build_problem
-    from rcc_opt.design.solve import midpoint, support_grid
+    from rcc_opt.design.screen import midpoint, support_grid
     from rcc_opt.spec import load_spec
 
     n = 0

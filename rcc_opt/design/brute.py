@@ -11,7 +11,8 @@ import itertools
 import numpy as np
 
 from .problem import VARIABLES, RobustProblem
-from .solve import certify, robust_value, violated
+from .screen import robust_value
+from .worst import certify, violated
 
 
 def _axes(problem: RobustProblem, n: int, centre=None, span=None):

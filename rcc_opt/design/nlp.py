@@ -748,7 +748,7 @@ class DesignNLP:
         The NLP on fixed templates is smooth but not always convex, so a better given start
         is solved from.  reuse=False: neither take nor keep such a solution (IPOPT from
         ``start``, whatever this NLP solved before, and nothing left for later solves): an
-        exploring start's own local optimum (see rcc_opt.design.solve, EDGE_DIP).
+        exploring start's own local optimum (see rcc_opt.design.starts, EDGE_DIP).
 
         backoff: the force limits are met ``backoff`` (relative) inside them (FORCE_BACKOFF).
         A solve with a back-off that ends locally infeasible (BACKOFF_RETRY) is run once more

@@ -35,7 +35,7 @@ class Scenarios:
 
     @staticmethod
     def single(rec: dict) -> "Scenarios":
-        """One scenario from its record {eps0, theta0, mu, r, R} (design/solve.py's Worst)."""
+        """One scenario from its record {eps0, theta0, mu, r, R} (design/worst.py's Worst)."""
         return Scenarios(*(np.array([rec[k]], float) for k in ("eps0", "theta0", "mu", "r", "R")))
 
     @staticmethod
@@ -219,7 +219,7 @@ class RobustProblem:
 
     def prime(self, support: dict, sc: Scenarios, res: CaseResults) -> None:
         """Memoise ``res`` as :meth:`evaluate`'s result of the scalar ``support`` on ``sc``: the
-        rows of a vectorised evaluation of many supports (design/solve.py, the multi-start's
+        rows of a vectorised evaluation of many supports (design/screen.py, the multi-start's
         screen), which are bitwise those of evaluating the support alone (each case is
         computed elementwise; tests/test_design.py checks it)."""
         remember(self._memo, self._memo_key(support, sc), res, MEMO_SIZE)

@@ -6,7 +6,8 @@ import math
 from .. import __version__
 from ..evaluate import Support
 from .problem import Scenarios
-from .solve import DesignResult, violated
+from .solve import DesignResult
+from .worst import violated
 
 
 def _f(x):

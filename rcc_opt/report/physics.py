@@ -78,7 +78,7 @@ def box_map(problem, support: dict, grid_res: CaseResults, n: int, worst=None,
 def grid_summary(problem, support: dict, res: CaseResults) -> dict:
     """Worst objective, worst insertion force and violated constraints of a support over a
     grid evaluation ``res`` (from ``problem.evaluate(support, problem.grid_scenarios(n))``)."""
-    from ..design.solve import violated
+    from ..design.worst import violated
 
     obj = problem.objective_values(res)
     margins = {k: (float(np.min(v)), int(np.argmin(v)))
@@ -93,7 +93,7 @@ def grid_summary(problem, support: dict, res: CaseResults) -> dict:
 
 def reference_supports(result) -> list[tuple[str, dict | None, str]]:
     """(name, support or None, note) of the supports the design is compared with."""
-    from ..design.solve import midpoint
+    from ..design.screen import midpoint
 
     pb = result.problem
     x = result.support
