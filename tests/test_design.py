@@ -1182,14 +1182,21 @@ def test_spec_with_a_certified_design_is_never_called_infeasible():
 
 # the same spec unscaled (rich fuzz seed 2, case 73): the phase-1 runs end without a
 # solution or unconverged, the one phase-2 run without a solution; the first restoration
-# round's run certifies
+# round's run certifies (without the fine grid starts: no support of the 7^3 start grid is
+# feasible on the corners, and a fine grid start's run now certifies first)
 RESTORE_SPEC = SEARCH_FAILS_SPEC.replace(
     'lateral = {min = "-0.9794618518937012 mm", max = "1.044160892007065 mm"}',
     'lateral = {min = "-0.983395433628214 mm", max = "1.0483543092440413 mm"}')
 
 
-def test_restoration_finds_a_certified_design_when_no_phase2_run_certifies():
+def test_restoration_finds_a_certified_design_when_no_phase2_run_certifies(monkeypatch):
+    import rcc_opt.design.starts as starts
+
     assert RESTORE_SPEC != SEARCH_FAILS_SPEC
+    fine = design_toml(RESTORE_SPEC)
+    assert fine.status == "optimal" and fine.solver["start"].startswith("fine grid point")
+    assert fine.objective <= 81.69  # rcc_opt.design.brute.brute_force(r.problem): 81.6999 N
+    monkeypatch.setattr(starts, "_fine_starts", lambda *a: [])
     r = design_toml(RESTORE_SPEC)
     assert r.status == "optimal", r.message
     assert r.solver["start"].startswith("restoration ")

@@ -1590,3 +1590,53 @@ def test_a_boundary_start_goes_beside_a_dip_point_or_alone_never_beside_an_edge_
     assert _edge_picks("dip point", 7, 7) == [("dip point", 7)]
     assert _edge_picks("edge point", 3, None) == [("edge point", 3)]
     assert _edge_picks("dip point", None, None) == []
+
+
+# rich seed 503, case 19: no support of the 7^3 start grid is feasible on the corners, so its
+# picks are its least infeasible supports; only the GP seed's run was feasible there, and it
+# ended at L_g = 0, 93.69 N, 19.7 % above brute force's 78.27 N at L_g = 25.5 mm
+FINE_GRID_SPEC = """
+name = "fine_grid_starts"
+[peg]
+diameter = "7.8246026936911495 mm"
+[hole]
+diameter = "7.862562314168548 mm"
+chamfer_width = "2.330391796760175 mm"
+chamfer_angle = "34.18986409401649 deg"
+depth = "9.610308820898158 mm"
+[contact]
+friction = 0.30587650042974984
+[errors]
+lateral = {min = "-1.4288988166110068 mm", max = "1.875678038354103 mm"}
+angular = {min = "-0.28572590606581844 deg", max = "0.007371189586927901 deg"}
+""" + PAPER_BOUNDS.replace('[machine]\nmax_insertion_force = "100 N"\n', """\
+[machine]
+max_insertion_force = "100 N"
+force_direction_error = "6.8250257086073045 deg"
+""") + """\
+[payload]
+mass = "0.6034919272662449 kg"
+com_distance = "11.473584816149556 mm"
+orientation = "96.25701879335531 deg"
+"""
+
+
+def test_where_no_start_grid_support_is_feasible_a_finer_grid_gives_starts(monkeypatch):
+    """The best feasible supports of the 15^3 grid on the corners are starts ("fine grid
+    point"), and the design reaches brute force's basin (at most its 78.270 N, a brute-force
+    certified value); without them it stays at L_g = 0 above 93 N.  Checked independently:
+    no support of the 7^3 grid is feasible on the corners, some of the 15^3 grid are."""
+    import rcc_opt.design.starts as starts
+    from rcc_opt.design.screen import RESTORE_GRID, SCREEN_GRID
+
+    r = design_toml(FINE_GRID_SPEC)
+    assert r.status == "optimal", r.message
+    assert r.objective <= 78.2701 and r.support["Lg"] > 20, (r.objective, r.support)
+    pb, corners = r.problem, r.problem.corner_scenarios()
+    assert not (robust_value(pb, support_grid(pb, SCREEN_GRID), corners)[1] >= 0).any()
+    assert (robust_value(pb, support_grid(pb, RESTORE_GRID), corners)[1] >= 0).any()
+    names = [n for n, _ in starts.design_starts(pb, None)]
+    assert names[-2:] == ["fine grid point 1", "fine grid point 2"], names
+    monkeypatch.setattr(starts, "_fine_starts", lambda *a: [])
+    r0 = design_toml(FINE_GRID_SPEC)
+    assert r0.objective > 93.0 and r0.support["Lg"] < 1e-6, (r0.objective, r0.support)

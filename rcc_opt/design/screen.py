@@ -12,6 +12,11 @@ from .problem import UNIT_OF, VARIABLES, RobustProblem, Scenarios
 from .worst import _margin_scale
 
 SCREEN_GRID = 7  # per axis: the coarse support grid screened for starts
+# support grid per axis of the restoration screen (rcc_opt.design.solve) and of the fine grid
+# starts (rcc_opt.design.starts): finer than SCREEN_GRID, for a thin feasible region
+# (tests/test_design.py's THIN_SPEC, which needed the restoration until the NLP's no-wedging
+# row was exact, has no feasible support on a 7^3 grid, 2 on 15^3)
+RESTORE_GRID = 15
 
 
 def support_grid(problem: RobustProblem, n: int, lg: tuple | None = None) -> dict:

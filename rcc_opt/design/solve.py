@@ -30,7 +30,7 @@ import numpy as np
 from ..model.insertion import wobble_limit
 from .nlp import MAX_ITER, PHASE1_MAX_ITER, DesignNLP, identify_templates
 from .problem import SPEC_KEY, UNIT_OF, UNITS, VARIABLES, RobustProblem, Scenarios, build_problem
-from .screen import SCREEN_GRID, _same_support, robust_value, support_grid
+from .screen import RESTORE_GRID, SCREEN_GRID, _same_support, robust_value, support_grid
 from .starts import EXPLORING_STARTS, _distinct_lg, design_starts
 from .worst import Worst, _worst_margin, certify, evaluate_worst, search_worst, violated
 
@@ -327,10 +327,6 @@ def _exchange_loop(problem, start, scenarios, log, n_grid, max_outer, paths, min
     return last
 
 
-# support grid per axis of the restoration screen: finer than SCREEN_GRID, since it runs where
-# the feasible region is thin (tests/test_design.py's THIN_SPEC, which needed the restoration
-# until the NLP's no-wedging row was exact, has no feasible support on a 7^3 grid, 2 on 15^3)
-RESTORE_GRID = 15
 RESTORE_ROUNDS = 3  # screen-and-run rounds of the restoration
 
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from .problem import VARIABLES, RobustProblem, Scenarios
-from .screen import (SCREEN_GRID, _bounded_screen, _robust_eval, _robust_reduce, _same_support,
-                     _screen, midpoint, support_grid)
+from .screen import (RESTORE_GRID, SCREEN_GRID, _bounded_screen, _robust_eval, _robust_reduce,
+                     _same_support, _screen, midpoint, support_grid)
 
 def design_starts(problem: RobustProblem, seed_support: dict | None = None,
                   warm_start: dict | None = None,
@@ -48,6 +48,9 @@ def design_starts(problem: RobustProblem, seed_support: dict | None = None,
     grid = [(f"grid point {k + 1}", x) for k, (_, x) in enumerate(picked)]
     zoom = _zoomed_starts(problem, sup, feas, corners, [x for _, x in starts + grid])
     grid += [(f"zoomed grid point {k + 1}", x) for k, x in enumerate(zoom)]
+    if not feas.any():
+        grid += [(f"fine grid point {k + 1}", x) for k, x in
+                 enumerate(_fine_starts(problem, corners, [x for _, x in starts + grid]))]
     if feas.any():
         # the best value on the corners of a feasible start so far: the named ones, the grid's
         nw, nm = _robust_reduce(problem, res, [x for _, x in starts],
@@ -117,6 +120,24 @@ def _zoomed_starts(problem: RobustProblem, sup: dict, feas, corners: Scenarios,
         return []
     order = np.argsort(np.where(ok, worst, np.inf))
     return _distinct_lg(problem, zs, order[ok[order]], 2, avoid, spacing=0.2 * (b - a))
+
+
+def _fine_starts(problem: RobustProblem, corners: Scenarios, avoid: list) -> list[dict]:
+    """Up to two more starts where no support of the start grid (SCREEN_GRID^3) is feasible on
+    the corners: the best feasible supports of a RESTORE_GRID^3 grid there, in distinct L_g
+    regions.  The start grid's picks are then its least infeasible supports, and a thin
+    feasible region can lie between its points: on a fuzz spec (rich seed 503, case 19) only
+    the GP seed's run was feasible on the corners, and it ended at L_g = 0, 93.69 N, 19.7 %
+    above brute force's 78.27 N at L_g = 25.5 mm; 36 supports of the 15^3 grid are feasible
+    there, none of the 7^3 grid.  The screen is run only then (a 15^3 screen costs about ten
+    times the 7^3 one)."""
+    sup = support_grid(problem, RESTORE_GRID)
+    worst, marg, _, _ = _screen(problem, sup, [], corners)
+    ok = marg >= 0
+    if not ok.any():
+        return []
+    order = np.argsort(np.where(ok, worst, np.inf))
+    return _distinct_lg(problem, sup, order[ok[order]], 2, avoid)
 
 
 EDGE_SAMPLES = 16  # a grid step sampled by the edge start is sampled at its sixteenths
