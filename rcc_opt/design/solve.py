@@ -343,6 +343,15 @@ def _screen_starts(problem: RobustProblem, sc: Scenarios, avoid: list, rnd: int 
              for j, x in enumerate(_distinct_lg(problem, sup, order, k, avoid))], len(order))
 
 
+def _no_better(problem: RobustProblem, start: dict, corners: Scenarios, values: list) -> bool:
+    """Whether ``start``, feasible on the corners, is no better there than the best of
+    ``values`` (the phase-1 designs' values; none: False)."""
+    if not values:
+        return False
+    w = evaluate_worst(problem, start, corners)  # the run's first evaluation (primed, memoised)
+    return not violated(w.margins) and w.value >= min(values) * (1 - 1e-9)
+
+
 def _phase2(problem, x1, scenarios, log, n_grid, name, best, tried, known=None):
     """One phase-2 exchange run from x1 on ``scenarios``; returns (best so far, done), best as
     (good, exchange result, certification); done when the best is good (converged, certified).
@@ -444,7 +453,14 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         # them on changed none of those designs)
         # (a boundary point's too: its joined path on rich seed 347, case 28 ended at L_g = 0,
         # its own at the optimum)
-        dip = name in EXPLORING_STARTS
+        # (and an edge point's where it is no better than a design a run has reached: it beat
+        # the starts, not their runs' designs, so the NLP that such a run solved, with the same
+        # templates, is no worse than it and would be returned; on rich fuzz seed 503, case 11
+        # the edge point at L_g = 16.7 mm, 30.24 N on the corners, then ended at the L_g = 0
+        # design, 30.239 N, while its own solves reach the basin at L_g = 25 mm, 30.05 N.  Where
+        # it beats them no stored solution is taken and its run reuses them: EDGE_DIP's note)
+        dip = name in EXPLORING_STARTS or (name == "edge point" and _no_better(
+            problem, start, corners, [v for bad, v, *_ in phase1 if not bad]))
         xn, sol, sc, w, info = _exchange(problem, start, corners, log, None, max_outer=8,
                                          paths=None if dip else paths, reuse=not dip)
         if xn is None:
