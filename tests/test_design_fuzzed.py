@@ -1640,3 +1640,47 @@ def test_where_no_start_grid_support_is_feasible_a_finer_grid_gives_starts(monke
     monkeypatch.setattr(starts, "_fine_starts", lambda *a: [])
     r0 = design_toml(FINE_GRID_SPEC)
     assert r0.objective > 93.0 and r0.support["Lg"] < 1e-6, (r0.objective, r0.support)
+
+
+# rich seed 503, case 11: the edge point (L_g = 16.7 mm, 30.24 N on the corners) beats the
+# starts but not the L_g = 0 design their runs reached (30.239 N); with the NLP solution that
+# those runs stored for the same templates its run ended there, 0.63 % above brute force's
+# 30.048 N at L_g = 25 mm, behind a ridge at L_g = 10 mm
+EDGE_EXPLORES_SPEC = """
+name = "edge_point_explores"
+[peg]
+diameter = "36.82830276593981 mm"
+[hole]
+diameter = "36.84863641500922 mm"
+chamfer_width = "0.8355828796211178 mm"
+chamfer_angle = "38.80821128284687 deg"
+depth = "71.20824989827727 mm"
+[contact]
+friction = 0.2774024720700285
+[errors]
+lateral = "0.4568513443438178 mm"
+angular = "0.08042274516845563 deg"
+""" + PAPER_BOUNDS.replace('[machine]\nmax_insertion_force = "100 N"\n', """\
+[machine]
+max_insertion_force = "100 N"
+force_direction_error = "8.620244609727733 deg"
+""") + """\
+[payload]
+mass = "0.6001552337580355 kg"
+com_distance = "26.54240677379041 mm"
+orientation = "79.02559616240973 deg"
+"""
+
+
+def test_an_edge_point_no_better_than_a_design_reached_explores(monkeypatch):
+    """The edge point's run solves its own NLPs and reaches the L_g = 25 mm basin (at most
+    brute force's 30.048 N); run as before, with the stored solutions and joined paths, it
+    ends at the L_g = 0 design (30.2385 N)."""
+    import rcc_opt.design.solve as S
+
+    r = design_toml(EDGE_EXPLORES_SPEC)
+    assert r.status == "optimal" and r.solver["start"] == "edge point", r.solver
+    assert r.objective <= 30.048 and 20 < r.support["Lg"] < 30, (r.objective, r.support)
+    monkeypatch.setattr(S, "_no_better", lambda *a: False)
+    r0 = design_toml(EDGE_EXPLORES_SPEC)
+    assert r0.objective > 30.238 and r0.support["Lg"] < 1e-6, (r0.objective, r0.support)
