@@ -149,7 +149,7 @@ def exact_disagreement(xc: dict) -> str | None:
     agreeing peaks (e.g. a short line contact at the end of the hole) are not flagged."""
     if xc["stop_reason"] != "depth":
         return (f"the exact geometry disagrees (it stops: {xc['stop_reason']}), so the closed "
-                f"forms are outside their small-angle range at this case; treat the certified "
+                f"forms are outside their small-angle range at this case; treat the closed forms' "
                 f"value with care and check the support with `verify`")
     big = [(k, xc[f"peak_{key}_force_rel"], xc[f"peak_{key}_force_closed_N"],
             xc[f"peak_{key}_force_exact_N"])
@@ -161,8 +161,8 @@ def exact_disagreement(xc: dict) -> str | None:
                         f"{_times(c, e)})" for k, v, c, e in big)
     return (f"the closed forms and the exact geometry differ in {what} (more than "
             f"{100 * EXACT_WARN_REL:g} %): the tilt is large against the friction or the "
-            f"clearance, at the edge of the small-angle range; treat the certified value with "
-            f"care and check the support with `verify`")
+            f"clearance, at the edge of the small-angle range; treat the closed forms' value "
+            f"with care and check the support with `verify`")
 
 
 def exact_record(problem, support: dict, scenario: dict) -> dict:

@@ -342,39 +342,117 @@ def test_a_spec_feasible_on_the_corners_only_fails_saying_it_may_be_infeasible(i
     assert not (robust_value(pb, sup, pb.grid_scenarios(21))[1] >= 0).any()
 
 
+def _report_texts(blocks, figures) -> list[str]:
+    """Every text of a design report: its blocks' and its drawn figures' (labels, legends)."""
+    import matplotlib.text
+    from rcc_opt.report.content import figure_drawings
+    from rcc_opt.report.doc import Bullets, Figure, Heading, Para, Table
+
+    out = []
+    for b in blocks:
+        if isinstance(b, (Heading, Para)):
+            out.append(b.text)
+        elif isinstance(b, Bullets):
+            out += b.items
+        elif isinstance(b, Table):
+            out += [b.caption, *b.header] + [c for row in b.rows for c in row]
+        elif isinstance(b, Figure):
+            out.append(b.caption)
+    for d in figure_drawings(figures):
+        out += [t.get_text() for t in d.figure().findobj(matplotlib.text.Text)]
+    return out
+
+
+NOT_CERTIFIED_WORDS = re.compile(r"(?<!not )certified|chosen")
+
+
 def test_a_failed_design_that_violates_the_box_is_not_called_certified(interior_wedge, capsys):
-    """Its report and summary call it the support found and its worst case the worst case
-    found, never certified, and it has no sensitivities (the NLP whose multipliers they would
-    be misses the box scenarios it violates).  The optimal counterpart's words are checked in
-    tests/test_report.py (sections "Certified worst case", row "certified worst-case ...")."""
+    """Its report (every text, the figures' labels and legends too) and its summary call it the
+    support found and its worst case the worst case found, "certified" only as "not
+    certified", and it has no sensitivities (the NLP whose multipliers they would be misses the
+    box scenarios it violates); also with an exact-geometry warning and an inaccurate GP seed,
+    whose texts say "certified" of an optimal design.  The optimal counterpart's words are
+    checked in tests/test_report.py (sections "Certified worst case", row "certified worst-case
+    ...")."""
+    import copy
+
     from rcc_opt.cli import print_design_summary
     from rcc_opt.design.record import design_record
     from rcc_opt.report import design_document
-    from rcc_opt.report.doc import Figure, Heading, Para, Table
+    from rcc_opt.report.content import design_figures
+    from rcc_opt.report.doc import Heading, Para, Table
 
     r = interior_wedge
     assert r.status == "failed" and not r.certified
     assert r.sensitivities == [] and all(c["sensitivity"] is None for c in r.constraints)
     doc = design_record(r)
     assert doc["sensitivities"] == [] and doc["certification"]["violations"]
-    blocks = design_document(r, doc)
-    texts = [t for b in blocks for t in (
-        [b.text] if isinstance(b, (Heading, Para)) else [b.caption] + [c for row in b.rows
-                                                                      for c in row]
-        if isinstance(b, Table) else [b.caption] if isinstance(b, Figure) else [])]
-    assert not [t for t in texts if re.search(r"certified worst|chosen support|chosen \(", t)]
+    doc["exact_check"]["warning"] = "the exact geometry disagrees (a stand-in warning)"
+    doc["seed"]["status"] = "optimal_inaccurate"  # its note says where the design is checked
+    figs = design_figures(r)
+    blocks = design_document(r, doc, figs)
+    texts = _report_texts(blocks, figs)
+    assert not [t for t in texts if NOT_CERTIFIED_WORDS.search(t)]
+    assert sum("not certified" in t for t in texts) >= 5
     heads = [b.text for b in blocks if isinstance(b, Heading)]
     assert "Worst case found (not certified)" in heads and "Certified worst case" not in heads
     assert "Equations at the worst case found" in heads
+    paras = [b.text for b in blocks if isinstance(b, Para)]
+    assert "Warning: at the worst case found the exact geometry disagrees (a stand-in " \
+           "warning). Details under \"Worst case found\"." in paras
+    assert any("the design is the NLP's and is checked on the grid" in t for t in paras)
     tables = [b for b in blocks if isinstance(b, Table)]
     assert tables[0].caption.startswith("The best support found, not certified")
     assert tables[0].rows[-1][0] == "worst-case peak contact force (not certified)"
     refs = next(t for t in tables if t.caption.startswith("Reference supports"))
     assert refs.rows[0][0] == "found (not certified)" and refs.rows[0][6] == "no wedging"
+    assert "the value of the support found may sit slightly below its worst case found" \
+        in refs.caption
+    legend = [t for t in texts if t in ("worst case found", "certified worst case")]
+    assert legend == ["worst case found"]  # the error-box figure's star
     print_design_summary(doc, r.problem.spec)
     out = capsys.readouterr().out
     assert "  worst case found (not certified): peak contact force " in out, out
+    assert "  warning: at the worst case found the exact geometry disagrees" in out, out
     assert "certified worst" not in out and "sensitivity:" not in out, out
+    # the exact-geometry warning's own text does not call the value certified
+    from rcc_opt.verify import exact_disagreement
+
+    assert "treat the closed forms' value with care" in exact_disagreement(
+        {"stop_reason": "wedged"})
+    differ = {"stop_reason": "depth", "peak_contact_force_rel": 0.2,
+              "peak_contact_force_closed_N": 10.0, "peak_contact_force_exact_N": 12.5,
+              "peak_insertion_force_rel": 0.0, "peak_insertion_force_closed_N": 5.0,
+              "peak_insertion_force_exact_N": 5.0}
+    assert "treat the closed forms' value with care" in exact_disagreement(differ)
+
+
+def test_a_fixed_support_that_fails_is_the_given_support_with_no_hint_about_bounds(
+        interior_wedge):
+    """INTERIOR_WEDGE_SPEC with every support value fixed at its failed design: the message
+    gives the violation without the search's hint about a grid over the bounds (there are
+    none), and the report calls the support the given one."""
+    from rcc_opt.design.record import design_record
+    from rcc_opt.report import design_document
+    from rcc_opt.report.doc import Table
+
+    x = interior_wedge.support
+    text = INTERIOR_WEDGE_SPEC.replace(
+        'lateral_stiffness = {min = "1 N/mm", max = "100 N/mm"}',
+        f'lateral_stiffness = "{x["Kx"]!r} N/mm"').replace(
+        'compliance_center = {min = "0 mm", max = "100 mm"}',
+        f'compliance_center = "{x["Lg"]!r} mm"')
+    assert text.count(" N/mm\"") == 1 and "{min" not in text
+    r = design_toml(text)
+    assert r.status == "failed" and not r.certified, r.message
+    assert r.message.startswith("certification found violations: no_wedging by"), r.message
+    assert "grid" not in r.message and "bounds" not in r.message, r.message
+    blocks = design_document(r, design_record(r))
+    tables = [b for b in blocks if isinstance(b, Table)]
+    assert tables[0].caption.startswith("The given support (every value fixed in the spec), "
+                                        "not certified")
+    refs = next(t for t in tables if t.caption.startswith("Reference supports"))
+    assert refs.rows[0][0] == "given (not certified)"
 
 
 # rich seed 4, case 83: theta0 = 3.7 deg against c = 0.0046 and mu = 0.054 (theta0/mu = 1.2).

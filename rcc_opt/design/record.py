@@ -31,9 +31,10 @@ def worst_case_name(certified: bool) -> str:
     return "certified worst case" if certified else "worst case found"
 
 
-def support_name(certified: bool) -> str:
-    """What the texts call the design's support (see :func:`worst_case_name`)."""
-    return "chosen support" if certified else "support found"
+def support_name(certified: bool, fixed: bool = False) -> str:
+    """What the texts call the design's support (see :func:`worst_case_name`); fixed: every
+    support value is fixed in the spec (the user's support, not one the search found)."""
+    return "chosen support" if certified else "given support" if fixed else "support found"
 
 
 def support_record(s: dict | None) -> dict | None:

@@ -548,7 +548,7 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         v = violated(cert.margins)
         msg = "certification found violations: " + ", ".join(
             f"{k} by {-m:.4g} {UNIT_OF[k]}" for k, (m, _) in v.items())
-        if screened_out:
+        if screened_out and problem.spec.design_variables:  # (a fixed support: no bounds)
             # the evidence the search has, not a verdict: a design feasible on the corners
             # fails inside the box, and no support of the restoration screen meets the
             # scenarios found (rich fuzz seeds 311/12 and 9/59: a wedge at no corner, and

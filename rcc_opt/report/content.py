@@ -252,12 +252,13 @@ def design_figures(result) -> dict | None:
     box = P.box_map(pb, x, gres, N_GRID, result.worst, result.certified)
     sc, labels = P.worst_scenarios(pb, result, grid, gres)
     wres = pb.evaluate(x, sc)
+    name = support_name(result.certified, not pb.spec.design_variables)
     # the error box: 1 or 2 panels (zoomed) and a colour bar
     return {"grid": grid, "gres": gres, "box": box,
             "error_box": Drawing(lambda: F.error_box_figure(box), 6 if F.box_zoomed(box) else 5),
             "wres": wres,
             "cases": figure_blocks(wres, list(range(len(sc))), labels,
-                                   f"the worst cases of the {support_name(result.certified)}")}
+                                   f"the worst cases of the {name}")}
 
 
 def figure_drawings(figures: dict | None) -> list:
@@ -275,7 +276,8 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
     b: list = [title_block("design", spec)]
     status = doc["status"]
     ok = result.certified  # a failed design that violates the box is not called certified
-    worst_name, sup_name = worst_case_name(ok), support_name(ok)
+    fixed = not spec.design_variables
+    worst_name, sup_name = worst_case_name(ok), support_name(ok, fixed)
     b.append(Heading("Summary"))
     msg = status_detail(status, doc["message"].rstrip())  # without a repeat of the status
     msg = msg[:1].upper() + msg[1:]
@@ -292,8 +294,10 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
             ["compliance-centre distance L_g (above the peg tip)", fmt(s["Lg_mm"], "mm")],
             [f"certified worst-case {words(o['name'])}" if ok else
              f"worst-case {words(o['name'])} (not certified)", fmt(o["value"], o["unit"])],
-        ], "The chosen support" if ok else "The best support found, not certified: it violates "
-                                           "the constraints under \"Certification\""))
+        ], "The chosen support" if ok else
+            ("The given support (every value fixed in the spec)" if fixed else
+             "The best support found") + ", not certified: it violates the constraints under "
+            "\"Certification\""))
     if doc.get("notes"):
         b.append(Heading("Notes"))
         b.append(Bullets(list(doc["notes"])))
@@ -402,11 +406,11 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
 
     b.append(Heading("Reference supports on the same box"))
     rows = []
-    for name, sup, note in P.reference_supports(result):
+    for k, (name, sup, note) in enumerate(P.reference_supports(result)):
         if sup is None:
             rows.append([name, "-", "-", "-", "-", "-", "-", note])
             continue
-        r = gres if name.startswith(("chosen", "found")) else pb.evaluate(sup, grid)
+        r = gres if k == 0 else pb.evaluate(sup, grid)  # the first: the design, evaluated above
         g = P.grid_summary(pb, sup, r)
         rows.append([name] + _support_cells({"Kx_N_per_mm": sup["Kx"], "Ktheta_Nmm_per_rad": sup["Kt"],
                                              "Lg_mm": sup["Lg"]})
@@ -415,8 +419,10 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
     b.append(Table(["support", "K_x", "K_theta", "L_g", f"worst {words(pb.objective)}",
                     "worst insertion force", "violated", "note"], rows,
                    f"Reference supports on the {N_GRID} x {N_GRID} grid of the box at the friction "
-                   f"and clearance extremes (no local polish, so the {sup_name}'s value may sit "
-                   f"slightly below its {'certified' if ok else 'worst case found,'} {fmt(o['value'], 'N')})"))
+                   f"and clearance extremes (no local polish, so "
+                   + (f"the chosen support's value may sit slightly below its certified "
+                      if ok else f"the value of the {sup_name} may sit slightly below its worst "
+                      f"case found, ") + f"{fmt(o['value'], 'N')})"))
 
     wres = figs["wres"]
     b.extend(equations(wres, 0, f"Equations at the {worst_name}"))
@@ -457,7 +463,8 @@ def _seed_vs_nlp(b, sd, sv, s, o, status, lg_min: float, ok: bool = True):
                      "the bounds). Its value is the bound evaluated at the seed's support, so it "
                      "is still an upper bound there; the seed may miss the GP's other "
                      "constraints by that tolerance. The seed is only the NLP's first start; the "
-                     "design is the NLP's and is certified on the grid (next section)")
+                     "design is the NLP's and is "
+                     + ("certified" if ok else "checked") + " on the grid (next section)")
     sup = sd.get("support") or {}
     if (sup.get("Lg_mm") is not None and lg_min < LG_FLOOR_MM
             and abs(sup["Lg_mm"] - LG_FLOOR_MM) <= 1e-6 * LG_FLOOR_MM):

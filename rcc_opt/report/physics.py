@@ -92,12 +92,15 @@ def grid_summary(problem, support: dict, res: CaseResults) -> dict:
 
 
 def reference_supports(result) -> list[tuple[str, dict | None, str]]:
-    """(name, support or None, note) of the supports the design is compared with."""
+    """(name, support or None, note) of the supports the design is compared with, the design
+    itself first."""
     from ..design.screen import midpoint
 
     pb = result.problem
     x = result.support
-    out = [("chosen (certified design)" if result.certified else "found (not certified)",
+    word = ("chosen" if result.certified else "given" if not pb.spec.design_variables
+            else "found")  # a failed design that violates the box is not the chosen one
+    out = [("chosen (certified design)" if result.certified else f"{word} (not certified)",
             dict(x), "")]
     seed = result.seed.get("support_internal")
     out.append(("GP seed", dict(seed) if seed else None,
@@ -105,10 +108,10 @@ def reference_supports(result) -> list[tuple[str, dict | None, str]]:
     out.append(("bound midpoint", {k: float(v) for k, v in midpoint(pb).items()},
                 "geometric midpoint of the stiffness bounds, arithmetic of L_g"))
     out.append(("no RCC (L_g at its maximum)", {**x, "Lg": pb.bounds["Lg"][1]},
-                "K_x, K_theta as chosen"))
+                f"K_x, K_theta as {word}"))
     fits = all(pb.bounds[k][0] <= v <= pb.bounds[k][1] for k, v in DRAPER_4B.items())
     out.append(("Draper 4B", {**DRAPER_4B, "Lg": x["Lg"]} if fits else None,
-                "K_x = 7 N/mm, K_theta = 53000 N mm/rad, L_g as chosen" if fits else
+                f"K_x = 7 N/mm, K_theta = 53000 N mm/rad, L_g as {word}" if fits else
                 "K_x = 7 N/mm, K_theta = 53000 N mm/rad lie outside the bounds; not evaluated"))
     return out
 
