@@ -88,7 +88,9 @@ class Background:
         ignored = signal.getsignal(signal.SIGINT) is signal.SIG_IGN
         # no SIGINT between the fork and the bookkeeping: the parent would lose its child, the
         # child would unwind the parent's stack; the child then takes the default action (dies)
-        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        # (nor a SIGTERM: the command line's handler raises, and raised in the interpreter's
+        # at-fork hooks the exception is ignored, so a `kill` there was lost and the run went on)
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         try:
             pid = os.fork()
         except OSError:
@@ -100,6 +102,7 @@ class Background:
             code = 1
             try:
                 signal.signal(signal.SIGINT, signal.SIG_IGN if ignored else signal.SIG_DFL)
+                signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the command line's handler
                 signal.pthread_sigmask(signal.SIG_SETMASK, mask)
                 os.close(r)
                 die_with_parent(parent)

@@ -1,6 +1,7 @@
 """Command line: a table of subcommands, each a parser set-up plus a thin executor.
 
-Exit status: 0 success, 2 bad spec or usage, 3 infeasible, 4 solver failure, 1 other error.
+Exit status: 0 success, 2 bad spec or usage, 3 infeasible, 4 solver failure, 1 other error
+(an interrupt too), 143 terminated (SIGTERM).
 """
 from __future__ import annotations
 
@@ -8,10 +9,13 @@ import argparse
 import functools
 import json
 import math
+import signal
 import sys
+import threading
 from pathlib import Path
 
 EXIT_OK, EXIT_ERROR, EXIT_SPEC, EXIT_INFEASIBLE, EXIT_FAILED = 0, 1, 2, 3, 4
+EXIT_TERMINATED = 128 + 15  # SIGTERM, as a shell reports a process it ended
 
 
 def _arg_error(option: str, value, rule: str, fix: str) -> int:
@@ -260,26 +264,51 @@ def _run_design(args):
     # design.json; same record and bytes either way.  design.json is written even if drawing
     # the figures fails or is interrupted: the design is finished by then (a review found it
     # lost on a Ctrl-C there)
-    figures = None
-    with Background(exact_check_record, result) as exact_job:
-        try:
-            if args.format:
-                from .report.content import design_figures, figure_drawings
-                from .report.write import render_figures
+    figures, reported, written = None, not args.format, None
+    try:
+        with Background(exact_check_record, result) as exact_job:
+            try:
+                if args.format:
+                    from .report.content import design_figures, figure_drawings
+                    from .report.write import render_figures
 
-                figures = design_figures(result)
-                render_figures(figure_drawings(figures), args.format)
-        finally:
-            doc = design_record(result, exact=lambda r: exact_job.result())
-            write_json_atomic(out / "design.json", doc)
-    if args.format:
-        from .report import write_design_report
+                    figures = design_figures(result)
+                    render_figures(figure_drawings(figures), args.format)
+            finally:
+                doc = design_record(result, exact=lambda r: exact_job.result())
+                written = write_json_atomic(out / "design.json", doc)
+        if args.format:
+            from .report import write_design_report
 
-        write_design_report(result, doc, out, formats=args.format, figures=figures)
+            write_design_report(result, doc, out, formats=args.format, figures=figures)
+            reported = True
+    finally:
+        if not reported and written is not None:
+            # interrupted after design.json: an earlier run's report files would sit beside
+            # it, describing another design (a review's Ctrl-C left a 61-point design.json
+            # with a 41-point report); they are removed, so the folder holds this run's
+            # design.json alone
+            _drop_stale_report(out, written)
     print_design_summary(doc, spec)
     print(f"wrote {out / 'design.json'}" + (f" and the report ({', '.join(args.format)})"
                                            if args.format else ""))
     return {"optimal": EXIT_OK, "infeasible": EXIT_INFEASIBLE}.get(doc["status"], EXIT_FAILED)
+
+
+def _drop_stale_report(out: Path, newer: Path) -> None:
+    """Remove the design report files in ``out`` older than ``newer`` (the design.json just
+    written): report.md, report.pdf and the figure PNGs (fig_*.png)."""
+    try:
+        t = newer.stat().st_mtime_ns
+        old = [p for p in [out / "report.md", out / "report.pdf", *out.glob("fig_*.png")]
+               if p.is_file() and p.stat().st_mtime_ns < t]
+        for p in old:
+            p.unlink()
+    except OSError:
+        return
+    if old:
+        print(f"note: {newer} is this run's; the report files of an earlier run beside it "
+              f"were removed ({', '.join(p.name for p in old)})", file=sys.stderr)
 
 
 def _preload(report: bool) -> None:
@@ -554,6 +583,23 @@ class _QuietPipe:
         return getattr(self._stream, name)
 
 
+class Terminated(BaseException):
+    """Raised by the SIGTERM handler of :func:`main` (a BaseException, as KeyboardInterrupt:
+    no ``except Exception`` on the way catches it)."""
+
+
+def _terminated(signum, frame):
+    raise Terminated
+
+
+def _on_sigterm():
+    """Install the SIGTERM handler (main thread only); returns the handler it replaces, or None
+    where none was installed."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _terminated)
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -563,8 +609,15 @@ def main(argv=None) -> int:
     from .spec import SpecError
 
     stdout, sys.stdout = sys.stdout, _QuietPipe(sys.stdout)
+    # a SIGTERM (`kill`, a scheduler's timeout) unwinds like a Ctrl-C, so the temporary report
+    # folder is removed and no stale report is left beside a new design.json (a review found
+    # `.report-*/` with 12 files left by a `kill` during the report); restored afterwards
+    term = _on_sigterm()
     try:
         return args.run(args)
+    except Terminated:
+        print("terminated", file=sys.stderr)
+        return EXIT_TERMINATED
     except SpecError as exc:
         for e in (exc, *getattr(exc, "others", ())):
             print(f"error: {e.located()}", file=sys.stderr)
@@ -585,6 +638,8 @@ def main(argv=None) -> int:
         print(f"error: {exc.strerror or exc}{where}", file=sys.stderr)
         return EXIT_ERROR
     finally:
+        if term is not None:
+            signal.signal(signal.SIGTERM, term)
         sys.stdout.flush()
         sys.stdout = stdout
 

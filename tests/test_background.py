@@ -158,6 +158,38 @@ def test_background_value_fallbacks_and_cancel():
     assert out["no_stdout"] == 25
 
 
+SIGTERM_AT_FORK_SCRIPT = textwrap.dedent("""
+    import os, signal
+    from rcc_opt import cli
+    from rcc_opt.background import Background
+
+    armed = [True]
+
+    def hook():  # a SIGTERM that arrives while the interpreter runs its at-fork hooks
+        if armed[0]:
+            armed[0] = False
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    os.register_at_fork(after_in_parent=hook)
+    cli._on_sigterm()
+    try:
+        with Background(abs, -3) as job:
+            print("LOST", job.result(), flush=True)
+    except cli.Terminated:
+        print("RAISED", flush=True)
+""")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forks on Linux only")
+def test_a_sigterm_during_the_fork_is_raised_not_lost():
+    """The command line's SIGTERM handler raises; raised inside an at-fork hook, the exception
+    would be ignored and the run go on (a review's `kill` during a design was lost so).  The
+    fork blocks SIGTERM as it does SIGINT, so it arrives after, where it is raised."""
+    p = subprocess.run([sys.executable, "-c", SIGTERM_AT_FORK_SCRIPT], capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 0 and p.stdout.strip() == "RAISED", (p.stdout, p.stderr)
+
+
 ORPHAN_SCRIPT = textwrap.dedent("""
     import os, signal, time
     from rcc_opt.background import Background

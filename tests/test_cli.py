@@ -444,6 +444,70 @@ def test_design_json_survives_a_failure_while_the_figures_are_built(tmp_path, mo
     assert not (out / "report.md").exists()
 
 
+def _paper_design(out, *extra):
+    from rcc_opt import cli as cli_mod
+
+    return cli_mod.main(["design", str(ROOT / "problems" / "design_paper.toml"), "--out",
+                         str(out), "--quiet", *extra])
+
+
+def test_an_interrupted_report_leaves_no_earlier_report_beside_the_new_design_json(
+        tmp_path, monkeypatch, capsys):
+    """A second design into a folder, interrupted after design.json: the first run's report
+    files (report.md, report.pdf, fig_*.png) would describe another design, so they are
+    removed and the folder holds the new design.json alone; a file of the user's stays."""
+    import os
+
+    import rcc_opt.report
+
+    out = tmp_path / "o"
+    assert _paper_design(out, "--format", "md") == 0
+    old = sorted(p.name for p in out.iterdir())
+    assert "report.md" in old and any(n.startswith("fig_") for n in old), old
+    for p in out.iterdir():  # an hour older, as an earlier run's files are
+        os.utime(p, (p.stat().st_atime - 3600, p.stat().st_mtime - 3600))
+    (out / "notes.txt").write_text("mine")
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rcc_opt.report, "write_design_report", interrupted)
+    capsys.readouterr()
+    assert _paper_design(out, "--format", "md", "--grid", "43") == 1
+    assert sorted(p.name for p in out.iterdir()) == ["design.json", "notes.txt"]
+    assert json.loads((out / "design.json").read_text())["certification"]["grid"].startswith(
+        "43x43")
+    err = capsys.readouterr().err
+    assert "the report files of an earlier run beside it were removed (" in err, err
+
+
+def test_a_sigterm_while_the_report_is_written_exits_143_and_leaves_no_temporary_folder(
+        tmp_path, monkeypatch, capsys):
+    """SIGTERM unwinds like a Ctrl-C: the report's temporary folder is removed, the exit
+    status is 143 and the handler is the one before the command afterwards.  The signal is
+    stood in for by calling the installed handler where the PDF is compiled."""
+    import signal
+
+    from rcc_opt import cli as cli_mod
+    from rcc_opt.report import write
+
+    before = signal.getsignal(signal.SIGTERM)
+    seen = []
+
+    def terminated(*a, **k):
+        handler = signal.getsignal(signal.SIGTERM)
+        seen.append(handler)
+        handler(signal.SIGTERM, None)  # raises (SIG_DFL is not callable: the test fails)
+
+    monkeypatch.setattr(write, "compile_typst", terminated)
+    out = tmp_path / "o"
+    assert _paper_design(out, "--format", "md,pdf") == cli_mod.EXIT_TERMINATED == 143
+    assert seen and seen[0] is not before
+    assert [p.name for p in out.iterdir()] == ["design.json"]  # no .report-*/ left
+    assert signal.getsignal(signal.SIGTERM) is before
+    assert "terminated" in capsys.readouterr().err
+
+
 @pytest.mark.skipif(not Path("/proc/self").exists(), reason="needs Linux's /proc")
 def test_out_where_no_file_can_be_created_names_the_folder_tried(tmp_path):
     """/proc exists but takes no files (even for root, where chmod would not stop a write)."""
