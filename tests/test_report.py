@@ -554,3 +554,27 @@ def test_figures_drawn_beforehand_are_not_drawn_again(designed, tmp_path, monkey
     assert len(drawn) == len(FIGURES)
     for name in sorted(p.name for p in (tmp_path / "inline").iterdir()):
         assert (tmp_path / "pre" / name).read_bytes() == (tmp_path / "inline" / name).read_bytes()
+
+
+def test_history_figure_labels_stay_inside_the_figure_for_small_and_large_values():
+    """The history figure's margins are fixed: its tick labels are short (a power of ten
+    beside the axis), so every y label stays inside the figure, even for a tilt of 1e-3 rad
+    (a failed design's "-0.0010" ran "tilt theta (rad)" out of it) or a moment of 1e5 N mm."""
+    import pandas as pd
+
+    from rcc_opt.report.figures import history_figure
+
+    l = np.linspace(0, 30, 61)
+    h = pd.DataFrame({"depth": l, "configuration": ["chamfer"] * 5 + ["one_point_lip"] * 56,
+                      "F_z": 60 * np.exp(-l), "F_x": -28.7 + 0 * l, "M": 1.2e5 * l / 30,
+                      "theta": -0.3e-3 + 1e-3 * np.sin(l / 5), "contact_force": 30 + 0 * l})
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig = history_figure([h, h], ["A", "B"])
+    canvas = FigureCanvasAgg(fig)  # the report's figures have no canvas until saved
+    canvas.draw()
+    renderer, width = canvas.get_renderer(), fig.bbox.width
+    for ax in fig.axes:
+        bb = ax.get_tightbbox(renderer)  # the axes with its labels, ticks and offset text
+        assert 0 <= bb.x0 and bb.x1 <= width, (ax.get_ylabel(), bb)
+        assert max(len(t.get_text()) for t in ax.get_yticklabels()) <= 5

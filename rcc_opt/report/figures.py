@@ -75,6 +75,18 @@ def _segments(h):
     return [s for s in out if s[0] != "free" and s[2] > s[1]]
 
 
+def _short_ticks(axis):
+    """Tick labels of at most about 5 characters (a power of ten beside the axis beyond 1e-2 ..
+    1e4): the margins are fixed (new_figure), and a failed design's tilt axis at "-0.0010" ran
+    its label out of the figure."""
+    from matplotlib.ticker import ScalarFormatter
+
+    f = ScalarFormatter()
+    f.set_powerlimits((-2, 4))
+    axis.set_major_formatter(f)
+    axis.get_offset_text().set_fontsize(7)
+
+
 def history_figure(histories, labels):
     """Whitney (1982) Figs. 20-25 style: F_z, F_x, M and theta against depth, one column per
     case, the background shaded by contact configuration.  ``histories``: DataFrames of
@@ -102,6 +114,7 @@ def history_figure(histories, labels):
                                   ls="--")
             ax.axhline(0, color="0.5", lw=0.5)
             ax.set_ylabel(ylabel)
+            _short_ticks(ax.yaxis)
             ax.grid(alpha=0.3, lw=0.5)
         axes[0, j].set_title(lab, fontsize=8)
         axes[-1, j].set_xlabel("depth l (mm)")
