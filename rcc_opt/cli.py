@@ -296,12 +296,15 @@ def _run_design(args):
 
 
 def _drop_stale_report(out: Path, newer: Path) -> None:
-    """Remove the design report files in ``out`` older than ``newer`` (the design.json just
-    written): report.md, report.pdf and the figure PNGs (fig_*.png)."""
+    """Remove the design report files in ``out`` (DESIGN_REPORT_FILES, what a finished report
+    would have replaced) older than ``newer``, the design.json just written; any other file
+    stays (a user's, another command's report figures)."""
+    from .report.content import DESIGN_REPORT_FILES
+
     try:
         t = newer.stat().st_mtime_ns
-        old = [p for p in [out / "report.md", out / "report.pdf", *out.glob("fig_*.png")]
-               if p.is_file() and p.stat().st_mtime_ns < t]
+        old = [out / n for n in DESIGN_REPORT_FILES
+               if (out / n).is_file() and (out / n).stat().st_mtime_ns < t]
         for p in old:
             p.unlink()
     except OSError:
@@ -593,11 +596,13 @@ def _terminated(signum, frame):
 
 
 def _on_sigterm():
-    """Install the SIGTERM handler (main thread only); returns the handler it replaces, or None
-    where none was installed."""
+    """Install the SIGTERM handler (main thread only); returns a function that puts back the
+    handler it replaced (SIG_DFL where that was not a Python one), or None where none was
+    installed."""
     if threading.current_thread() is not threading.main_thread():
         return None
-    return signal.signal(signal.SIGTERM, _terminated)
+    before = signal.signal(signal.SIGTERM, _terminated)
+    return lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL if before is None else before)
 
 
 def main(argv=None) -> int:
@@ -639,7 +644,7 @@ def main(argv=None) -> int:
         return EXIT_ERROR
     finally:
         if term is not None:
-            signal.signal(signal.SIGTERM, term)
+            term()
         sys.stdout.flush()
         sys.stdout = stdout
 

@@ -190,6 +190,30 @@ def test_a_sigterm_during_the_fork_is_raised_not_lost():
     assert p.returncode == 0 and p.stdout.strip() == "RAISED", (p.stdout, p.stderr)
 
 
+SIGTERM_POOL_WORKER_SCRIPT = textwrap.dedent("""
+    import multiprocessing, os, signal, time
+    from rcc_opt import cli
+    from rcc_opt.study.run import _Worker
+
+    cli._on_sigterm()
+    w = _Worker(multiprocessing.get_context("fork"))
+    time.sleep(0.5)  # idle, waiting for a chunk
+    os.kill(w.proc.pid, signal.SIGTERM)
+    w.proc.join(20)
+    print("EXIT", w.proc.exitcode, flush=True)
+""")
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forks on Linux only")
+def test_a_study_worker_takes_sigterm_s_default_action_not_the_command_line_s_handler():
+    """A local study worker forked from the command line dies of a SIGTERM (the study gives
+    its chunk to another worker) instead of raising the command line's Terminated: with it, a
+    busy worker reported the chunk as an error and the study stopped, exit 1."""
+    p = subprocess.run([sys.executable, "-c", SIGTERM_POOL_WORKER_SCRIPT], capture_output=True,
+                       text=True, timeout=60)
+    assert "EXIT -15" in p.stdout, (p.stdout, p.stderr)
+
+
 ORPHAN_SCRIPT = textwrap.dedent("""
     import os, signal, time
     from rcc_opt.background import Background

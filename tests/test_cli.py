@@ -455,7 +455,8 @@ def test_an_interrupted_report_leaves_no_earlier_report_beside_the_new_design_js
         tmp_path, monkeypatch, capsys):
     """A second design into a folder, interrupted after design.json: the first run's report
     files (report.md, report.pdf, fig_*.png) would describe another design, so they are
-    removed and the folder holds the new design.json alone; a file of the user's stays."""
+    removed and the folder holds the new design.json alone; the user's files stay (one named
+    as a figure too)."""
     import os
 
     import rcc_opt.report
@@ -467,6 +468,8 @@ def test_an_interrupted_report_leaves_no_earlier_report_beside_the_new_design_js
     for p in out.iterdir():  # an hour older, as an earlier run's files are
         os.utime(p, (p.stat().st_atime - 3600, p.stat().st_mtime - 3600))
     (out / "notes.txt").write_text("mine")
+    (out / "fig_my_sketch.png").write_bytes(b"mine")  # not a design report's figure
+    os.utime(out / "fig_my_sketch.png", (1, 1))
 
     def interrupted(*a, **k):
         raise KeyboardInterrupt
@@ -474,7 +477,8 @@ def test_an_interrupted_report_leaves_no_earlier_report_beside_the_new_design_js
     monkeypatch.setattr(rcc_opt.report, "write_design_report", interrupted)
     capsys.readouterr()
     assert _paper_design(out, "--format", "md", "--grid", "43") == 1
-    assert sorted(p.name for p in out.iterdir()) == ["design.json", "notes.txt"]
+    assert sorted(p.name for p in out.iterdir()) == ["design.json", "fig_my_sketch.png",
+                                                     "notes.txt"]
     assert json.loads((out / "design.json").read_text())["certification"]["grid"].startswith(
         "43x43")
     err = capsys.readouterr().err

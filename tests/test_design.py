@@ -1326,6 +1326,42 @@ def test_a_ctrl_c_during_ipopt_stops_the_design():
     assert line[0] == "RESULT ['raised', True, 'raised']", line[0]
 
 
+SIGTERM_IPOPT_SCRIPT = """
+import os, signal, threading, time
+import casadi as ca
+from rcc_opt import cli
+from rcc_opt.design.nlp import keep_interrupts
+
+cli._on_sigterm()  # as the command line runs: a SIGTERM raises cli.Terminated
+x = ca.SX.sym("x", 400)
+s = ca.nlpsol("s", "ipopt", {"x": x, "f": ca.sumsqr(x - 1) + ca.sum1(ca.sin(3 * x) ** 2)},
+              {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+               "ipopt.hessian_approximation": "limited-memory", "ipopt.tol": 1e-12})
+threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGTERM)).start()
+t, out = time.time(), []
+try:
+    while time.time() - t < 5:
+        with keep_interrupts():
+            s(x0=[1.5 + 0.01 * k for k in range(400)])
+    out.append("ran on")
+except cli.Terminated:
+    out.append("terminated")
+out.append(signal.getsignal(signal.SIGTERM) is cli._terminated)
+print("RESULT", out)
+"""
+
+
+def test_a_sigterm_during_ipopt_stops_the_design():
+    """As a Ctrl-C: CasADi swallows the command line's Terminated raised while IPOPT runs
+    (a review's SIGTERM 1 ms into a solve let the design finish with exit 0); keep_interrupts
+    raises it again after the solve, and puts the command line's handler back."""
+    p = subprocess.run([sys.executable, "-c", SIGTERM_IPOPT_SCRIPT], capture_output=True,
+                       text=True, timeout=60)
+    line = [x for x in p.stdout.splitlines() if x.startswith("RESULT")]
+    assert line, p.stderr
+    assert line[0] == "RESULT ['terminated', True]", line[0]
+
+
 def test_phase1_solves_stop_at_their_own_iteration_cap(monkeypatch):
     """Phase 1 (ranking the starts) caps IPOPT at PHASE1_MAX_ITER, phase 2 at MAX_ITER, and
     the cap reaches IPOPT: a solve capped at 2 iterations stops there, not converged."""

@@ -92,6 +92,9 @@ def test_every_report_file_exists(report_dir):
     out, paths = report_dir
     names = {p.name for p in paths}
     assert names == {"report.md", "report.pdf", *(f + ".png" for f in FIGURES)}
+    from rcc_opt.report.content import DESIGN_REPORT_FILES  # what an interrupt may remove
+
+    assert names == set(DESIGN_REPORT_FILES)
     for p in paths:
         assert p.exists() and p.stat().st_size > 1000, p
         assert p.parent == out

@@ -425,15 +425,23 @@ class NLPSolution:
 
 @contextmanager
 def keep_interrupts():
-    """Let a Ctrl-C during an IPOPT solve stop the program.
+    """Let a Ctrl-C (or a SIGTERM the command line handles) during an IPOPT solve stop the
+    program.
 
-    CasADi checks for SIGINT while IPOPT runs, catches the KeyboardInterrupt, ends the solve
-    with status "NonIpopt_Exception_Thrown" and clears the Python exception (casadi issue
-    #2006), so a design went on as if one solve had failed and finished with exit status 0.
-    While the block runs (main thread, Python's default SIGINT handler only) a handler notes the
-    signal; afterwards the interrupt is raised again."""
-    if (threading.current_thread() is not threading.main_thread()
-            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+    CasADi checks for signals while IPOPT runs, catches the exception a Python handler raises
+    (KeyboardInterrupt, or the command line's Terminated), ends the solve with status
+    "NonIpopt_Exception_Thrown" and clears it (casadi issue #2006), so a design went on as if
+    one solve had failed and finished with exit status 0.  While the block runs (main thread;
+    SIGINT with Python's default handler, SIGTERM with a Python handler, rcc_opt/cli.py) a
+    handler notes the signal; afterwards it is raised again (a SIGTERM by calling the handler
+    it replaced, which raises its own exception)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    sigint = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    term = signal.getsignal(signal.SIGTERM)
+    sigterm = callable(term)  # a Python handler, not SIG_DFL / SIG_IGN / None
+    if not (sigint or sigterm):
         yield
         return
     hit = []
@@ -442,11 +450,19 @@ def keep_interrupts():
         hit.append(signum)
         raise KeyboardInterrupt
 
-    signal.signal(signal.SIGINT, note)
+    if sigint:
+        signal.signal(signal.SIGINT, note)
+    if sigterm:
+        signal.signal(signal.SIGTERM, note)
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        if sigint:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+        if sigterm:
+            signal.signal(signal.SIGTERM, term)
+        if signal.SIGTERM in hit:
+            term(signal.SIGTERM, None)  # the command line's handler: raises Terminated
     if hit:
         raise KeyboardInterrupt
 

@@ -238,6 +238,13 @@ def _bound_text(c: dict) -> str:
             f"the objective")
 
 
+#: every file a design report writes (markdown, PDF and the markdown's figures): what a new
+#: design's report replaces, and what an interrupted one removes where it is older than the new
+#: design.json (rcc_opt/cli.py; tests/test_report.py checks the list against a written report)
+DESIGN_REPORT_FILES = ("report.md", "report.pdf", "fig_error_box.png", "fig_history.png",
+                       "fig_lifecycle.png", "fig_jamming.png")
+
+
 def design_figures(result) -> dict | None:
     """The figures of a design report with the grid evaluations they rest on (None without a
     design): one 41 x 41 grid evaluation of the chosen support (box map, reference comparison,

@@ -34,6 +34,7 @@ import json
 import math
 import os
 import re
+import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -305,8 +306,15 @@ class StudyError(RuntimeError):
 def _pool_worker(conn, parent: int) -> None:
     """A local worker process: solve the chunks sent on ``conn`` until None (or the pipe
     closes); die with the study's process (a killed ``trade`` leaves no worker behind)."""
+    import signal
+
     from ..background import die_with_parent
 
+    # the default action, not the command line's handler (rcc_opt/cli.py) inherited by the
+    # fork: a worker killed alone dies, and another takes its chunk (_run_pool); with the
+    # handler its Terminated came back as the chunk's "error" and stopped the study
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})
     die_with_parent(parent)
     while True:
         try:
@@ -333,7 +341,12 @@ class _Worker:
         flush_std_streams()
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_pool_worker, args=(child, os.getpid()), daemon=True)
-        self.proc.start()
+        # no SIGTERM between the fork and the worker's own handler (see Background)
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+        try:
+            self.proc.start()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         child.close()
         self.job = None
 
