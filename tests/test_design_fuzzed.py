@@ -1713,8 +1713,14 @@ def test_where_no_start_grid_support_is_feasible_a_finer_grid_gives_starts(monke
     pb, corners = r.problem, r.problem.corner_scenarios()
     assert not (robust_value(pb, support_grid(pb, SCREEN_GRID), corners)[1] >= 0).any()
     assert (robust_value(pb, support_grid(pb, RESTORE_GRID), corners)[1] >= 0).any()
-    names = [n for n, _ in starts.design_starts(pb, None)]
+    named = starts.design_starts(pb, None)
+    names = [n for n, _ in named]
     assert names[-2:] == ["fine grid point 1", "fine grid point 2"], names
+    fine = [x for n, x in named if n.startswith("fine")]
+    sup = {v: np.array([x[v] for x in fine]) for v in ("Kx", "Kt", "Lg")}
+    assert (robust_value(pb, sup, corners)[1] >= 0).all()  # each feasible on the corners
+    assert abs(fine[0]["Lg"] - fine[1]["Lg"]) > 0.2 * pb.lg_range()[1]  # distinct L_g regions
+    assert fine[0] not in starts._fine_starts(pb, corners, [fine[0]])  # one to avoid is not
     monkeypatch.setattr(starts, "_fine_starts", lambda *a: [])
     r0 = design_toml(FINE_GRID_SPEC)
     assert r0.objective > 93.0 and r0.support["Lg"] < 1e-6, (r0.objective, r0.support)
@@ -1762,3 +1768,60 @@ def test_an_edge_point_no_better_than_a_design_reached_explores(monkeypatch):
     monkeypatch.setattr(S, "_no_better", lambda *a: False)
     r0 = design_toml(EDGE_EXPLORES_SPEC)
     assert r0.objective > 30.238 and r0.support["Lg"] < 1e-6, (r0.objective, r0.support)
+
+
+def test_no_better_compares_a_feasible_start_with_the_best_feasible_phase1_design():
+    """_no_better on EDGE_EXPLORES_SPEC's corners, against hand-made phase-1 entries
+    (infeasible, value): the least value of the feasible entries counts (an infeasible one's
+    does not), a tie is "no better", and an infeasible start is never "no better"."""
+    from rcc_opt.design.problem import build_problem
+    from rcc_opt.design.solve import _no_better
+    from rcc_opt.design.worst import evaluate_worst
+    from specs import spec_toml
+
+    pb = build_problem(spec_toml(EDGE_EXPLORES_SPEC))
+    c = pb.corner_scenarios()
+    x = {"Kx": 14.68, "Kt": 413519.0, "Lg": 16.67}  # the edge point, about 30.24 N
+    w = evaluate_worst(pb, x, c)
+    assert not violated(w.margins)
+    v = w.value
+    assert not _no_better(pb, x, c, [])
+    assert _no_better(pb, x, c, [(False, v * 0.99)])
+    assert _no_better(pb, x, c, [(False, v)])  # a tie: the stored solution would be taken
+    assert not _no_better(pb, x, c, [(False, v * 1.01)])
+    assert _no_better(pb, x, c, [(False, v * 1.01), (False, v * 0.99)])  # the best counts
+    assert not _no_better(pb, x, c, [(True, v * 0.5), (False, v * 1.01)])  # infeasible: not
+    bad = {"Kx": 14.0, "Kt": 413519.0, "Lg": 16.67}  # 19.19 N, but the chamfer is not crossed
+    wb = evaluate_worst(pb, bad, c)
+    assert violated(wb.margins) and 0 < wb.value < v
+    assert not _no_better(pb, bad, c, [(False, wb.value * 0.5)])
+
+
+def test_the_edge_point_that_explores_solves_its_own_nlps_on_its_own_path(monkeypatch):
+    """On EDGE_EXPLORES_SPEC the edge point's phase-1 run gets reuse=False and paths=None
+    (its own NLP solutions and no joined path), the other starts' runs a shared path."""
+    import rcc_opt.design.solve as S
+
+    calls = []
+    real = S._exchange
+
+    def spy(problem, start, scenarios, log, n_grid, **kw):
+        if n_grid is None:
+            calls.append((dict(start), kw.get("paths"), kw.get("reuse", True)))
+        return real(problem, start, scenarios, log, n_grid, **kw)
+
+    monkeypatch.setattr(S, "_exchange", spy)
+    names = []
+    real_starts = S.design_starts
+
+    def starts_spy(*a, **kw):
+        out = real_starts(*a, **kw)
+        names.extend(n for n, _ in out)
+        return out
+
+    monkeypatch.setattr(S, "design_starts", starts_spy)
+    design_toml(EDGE_EXPLORES_SPEC)
+    assert len(names) == len(calls) and "edge point" in names
+    for name, (_, paths, reuse) in zip(names, calls):
+        explores = name == "edge point"
+        assert (paths is None) is explores and reuse is not explores, (name, paths, reuse)

@@ -343,9 +343,11 @@ def _screen_starts(problem: RobustProblem, sc: Scenarios, avoid: list, rnd: int 
              for j, x in enumerate(_distinct_lg(problem, sup, order, k, avoid))], len(order))
 
 
-def _no_better(problem: RobustProblem, start: dict, corners: Scenarios, values: list) -> bool:
-    """Whether ``start``, feasible on the corners, is no better there than the best of
-    ``values`` (the phase-1 designs' values; none: False)."""
+def _no_better(problem: RobustProblem, start: dict, corners: Scenarios, phase1: list) -> bool:
+    """Whether ``start``, feasible on the corners, is no better there than the best design
+    feasible there among the phase-1 results ``phase1`` ((infeasible, value, ...) entries of
+    _design; none feasible: False)."""
+    values = [v for bad, v, *_ in phase1 if not bad]
     if not values:
         return False
     w = evaluate_worst(problem, start, corners)  # the run's first evaluation (primed, memoised)
@@ -460,7 +462,7 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         # design, 30.239 N, while its own solves reach the basin at L_g = 25 mm, 30.05 N.  Where
         # it beats them no stored solution is taken and its run reuses them: EDGE_DIP's note)
         dip = name in EXPLORING_STARTS or (name == "edge point" and _no_better(
-            problem, start, corners, [v for bad, v, *_ in phase1 if not bad]))
+            problem, start, corners, phase1))
         xn, sol, sc, w, info = _exchange(problem, start, corners, log, None, max_outer=8,
                                          paths=None if dip else paths, reuse=not dip)
         if xn is None:
