@@ -1772,29 +1772,59 @@ def test_an_edge_point_no_better_than_a_design_reached_explores(monkeypatch):
 
 def test_no_better_compares_a_feasible_start_with_the_best_feasible_phase1_design():
     """_no_better on EDGE_EXPLORES_SPEC's corners, against hand-made phase-1 entries
-    (infeasible, value): the least value of the feasible entries counts (an infeasible one's
-    does not), a tie is "no better", and an infeasible start is never "no better"."""
+    (infeasible, value, name, design): the least value of the feasible entries counts (an
+    infeasible one's does not), a tie is "no better", an infeasible start never is, and nor is
+    one within EDGE_FAR (half a start-grid step, in the unit box of log K and L_g) of a
+    feasible entry's design."""
     from rcc_opt.design.problem import build_problem
-    from rcc_opt.design.solve import _no_better
+    from rcc_opt.design.solve import EDGE_FAR, _no_better
     from rcc_opt.design.worst import evaluate_worst
     from specs import spec_toml
 
     pb = build_problem(spec_toml(EDGE_EXPLORES_SPEC))
     c = pb.corner_scenarios()
     x = {"Kx": 14.68, "Kt": 413519.0, "Lg": 16.67}  # the edge point, about 30.24 N
+    far = {"Kx": 14.86, "Kt": 334421.0, "Lg": 0.0}  # the L_g = 0 design, 0.167 away
     w = evaluate_worst(pb, x, c)
     assert not violated(w.margins)
     v = w.value
+
+    def entries(*pairs):
+        return [(bad, value, "a start", far, None) for bad, value in pairs]
+
     assert not _no_better(pb, x, c, [])
-    assert _no_better(pb, x, c, [(False, v * 0.99)])
-    assert _no_better(pb, x, c, [(False, v)])  # a tie: the stored solution would be taken
-    assert not _no_better(pb, x, c, [(False, v * 1.01)])
-    assert _no_better(pb, x, c, [(False, v * 1.01), (False, v * 0.99)])  # the best counts
-    assert not _no_better(pb, x, c, [(True, v * 0.5), (False, v * 1.01)])  # infeasible: not
+    assert _no_better(pb, x, c, entries((False, v * 0.99)))
+    assert _no_better(pb, x, c, entries((False, v)))  # a tie: the stored solution is taken
+    assert not _no_better(pb, x, c, entries((False, v * 1.01)))
+    assert _no_better(pb, x, c, entries((False, v * 1.01), (False, v * 0.99)))  # the best
+    assert not _no_better(pb, x, c, entries((True, v * 0.5), (False, v * 1.01)))
+    # near a design reached (L_g 0.9 EDGE_FAR away, the other variables equal): its basin
+    near = {**x, "Lg": x["Lg"] + 0.9 * EDGE_FAR * 100.0}
+    assert not _no_better(pb, x, c, entries((False, v * 0.99))
+                          + [(False, v * 1.01, "b", near, None)])
+    assert _no_better(pb, x, c, entries((False, v * 0.99))
+                      + [(False, v * 1.01, "b", {**near, "Lg": x["Lg"] + 1.1 * EDGE_FAR
+                                                 * 100.0}, None)])
+    assert not _no_better(pb, x, c, [(False, v * 0.99, "b", near, None)]
+                          + [(True, v * 0.5, "c", far, None)])
     bad = {"Kx": 14.0, "Kt": 413519.0, "Lg": 16.67}  # 19.19 N, but the chamfer is not crossed
     wb = evaluate_worst(pb, bad, c)
     assert violated(wb.margins) and 0 < wb.value < v
-    assert not _no_better(pb, bad, c, [(False, wb.value * 0.5)])
+    assert not _no_better(pb, bad, c, entries((False, wb.value * 0.5)))
+
+
+def test_no_problems_design_explores_an_edge_point_near_a_design_reached(monkeypatch):
+    """On problems/design_paper.toml the edge point lies 0.002 (unit box) from the design a
+    run reached, in its basin: it does not explore (its own solves cost 17 % of the design
+    time there for the same design)."""
+    import rcc_opt.design.solve as S
+    from rcc_opt.spec import load_spec
+
+    seen = []
+    real = S._no_better
+    monkeypatch.setattr(S, "_no_better", lambda *a: seen.append(real(*a)) or seen[-1])
+    design(load_spec(Path(__file__).resolve().parents[1] / "problems" / "design_paper.toml"))
+    assert seen == [False]
 
 
 def test_the_edge_point_that_explores_solves_its_own_nlps_on_its_own_path(monkeypatch):

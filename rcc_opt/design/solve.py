@@ -343,15 +343,39 @@ def _screen_starts(problem: RobustProblem, sc: Scenarios, avoid: list, rnd: int 
              for j, x in enumerate(_distinct_lg(problem, sup, order, k, avoid))], len(order))
 
 
+# an edge point that explores (see _design) lies at least this far, in the unit box of the free
+# variables (log K, linear L_g), from every design a phase-1 run reached that is feasible on the
+# corners: half a step of the start grid.  Nearer, it lies in that design's basin, and its own
+# solves cost 7-17 % of the design time for the same design (on the 7 problems/ specs with an
+# edge point, at 0.002-0.031 from a design reached); rich fuzz seed 503, case 11's is 0.167 away
+EDGE_FAR = 0.5 / (SCREEN_GRID - 1)
+
+
+def _unit(problem: RobustProblem, x: dict) -> np.ndarray:
+    """``x`` in the unit box of the free variables (log K_x, log K_theta, linear L_g)."""
+    out = []
+    for v in VARIABLES:
+        lo, hi = problem.bounds[v]
+        if lo < hi:
+            out.append(math.log(x[v] / lo) / math.log(hi / lo) if v != "Lg"
+                       else (x[v] - lo) / (hi - lo))
+    return np.array(out)
+
+
 def _no_better(problem: RobustProblem, start: dict, corners: Scenarios, phase1: list) -> bool:
     """Whether ``start``, feasible on the corners, is no better there than the best design
-    feasible there among the phase-1 results ``phase1`` ((infeasible, value, ...) entries of
-    _design; none feasible: False)."""
-    values = [v for bad, v, *_ in phase1 if not bad]
-    if not values:
+    feasible there among the phase-1 results ``phase1`` ((infeasible, value, name, design, ...)
+    entries of _design; none feasible: False), and at least EDGE_FAR from each of those
+    designs (nearer, its run would end at that design)."""
+    feasible = [(v, x) for bad, v, _, x, *_ in phase1 if not bad]
+    if not feasible:
+        return False
+    u = _unit(problem, start)
+    if min(float(np.max(np.abs(u - _unit(problem, x)), initial=0.0)) for _, x in feasible) \
+            < EDGE_FAR:
         return False
     w = evaluate_worst(problem, start, corners)  # the run's first evaluation (primed, memoised)
-    return not violated(w.margins) and w.value >= min(values) * (1 - 1e-9)
+    return not violated(w.margins) and w.value >= min(v for v, _ in feasible) * (1 - 1e-9)
 
 
 def _phase2(problem, x1, scenarios, log, n_grid, name, best, tried, known=None):
@@ -460,7 +484,8 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         # templates, is no worse than it and would be returned; on rich fuzz seed 503, case 11
         # the edge point at L_g = 16.7 mm, 30.24 N on the corners, then ended at the L_g = 0
         # design, 30.239 N, while its own solves reach the basin at L_g = 25 mm, 30.05 N.  Where
-        # it beats them no stored solution is taken and its run reuses them: EDGE_DIP's note)
+        # it beats them no stored solution is taken and its run reuses them: EDGE_DIP's note;
+        # and only away from those designs: EDGE_FAR)
         dip = name in EXPLORING_STARTS or (name == "edge point" and _no_better(
             problem, start, corners, phase1))
         xn, sol, sc, w, info = _exchange(problem, start, corners, log, None, max_outer=8,
