@@ -346,8 +346,8 @@ def _screen_starts(problem: RobustProblem, sc: Scenarios, avoid: list, rnd: int 
 # an edge point that explores (see _design) lies at least this far, in the unit box of the free
 # variables (log K, linear L_g), from every design a phase-1 run reached that is feasible on the
 # corners: half a step of the start grid.  Nearer, it lies in that design's basin, and its own
-# solves cost 7-17 % of the design time for the same design (on the 7 problems/ specs with an
-# edge point, at 0.002-0.031 from a design reached); rich fuzz seed 503, case 11's is 0.167 away
+# solves cost 7-17 % of the design time for the same design (on the 8 problems/ specs with an
+# edge point, at 0.0015-0.031 from a design reached); rich fuzz seed 503, case 11's is 0.167 away
 EDGE_FAR = 0.5 / (SCREEN_GRID - 1)
 
 
