@@ -333,15 +333,15 @@ def print_design_summary(doc: dict, spec) -> None:
     print(f"{spec.name}: {doc['status']} - {status_detail(doc['status'], doc['message'])}")
     cert = doc.get("certification")
     # a failed design that violates the box is the support found, not a certified one
-    worst = worst_case_name(cert is not None and not cert["violations"])
+    ok = not (cert and cert["violations"])
+    worst = worst_case_name(ok)
     s = doc["support"]
     if s:
         print(f"  support: {_support_text(s)}")
         o = doc["objective"]
-        print(f"  {worst} (not certified): {o['name'].replace('_', ' ')} {_fmt(o['value'])} "
-              f"{o['unit']}"
-              if cert and cert["violations"] else
-              f"  certified worst-case {o['name'].replace('_', ' ')}: {_fmt(o['value'])} {o['unit']}")
+        name = o["name"].replace("_", " ")
+        what = f"certified worst-case {name}:" if ok else f"{worst} (not certified): {name}"
+        print(f"  {what} {_fmt(o['value'])} {o['unit']}")
         w = doc["worst_case"]
         print(f"  worst case: eps0 = {_fmt(w['eps0_mm'])} mm, theta0 = "
               f"{_fmt(math.degrees(w['theta0_rad']))} "

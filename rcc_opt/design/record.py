@@ -31,10 +31,17 @@ def worst_case_name(certified: bool) -> str:
     return "certified worst case" if certified else "worst case found"
 
 
+def support_word(certified: bool, fixed: bool = False) -> str:
+    """How the texts qualify the design's support: "chosen", or, for a failed design that
+    violates the box, "found" ("given" where every support value is fixed in the spec: the
+    user's support, not one the search found)."""
+    return "chosen" if certified else "given" if fixed else "found"
+
+
 def support_name(certified: bool, fixed: bool = False) -> str:
-    """What the texts call the design's support (see :func:`worst_case_name`); fixed: every
-    support value is fixed in the spec (the user's support, not one the search found)."""
-    return "chosen support" if certified else "given support" if fixed else "support found"
+    """What the texts call the design's support (see :func:`support_word`)."""
+    w = support_word(certified, fixed)
+    return "support found" if w == "found" else f"{w} support"
 
 
 def support_record(s: dict | None) -> dict | None:

@@ -31,7 +31,7 @@ from ..model.insertion import wobble_limit
 from .nlp import MAX_ITER, PHASE1_MAX_ITER, DesignNLP, identify_templates
 from .problem import SPEC_KEY, UNIT_OF, UNITS, VARIABLES, RobustProblem, Scenarios, build_problem
 from .screen import RESTORE_GRID, SCREEN_GRID, _same_support, robust_value, support_grid
-from .starts import EXPLORING_STARTS, _distinct_lg, design_starts
+from .starts import EXPLORING_STARTS, _best_feasible, design_starts
 from .worst import Worst, _worst_margin, certify, evaluate_worst, search_worst, violated
 
 REL_TOL = 1e-3  # exchange-loop tolerance on the worst case (relative)
@@ -335,12 +335,8 @@ def _screen_starts(problem: RobustProblem, sc: Scenarios, avoid: list, rnd: int 
     """Up to k supports of a RESTORE_GRID^3 support grid feasible on ``sc``, best first, in
     distinct L_g regions and not at a support in ``avoid``; named by restoration round rnd.
     Also how many supports of the grid are feasible on ``sc`` (those in ``avoid`` too)."""
-    sup = support_grid(problem, RESTORE_GRID)
-    worst, marg = robust_value(problem, sup, sc)
-    order = np.argsort(np.where(marg >= 0, worst, np.inf))
-    order = order[marg[order] >= 0]  # feasible on sc, best first
-    return ([(f"restoration {rnd}, grid point {j + 1}", x)
-             for j, x in enumerate(_distinct_lg(problem, sup, order, k, avoid))], len(order))
+    picks, n_ok = _best_feasible(problem, support_grid(problem, RESTORE_GRID), sc, k, avoid)
+    return [(f"restoration {rnd}, grid point {j + 1}", x) for j, x in enumerate(picks)], n_ok
 
 
 # an edge point that explores (see _design) lies at least this far, in the unit box of the free

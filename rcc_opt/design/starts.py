@@ -114,12 +114,20 @@ def _zoomed_starts(problem: RobustProblem, sup: dict, feas, corners: Scenarios,
     if b - a > 0.5 * (lv[-1] - lv[0]):
         return []
     zs = support_grid(problem, SCREEN_GRID, (a, b))
-    worst, marg, _, _ = _screen(problem, zs, [], corners)  # with the first screen's prefilter
+    return _best_feasible(problem, zs, corners, 2, avoid, spacing=0.2 * (b - a))[0]
+
+
+def _best_feasible(problem: RobustProblem, sup: dict, sc: Scenarios, k: int, avoid=(),
+                   spacing: float | None = None) -> tuple[list[dict], int]:
+    """Up to k supports of the grid ``sup`` feasible on ``sc``, best first, in distinct L_g
+    regions and not at a support in ``avoid`` (:func:`_distinct_lg`), and how many supports of
+    the grid are feasible on ``sc`` (those in ``avoid`` too); screened with the start screen's
+    prefilter (:func:`rcc_opt.design.screen._screen`: the same feasible supports and values)."""
+    worst, marg, _, _ = _screen(problem, sup, [], sc)
     ok = marg >= 0
-    if not ok.any():
-        return []
     order = np.argsort(np.where(ok, worst, np.inf))
-    return _distinct_lg(problem, zs, order[ok[order]], 2, avoid, spacing=0.2 * (b - a))
+    order = order[ok[order]]  # feasible on sc, best first
+    return _distinct_lg(problem, sup, order, k, avoid, spacing), len(order)
 
 
 def _fine_starts(problem: RobustProblem, corners: Scenarios, avoid: list) -> list[dict]:
@@ -131,13 +139,7 @@ def _fine_starts(problem: RobustProblem, corners: Scenarios, avoid: list) -> lis
     above brute force's 78.27 N at L_g = 25.5 mm; 36 supports of the 15^3 grid are feasible
     there, none of the 7^3 grid.  The screen is run only then (a 15^3 screen costs about ten
     times the 7^3 one)."""
-    sup = support_grid(problem, RESTORE_GRID)
-    worst, marg, _, _ = _screen(problem, sup, [], corners)
-    ok = marg >= 0
-    if not ok.any():
-        return []
-    order = np.argsort(np.where(ok, worst, np.inf))
-    return _distinct_lg(problem, sup, order[ok[order]], 2, avoid)
+    return _best_feasible(problem, support_grid(problem, RESTORE_GRID), corners, 2, avoid)[0]
 
 
 EDGE_SAMPLES = 16  # a grid step sampled by the edge start is sampled at its sixteenths

@@ -256,7 +256,7 @@ def design_figures(result) -> dict | None:
     pb, x = result.problem, result.support
     grid = pb.grid_scenarios(N_GRID)
     gres = pb.evaluate(x, grid)
-    box = P.box_map(pb, x, gres, N_GRID, result.worst, result.certified)
+    box = P.box_map(pb, x, gres, N_GRID, result.worst, worst_case_name(result.certified))
     sc, labels = P.worst_scenarios(pb, result, grid, gres)
     wres = pb.evaluate(x, sc)
     name = support_name(result.certified, not pb.spec.design_variables)
@@ -426,8 +426,8 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
     b.append(Table(["support", "K_x", "K_theta", "L_g", f"worst {words(pb.objective)}",
                     "worst insertion force", "violated", "note"], rows,
                    f"Reference supports on the {N_GRID} x {N_GRID} grid of the box at the friction "
-                   f"and clearance extremes (no local polish, so "
-                   + (f"the chosen support's value may sit slightly below its certified "
+                   "and clearance extremes (no local polish, so "
+                   + ("the chosen support's value may sit slightly below its certified "
                       if ok else f"the value of the {sup_name} may sit slightly below its worst "
                       f"case found, ") + f"{fmt(o['value'], 'N')})"))
 

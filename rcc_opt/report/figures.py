@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..design.record import worst_case_name
-
 # One colour per configuration, shared by every figure (the near family warm, far family cool).
 CONFIG_COLORS = {
     "chamfer": "#f4c27a",
@@ -308,7 +306,7 @@ def error_box_figure(box):
         w = box["worst"]
         if w is not None:
             a.plot([w[0]], [np.degrees(w[1])], marker="*", color="#d62728", ms=14, mec="w",
-                   label=worst_case_name(box["worst_certified"]) if a is ax else None,
+                   label=box["worst_label"] if a is ax else None,
                    ls="none", clip_on=False)
         a.set_xlabel("initial lateral error eps0 (mm)")
         a.set_ylabel("initial angular error theta0 (deg)")

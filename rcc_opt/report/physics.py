@@ -51,11 +51,12 @@ def box_position(value: float, lo: float, hi: float) -> str:
 
 
 def box_map(problem, support: dict, grid_res: CaseResults, n: int, worst=None,
-            certified: bool = True) -> dict:
+            worst_label: str = "certified worst case") -> dict:
     """The (eps0, theta0) map of the peak contact force over the n x n grid of
     ``problem.grid_scenarios(n)`` (largest over the friction and clearance extremes; not crossed
     -> nan), with the design's wedging and chamfer limits at the tightest corner (smallest c,
-    largest mu)."""
+    largest mu); worst_label: the legend of the worst case's star (rcc_opt.design.record's
+    worst_case_name)."""
     e = np.linspace(*problem.lateral, n)
     t = np.linspace(*problem.angular, n)
     F = np.asarray(grid_res.peak_contact_force, float).reshape(n, n, -1)
@@ -72,7 +73,7 @@ def box_map(problem, support: dict, grid_res: CaseResults, n: int, worst=None,
     return {"eps0": e, "theta0": t, "peak_contact_force": Fm, "theta_w": q["theta_w"],
             "s": q["s"], "c": q["c"], "mu": q["mu"], "sag": (float(de), float(dt)),
             "chamfer_limit": (-lim - de, lim - de), "worst": wpt,
-            "worst_certified": certified}
+            "worst_label": worst_label}
 
 
 def grid_summary(problem, support: dict, res: CaseResults) -> dict:
@@ -94,12 +95,12 @@ def grid_summary(problem, support: dict, res: CaseResults) -> dict:
 def reference_supports(result) -> list[tuple[str, dict | None, str]]:
     """(name, support or None, note) of the supports the design is compared with, the design
     itself first."""
+    from ..design.record import support_word
     from ..design.screen import midpoint
 
     pb = result.problem
     x = result.support
-    word = ("chosen" if result.certified else "given" if not pb.spec.design_variables
-            else "found")  # a failed design that violates the box is not the chosen one
+    word = support_word(result.certified, not pb.spec.design_variables)
     out = [("chosen (certified design)" if result.certified else f"{word} (not certified)",
             dict(x), "")]
     seed = result.seed.get("support_internal")

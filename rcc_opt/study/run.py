@@ -306,8 +306,6 @@ class StudyError(RuntimeError):
 def _pool_worker(conn, parent: int) -> None:
     """A local worker process: solve the chunks sent on ``conn`` until None (or the pipe
     closes); die with the study's process (a killed ``trade`` leaves no worker behind)."""
-    import signal
-
     from ..background import die_with_parent
 
     # the default action, not the command line's handler (rcc_opt/cli.py) inherited by the
