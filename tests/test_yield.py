@@ -444,3 +444,67 @@ def test_a_clearance_check_with_nothing_to_compare_says_so(designed):
     note = clearance_note(chk, certified=False)
     assert note.endswith("nothing to check here") and "each of the 0" not in note
     assert note in doc["notes"]
+
+
+UNCONVERGED = "the exchange loop did not converge; the design is certified but not proven optimal"
+
+
+@pytest.fixture(scope="module")
+def failed_designs():
+    """A designed result made "failed" two ways: certified but not converged (its support is
+    rated), and with a violated box margin (nothing to rate)."""
+    from dataclasses import replace
+
+    r = design(spec_with({"kind": "uniform"}))
+    assert r.status == "optimal" and r.certified, r.message
+    unconverged = replace(r, status="failed", message=UNCONVERGED)
+    margins = dict(r.worst.margins)
+    margins["no_wedging"] = (-0.5, 0)
+    violating = replace(unconverged, message="certification found violations: no_wedging by 0.5 mm",
+                        worst=replace(r.worst, margins=margins))
+    assert unconverged.certified and not violating.certified
+    return r, unconverged, violating
+
+
+def test_a_certified_design_not_proven_optimal_is_sampled_and_says_so(failed_designs):
+    from rcc_opt.study.mc import DesignUnavailable
+
+    r, unconverged, violating = failed_designs
+    s = spec_with({"kind": "uniform"})
+    ok = estimate_yield(s, samples=2000, seed=1, designed=r, figure=False).doc
+    doc = estimate_yield(s, samples=2000, seed=1, designed=unconverged, figure=False).doc
+    assert doc["support_source"] == "the certified design of the spec, not proven optimal"
+    assert doc["design"] == {"status": "failed", "objective": r.objective, "message": UNCONVERGED}
+    assert ok["support_source"] == "the robust design of the spec"
+    assert doc["support"] == ok["support"] and doc["yield"] == ok["yield"]
+    with pytest.raises(DesignUnavailable) as exc:
+        estimate_yield(s, samples=2000, seed=1, designed=violating, figure=False)
+    assert exc.value.status == "failed" and "no_wedging" in exc.value.message
+
+
+def test_cli_yield_and_report_of_failed_designs(tmp_path, capsys, monkeypatch, failed_designs):
+    import rcc_opt.design.solve as solve
+
+    _, unconverged, violating = failed_designs
+    p = tmp_path / "failed_dist.toml"
+    p.write_text(BASE.replace('name = "yield_test"', 'name = "failed_dist"')
+                 + '[errors.distribution]\nkind = "uniform"\n')
+    monkeypatch.setattr(solve, "design", lambda *a, **k: violating)
+    assert main(["yield", str(p), "--samples", "500", "--out", str(tmp_path / "v"),
+                 "--format", "none"]) == 4
+    out = capsys.readouterr().out
+    assert "failed_dist: no support to sample: design failed - certification found" in out, out
+    assert not (tmp_path / "v").exists() or not any((tmp_path / "v").iterdir())
+    assert main(["report", str(p), "--out", str(tmp_path / "rv"), "--format", "none"]) == 0
+    assert "failed_dist: no yield (the design is failed, not certified)" in capsys.readouterr().err
+    assert not (tmp_path / "rv" / "failed_dist" / "yield").exists()
+
+    monkeypatch.setattr(solve, "design", lambda *a, **k: unconverged)
+    assert main(["yield", str(p), "--samples", "500", "--out", str(tmp_path / "u"),
+                 "--format", "none"]) == 0
+    doc = json.loads((tmp_path / "u" / "yield.json").read_text())
+    assert doc["support_source"] == "the certified design of the spec, not proven optimal"
+    assert "support (the certified design of the spec, not proven optimal)" in capsys.readouterr().out
+    assert main(["report", str(p), "--out", str(tmp_path / "ru"), "--format", "none"]) == 0
+    rep = json.loads((tmp_path / "ru" / "failed_dist" / "yield" / "yield.json").read_text())
+    assert rep["design"]["status"] == "failed" and rep["support"] == doc["support"]

@@ -240,8 +240,8 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             from ..study.mc import estimate_yield, yield_line
             from ..study.report import write_yield_report
 
-            if spec.design_variables and result.status != "optimal":
-                say(f"{spec.name}: no yield (the design is {result.status})")
+            if spec.design_variables and not result.certified:  # as estimate_yield
+                say(f"{spec.name}: no yield (the design is {result.status}, not certified)")
                 continue
             say(f"{spec.name}: Monte Carlo yield")
             y = estimate_yield(spec, figure=bool(formats),

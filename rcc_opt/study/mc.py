@@ -16,7 +16,8 @@ Sampling (base units mm, rad), from ``[errors.distribution]`` (``spec.distributi
 ``inside_box`` counts the samples in the region the support is certified on (see
 :func:`clearance_rule` for the clearance when clearance_sigma draws it around a fixed hole).
 
-The support is the spec's when it is fixed, else the robust design of the spec.  Success is
+The support is the spec's when it is fixed, else the robust design of the spec (a certified one:
+optimal, or certified but not proven optimal; see estimate_yield).  Success is
 ``CaseResults.success()``: chamfer crossed, no wedging, no jamming (and model valid).
 """
 from __future__ import annotations
@@ -139,10 +140,15 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
             from ..design.solve import design
 
             r = designed if designed is not None else design(spec, n_grid=n_grid)
-            if r.status != "optimal" or r.support is None:
+            # a certified support is sampled: the optimal design, or a "failed" one whose
+            # certification passed but whose exchange loop did not converge (certified, not
+            # proven optimal: the source and the design record say so).  A failed design that
+            # violates the box is no support to rate
+            if not r.certified:
                 raise DesignUnavailable(r.status, r.message)
             support = r.support
-            source = "the robust design of the spec"
+            source = ("the robust design of the spec" if r.status == "optimal" else
+                      "the certified design of the spec, not proven optimal")
             design_info = {"status": r.status, "objective": r.objective, "message": r.message}
         else:
             support = {"Kx": spec.lateral_stiffness.lo, "Kt": spec.angular_stiffness.lo,
@@ -330,7 +336,7 @@ def clearance_note(chk: dict, certified: bool, peg_fixed: bool = True) -> str:
 
 
 class DesignUnavailable(RuntimeError):
-    """The spec's support is free and its design is not optimal (no support to sample)."""
+    """The spec's support is free and its design is not certified (no support to sample)."""
 
     def __init__(self, status: str, message: str):
         self.status, self.message = status, message
