@@ -126,11 +126,17 @@ def _run_evaluate(args):
     ev = evaluate_spec(spec)
     doc = ev.record()
 
+    mine = []
     if args.format:
         from .report import write_evaluate_report
 
-        write_evaluate_report(ev, out, formats=args.format)
-    write_json_atomic(out / "evaluation.json", doc)  # as design: the JSON even with --format none
+        mine = write_evaluate_report(ev, out, formats=args.format)
+    # as design: the JSON even with --format none, and no report file of an earlier run that
+    # this one did not rewrite
+    from .io import EVALUATE_REPORT_FILES, drop_stale
+
+    mine = [*mine, write_json_atomic(out / "evaluation.json", doc)]
+    _note_dropped(mine[-1], drop_stale(out, EVALUATE_REPORT_FILES, mine))
     if args.history:
         hist = Path(args.history)
         for i in range(len(ev.cases)):
@@ -264,7 +270,7 @@ def _run_design(args):
     # design.json; same record and bytes either way.  design.json is written even if drawing
     # the figures fails or is interrupted: the design is finished by then (a review found it
     # lost on a Ctrl-C there)
-    figures, reported, written = None, not args.format, None
+    figures, reported, written, report_paths = None, not args.format, None, []
     try:
         with Background(exact_check_record, result) as exact_job:
             try:
@@ -280,7 +286,8 @@ def _run_design(args):
         if args.format:
             from .report import write_design_report
 
-            write_design_report(result, doc, out, formats=args.format, figures=figures)
+            report_paths = write_design_report(result, doc, out, formats=args.format,
+                                               figures=figures)
             reported = True
     finally:
         if not reported and written is not None:
@@ -289,6 +296,10 @@ def _run_design(args):
             # with a 41-point report); they are removed, so the folder holds this run's
             # design.json alone
             _drop_stale_report(out, written)
+    # finished: the report files this run did not write (fewer --format than an earlier run)
+    from .io import DESIGN_REPORT_FILES, drop_stale
+
+    _note_dropped(written, drop_stale(out, DESIGN_REPORT_FILES, [*report_paths, written]))
     print_design_summary(doc, spec)
     print(f"wrote {out / 'design.json'}" + (f" and the report ({', '.join(args.format)})"
                                            if args.format else ""))
@@ -299,7 +310,7 @@ def _drop_stale_report(out: Path, newer: Path) -> None:
     """Remove the design report files in ``out`` (DESIGN_REPORT_FILES, what a finished report
     would have replaced) older than ``newer``, the design.json just written; any other file
     stays (a user's, another command's report figures)."""
-    from .report.content import DESIGN_REPORT_FILES
+    from .io import DESIGN_REPORT_FILES
 
     try:
         t = newer.stat().st_mtime_ns
@@ -309,6 +320,11 @@ def _drop_stale_report(out: Path, newer: Path) -> None:
             p.unlink()
     except OSError:
         return
+    _note_dropped(newer, old)
+
+
+def _note_dropped(newer: Path, old: list) -> None:
+    """Say which report files of an earlier run beside ``newer`` (this run's JSON) were removed."""
     if old:
         print(f"note: {newer} is this run's; the report files of an earlier run beside it "
               f"were removed ({', '.join(p.name for p in old)})", file=sys.stderr)
@@ -479,11 +495,15 @@ def _run_yield(args):
         print(f"{spec.name}: no support to sample: design {exc.status} - {exc.message}")
         return EXIT_INFEASIBLE if exc.status == "infeasible" else EXIT_FAILED
     doc = res.doc
+    mine = []
     if args.format:
         from .study.report import write_yield_report
 
-        write_yield_report(spec, doc, res.figure, out, formats=args.format)
-    write_json_atomic(out / "yield.json", doc)
+        mine = write_yield_report(spec, doc, res.figure, out, formats=args.format)
+    from .io import YIELD_REPORT_FILES, drop_stale
+
+    mine = [*mine, write_json_atomic(out / "yield.json", doc)]
+    _note_dropped(mine[-1], drop_stale(out, YIELD_REPORT_FILES, mine))
     y, s, f = doc["yield"], doc["support"], doc["peak_contact_force_N"]
     print(f"{spec.name}: {yield_line(doc)}")
     print(f"  support ({doc['support_source']}): {_support_text(s)}")

@@ -74,3 +74,35 @@ def check_output_dir(path: str | Path, option: str = "--out") -> Path:
     os.close(fd)
     os.unlink(tmp)
     return p
+
+
+#: every file a design report writes (markdown, PDF and the markdown's figures): what a new
+#: design's report replaces, and what an interrupted one removes where it is older than the new
+#: design.json (rcc_opt/cli.py; tests/test_report.py checks the list against a written report)
+DESIGN_REPORT_FILES = ("report.md", "report.pdf", "fig_error_box.png", "fig_history.png",
+                       "fig_lifecycle.png", "fig_jamming.png")
+#: every file an evaluate report writes (tests/test_report.py checks it as the design's)
+EVALUATE_REPORT_FILES = ("report.md", "report.pdf", "fig_history.png", "fig_lifecycle.png",
+                         "fig_jamming.png")
+#: and a yield report (rcc_opt/study/report.py; tests/test_yield.py)
+YIELD_REPORT_FILES = ("report.md", "report.pdf", "fig_yield_histogram.png")
+
+
+def drop_stale(out_dir, names, written) -> list[Path]:
+    """Remove the report files ``names`` in ``out_dir`` that this run did not write (``written``,
+    the paths it wrote): a run with fewer formats than an earlier one into the same folder left
+    that run's files beside its own (a review's report.pdf of another spec beside a new
+    report.md, and with --format none the whole earlier report beside a new design.json).  Any
+    other file stays.  Returns the paths removed."""
+    out = Path(out_dir)
+    keep = {Path(p).resolve() for p in written}
+    gone = []
+    for n in names:
+        f = out / n
+        try:
+            if f.is_file() and f.resolve() not in keep:
+                f.unlink()
+                gone.append(f)
+        except OSError:
+            pass
+    return gone

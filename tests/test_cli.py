@@ -618,3 +618,57 @@ def test_evaluate_marks_an_l2_prime_past_the_hole_depth(tmp_path):
     q = cli("evaluate", "paper.toml", "--format", "md", "--out", "p", cwd=tmp_path)
     assert q.returncode == 0 and "past depth" not in q.stdout
     assert "past depth" not in next((tmp_path / "p").glob("*.md")).read_text()
+
+
+def test_a_run_with_fewer_formats_leaves_no_report_file_of_an_earlier_run(tmp_path):
+    """A run into a folder that holds an earlier run's report removes the report files it does
+    not write itself (a review found another spec's report.pdf beside a new report.md, and with
+    --format none a whole earlier report beside a new design.json); other files stay."""
+    import tomllib
+
+    from rcc_opt.io import DESIGN_REPORT_FILES, EVALUATE_REPORT_FILES, YIELD_REPORT_FILES
+
+    spec = ROOT / "problems" / "whitney1982_lg45.toml"  # fixed support: quick runs
+    o = tmp_path / "o"
+
+    def earlier(folder, names):
+        folder.mkdir(parents=True, exist_ok=True)
+        for n in (*names, "mine.txt"):
+            (folder / n).write_text("earlier run")
+
+    earlier(o, DESIGN_REPORT_FILES)
+    d = cli("design", str(spec), "--out", "o", "--format", "md", "--quiet", cwd=tmp_path)
+    assert d.returncode == 0, d.stderr
+    assert not (o / "report.pdf").exists()
+    assert "beside it were removed (report.pdf)" in d.stderr, d.stderr
+    for n in DESIGN_REPORT_FILES[:1] + DESIGN_REPORT_FILES[2:]:  # this run's: md and figures
+        assert (o / n).read_bytes() != b"earlier run", n
+    d = cli("design", str(spec), "--out", "o", "--format", "none", "--quiet", cwd=tmp_path)
+    assert d.returncode == 0, d.stderr
+    assert sorted(p.name for p in o.iterdir()) == ["design.json", "mine.txt"]
+    assert (o / "mine.txt").read_text() == "earlier run"
+    assert "removed (report.md, fig_error_box.png" in d.stderr, d.stderr
+
+    earlier(o, DESIGN_REPORT_FILES)
+    e = cli("evaluate", str(spec), "--out", "o", "--format", "none", cwd=tmp_path)
+    assert e.returncode == 0, e.stderr
+    # evaluate draws no error-box figure: that one stays, as its note on a shared folder says
+    assert sorted(p.name for p in o.iterdir()) == ["design.json", "evaluation.json",
+                                                   "fig_error_box.png", "mine.txt"]
+    assert set(EVALUATE_REPORT_FILES) == set(DESIGN_REPORT_FILES) - {"fig_error_box.png"}
+
+    y = tmp_path / "y"
+    earlier(y, YIELD_REPORT_FILES)
+    p = cli("yield", str(spec), "--samples", "1000", "--out", "y", "--format", "md", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert sorted(f.name for f in y.iterdir()) == ["fig_yield_histogram.png", "mine.txt",
+                                                   "report.md", "yield.json"]
+    assert (y / "report.md").read_text() != "earlier run"
+
+    name = tomllib.loads(spec.read_text())["name"]
+    r = tmp_path / "rep" / name
+    earlier(r, EVALUATE_REPORT_FILES)  # a fixed support: `report` evaluates it
+    p = cli("report", str(spec), "--out", "rep", "--format", "none", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert sorted(f.name for f in r.iterdir()) == ["evaluation.json", "mine.txt"]
+    assert f"{name}: note: removed an earlier run's report.md, report.pdf" in p.stderr, p.stderr

@@ -508,3 +508,15 @@ def test_cli_yield_and_report_of_failed_designs(tmp_path, capsys, monkeypatch, f
     assert main(["report", str(p), "--out", str(tmp_path / "ru"), "--format", "none"]) == 0
     rep = json.loads((tmp_path / "ru" / "failed_dist" / "yield" / "yield.json").read_text())
     assert rep["design"]["status"] == "failed" and rep["support"] == doc["support"]
+
+
+def test_yield_report_files_are_the_listed_ones(designed, tmp_path):
+    """YIELD_REPORT_FILES (what a later run with fewer formats removes) is what a yield report
+    writes."""
+    from rcc_opt.io import YIELD_REPORT_FILES
+    from rcc_opt.study.report import write_yield_report
+
+    s = spec_with({"kind": "uniform"})
+    res = estimate_yield(s, samples=2000, seed=1, support=designed)
+    paths = write_yield_report(s, res.doc, res.figure, tmp_path, ("md", "pdf"))
+    assert {p.name for p in paths} == set(YIELD_REPORT_FILES)

@@ -238,11 +238,7 @@ def _bound_text(c: dict) -> str:
             f"the objective")
 
 
-#: every file a design report writes (markdown, PDF and the markdown's figures): what a new
-#: design's report replaces, and what an interrupted one removes where it is older than the new
-#: design.json (rcc_opt/cli.py; tests/test_report.py checks the list against a written report)
-DESIGN_REPORT_FILES = ("report.md", "report.pdf", "fig_error_box.png", "fig_history.png",
-                       "fig_lifecycle.png", "fig_jamming.png")
+# (DESIGN_REPORT_FILES, EVALUATE_REPORT_FILES, YIELD_REPORT_FILES: rcc_opt/io.py)
 
 
 def design_figures(result) -> dict | None:
@@ -366,7 +362,6 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
 
     # --- one 41 x 41 grid evaluation of the chosen support: box map, comparison, worst cases
     figs = design_figures(result) if figures is None else figures
-    x = result.support
     grid, gres = figs["grid"], figs["gres"]
     wc = doc["worst_case"]
     b.append(Heading("Certified worst case" if ok else "Worst case found (not certified)"))

@@ -12,7 +12,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from ..io import write_bytes_atomic, write_json_atomic, write_text_atomic
+from ..io import drop_stale, write_bytes_atomic, write_json_atomic, write_text_atomic
 from .doc import Drawing, Figure, render_markdown, render_typst
 
 FORMATS = ("md", "pdf")
@@ -178,6 +178,7 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
     from ..design.record import design_record
     from ..design.solve import design
     from ..evaluate import evaluate_spec
+    from ..io import DESIGN_REPORT_FILES, EVALUATE_REPORT_FILES, YIELD_REPORT_FILES
     from ..io import check_output_dir
     from ..spec import SpecError, load_spec
     from ..study.plan import plan_study
@@ -208,6 +209,13 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
                             "give one of them another `name` or file name")
         names[sp.name] = f
     check_output_dir(out_root)
+
+    def drop(folder, names, mine):  # an earlier run's report files this run did not rewrite
+        gone = drop_stale(folder, names, mine)
+        if gone:
+            say(f"{spec.name}: note: removed an earlier run's "
+                f"{', '.join(str(g.relative_to(out)) for g in gone)}")
+
     for spec in specs:
         for n in spec.notes:
             say(f"{spec.name}: note: {n}")
@@ -226,28 +234,33 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             doc = design_record(result)
             say(f"{spec.name}: {result.status}"
                 + ("" if result.status == "optimal" else f" - {result.message}"))
-            if formats:
-                written += write_design_report(result, doc, out, formats)
-            written.append(write_json_atomic(out / "design.json", doc))
+            mine = list(write_design_report(result, doc, out, formats)) if formats else []
+            mine.append(write_json_atomic(out / "design.json", doc))
+            drop(out, DESIGN_REPORT_FILES, mine)
+            written += mine
         else:
             say(f"{spec.name}: evaluate")
             ev = evaluate_spec(spec)
             say(f"{spec.name}: {ev.verdict()}")
-            if formats:
-                written += write_evaluate_report(ev, out, formats)
-            written.append(write_json_atomic(out / "evaluation.json", ev.record()))
+            mine = list(write_evaluate_report(ev, out, formats)) if formats else []
+            mine.append(write_json_atomic(out / "evaluation.json", ev.record()))
+            drop(out, EVALUATE_REPORT_FILES, mine)
+            written += mine
         if spec.distribution is not None:
             from ..study.mc import estimate_yield, yield_line
             from ..study.report import write_yield_report
 
             if spec.design_variables and not result.certified:  # as estimate_yield
                 say(f"{spec.name}: no yield (the design is {result.status}, not certified)")
+                drop(out / "yield", (*YIELD_REPORT_FILES, "yield.json"), [])
                 continue
             say(f"{spec.name}: Monte Carlo yield")
             y = estimate_yield(spec, figure=bool(formats),
                                designed=result if spec.design_variables else None)
             say(f"{spec.name}: {yield_line(y.doc)}")
-            if formats:
-                written += write_yield_report(spec, y.doc, y.figure, out / "yield", formats)
-            written.append(write_json_atomic(out / "yield" / "yield.json", y.doc))
+            mine = (list(write_yield_report(spec, y.doc, y.figure, out / "yield", formats))
+                    if formats else [])
+            mine.append(write_json_atomic(out / "yield" / "yield.json", y.doc))
+            drop(out / "yield", YIELD_REPORT_FILES, mine)
+            written += mine
     return written
