@@ -1087,3 +1087,33 @@ def test_cached_nlps_give_a_chunk_bitwise_its_fresh_results():
         assert a == b
     lg = [r["support"]["Lg"] for r in first if r["index"] == 7][0]
     assert 0 < lg < 1e-7  # the value at its bound that used to differ
+
+
+def test_a_column_the_sweep_does_not_move_is_drawn_flat_with_plain_ticks():
+    """A review's L_g, constant to 1e-13 mm over a sweep, had the axis "1e-13+2.923729964" with
+    ticks 57.003 to 62.004: such a column is viewed +-5 % around its value (log: a factor
+    1.25), and linear axes carry no offset."""
+    from rcc_opt.study.plan import Axis
+    from rcc_opt.study.report import sweep_figure
+
+    lg = 2.923729964
+    df = pd.DataFrame({"errors.lateral": [0.4, 0.8, 1.2], "status": ["optimal"] * 3,
+                       "Kx": [1.0, 1.0 + 1e-13, 1.0], "Ktheta": [5000.0, 5400.0, 5800.0],
+                       "Lg": [lg, lg + 1e-13, lg - 1e-13], "objective": [1.2, 1.5, 1.9],
+                       "sweep": ["errors.lateral"] * 3, "chain": [0, 0, 0]})
+    fig = sweep_figure(df, Axis("errors.lateral", "length", (), (), "study.sweep[0]"))
+    fig.canvas.draw()
+    ax_kx, ax_kt, ax_lg, ax_obj = fig.axes[:4]
+    assert ax_lg.get_ylim() == pytest.approx((0.95 * lg, 1.05 * lg), rel=1e-12)
+    assert ax_kx.get_yscale() == "log"
+    assert ax_kx.get_ylim() == pytest.approx((1 / 1.25, 1.25), rel=1e-9)
+    for ax in (ax_lg, ax_obj):
+        assert ax.yaxis.get_offset_text().get_text() == ""
+        labels = [t.get_text() for t in ax.get_yticklabels() if t.get_text()]
+        assert labels and all(len(t) <= 6 for t in labels), labels
+    lo, hi = ax_lg.get_ylim()
+    ticks = [t for t in ax_lg.get_yticks() if lo <= t <= hi]
+    assert min(ticks) > 2.7 and max(ticks) < 3.1, ticks
+    # a column that moves keeps matplotlib's view
+    assert ax_kt.get_ylim()[0] <= 5000.0 and ax_kt.get_ylim()[1] >= 5800.0
+    assert ax_kt.get_ylim()[1] / ax_kt.get_ylim()[0] < 1.25 * 1.25

@@ -73,6 +73,30 @@ def _plain_log_labels(axis):
     axis.set_minor_formatter(FuncFormatter(minor))
 
 
+# a column whose optimal values differ by at most this (relative) over a sweep is drawn flat
+FLAT_REL = 1e-6
+
+
+def _flat_view(ax, y, log: bool) -> None:
+    """View a column that hardly changes over the sweep (a support at its bound, a value the
+    swept key does not move) as a flat line, +-5 % around it (log: a factor 1.25): matplotlib
+    views its range, and a review's L_g axis over a change of 1e-13 mm was headed
+    "1e-13+2.923729964" with ticks 57.003 to 62.004, which read as L_g near 60 mm."""
+    y = np.asarray(y, float)
+    y = y[np.isfinite(y)]
+    if not y.size:
+        return
+    lo, hi = float(y.min()), float(y.max())
+    v = 0.5 * (lo + hi)
+    if hi - lo > FLAT_REL * abs(v):
+        return
+    if log:
+        ax.set_ylim(v / 1.25, v * 1.25)
+    else:
+        d = 0.05 * abs(v) if v else 1.0
+        ax.set_ylim(v - d, v + d)
+
+
 def sweep_figure(df, axis, objective: str | None = None):
     """K_x, K_theta, L_g and the objective against one swept key; infeasible/failed marked on
     the x axis.  objective: the spec's objective.minimize, named on the objective's axis."""
@@ -94,9 +118,14 @@ def sweep_figure(df, axis, objective: str | None = None):
         else:
             ax.plot(x[ok], y[ok], "o-", ms=4, lw=1.2, color="#1f77b4", label="optimal")
         _mark_without_design(ax, x, sub["status"].to_numpy())
-        if logy and ok.any() and np.all(y[ok] > 0):
+        logy = logy and ok.any() and np.all(y[ok] > 0)
+        if logy:
             ax.set_yscale("log")
             _plain_log_labels(ax.yaxis)
+        else:
+            # plain values (an offset of "+2.9237" beside the axis reads as part of the ticks)
+            ax.yaxis.get_major_formatter().set_useOffset(False)
+        _flat_view(ax, y[ok], logy)
         if log_x:
             ax.set_xscale("log")
             _plain_log_labels(ax.xaxis)
