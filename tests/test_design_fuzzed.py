@@ -429,9 +429,10 @@ def test_a_failed_design_that_violates_the_box_is_not_called_certified(interior_
 
 def test_a_fixed_support_that_fails_is_the_given_support_with_no_hint_about_bounds(
         interior_wedge):
-    """INTERIOR_WEDGE_SPEC with every support value fixed at its failed design: the message
-    gives the violation without the search's hint about a grid over the bounds (there are
-    none), and the report calls the support the given one."""
+    """INTERIOR_WEDGE_SPEC with every support value fixed at its failed design: infeasible (no
+    search ran; a given support that fails is no solver failure), the message gives every
+    violation of the given support's certification without the search's hint about a grid
+    over the bounds (there are none), and the report calls the support the given one."""
     from rcc_opt.design.record import design_record
     from rcc_opt.report import design_document
     from rcc_opt.report.doc import Table
@@ -444,8 +445,13 @@ def test_a_fixed_support_that_fails_is_the_given_support_with_no_hint_about_boun
         f'compliance_center = "{x["Lg"]!r} mm"')
     assert text.count(" N/mm\"") == 1 and "{min" not in text
     r = design_toml(text)
-    assert r.status == "failed" and not r.certified, r.message
-    assert r.message.startswith("certification found violations: no_wedging by"), r.message
+    assert r.status == "infeasible" and not r.certified, r.message
+    assert r.support == {"Kx": x["Kx"], "Kt": r.problem.bounds["Kt"][0], "Lg": x["Lg"]}
+    cert = certify(r.problem, r.support, 41)  # independently: what the message must list
+    bad = violated(cert.margins)
+    assert set(bad) == {"no_wedging"} and r.worst.margins == cert.margins
+    assert r.message.startswith("the given support (K_x = ") and (
+        f"violates no_wedging by {-bad['no_wedging'][0]:.4g} mm inside the error box" in r.message)
     assert "grid" not in r.message and "bounds" not in r.message, r.message
     blocks = design_document(r, design_record(r))
     tables = [b for b in blocks if isinstance(b, Table)]
@@ -1855,3 +1861,56 @@ def test_the_edge_point_that_explores_solves_its_own_nlps_on_its_own_path(monkey
     for name, (_, paths, reuse) in zip(names, calls):
         explores = name == "edge point"
         assert (paths is None) is explores and reuse is not explores, (name, paths, reuse)
+
+
+# a review's spec: a loose 20 mm shaft, horizontal with a 2 kg payload, at a given support that
+# fails at the corners too; the search's verdict had named one violation ("no support within
+# the bounds ... the least-violated design found ... violates no_wedging by 1.364 mm") of two
+FIXED_FAILING_SPEC = """
+name = "fixed_failing"
+[peg]
+diameter = {min = "19.95 mm", max = "19.98 mm"}
+[hole]
+diameter = {min = "20.05 mm", max = "20.10 mm"}
+chamfer_width = "3 mm"
+chamfer_angle = "45 deg"
+depth = "30 mm"
+[contact]
+friction = {min = 0.1, max = 0.3}
+[errors]
+lateral = "2 mm"
+angular = "0.5 deg"
+[support]
+lateral_stiffness = "10 N/mm"
+angular_stiffness = "316228 N*mm/rad"
+compliance_center = "60 mm"
+[payload]
+mass = "2 kg"
+com_distance = "60 mm"
+orientation = "90 deg"
+[machine]
+max_insertion_force = "50 lbf"
+force_direction_error = "1 deg"
+"""
+
+
+def test_a_given_support_that_fails_lists_every_violation_of_its_certification(tmp_path):
+    from rcc_opt.cli import main
+
+    r = design_toml(FIXED_FAILING_SPEC)
+    cert = certify(r.problem, {"Kx": 10.0, "Kt": 316228.0, "Lg": 60.0}, 41)
+    bad = sorted(violated(cert.margins).items(), key=lambda kv: kv[1][0])
+    assert [k for k, _ in bad] == ["no_wedging", "chamfer_crossed"], bad
+    assert r.status == "infeasible" and r.support == {"Kx": 10.0, "Kt": 316228.0, "Lg": 60.0}
+    assert r.message == (
+        "the given support (K_x = 10 N/mm, K_theta = 3.162e+05 N mm/rad, L_g = 60 mm) violates "
+        + ", ".join(f"{k} by {-m:.4g} mm" for k, (m, _) in bad) + " inside the error box (every "
+        "support value is fixed in the spec: nothing to choose; free one, e.g. "
+        "support.lateral_stiffness = {min = ..., max = ...}, to let the design choose it)")
+    assert {c["name"]: c["margin"] for c in r.constraints} == {
+        k: m for k, (m, _) in cert.margins.items()}
+    p = tmp_path / "fixed_failing.toml"
+    p.write_text(FIXED_FAILING_SPEC)
+    assert main(["design", str(p), "--out", str(tmp_path / "o"), "--format", "none"]) == 3
+    doc = __import__("json").loads((tmp_path / "o" / "design.json").read_text())
+    assert doc["status"] == "infeasible" and doc["support"]["Lg_mm"] == 60.0

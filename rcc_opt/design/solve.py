@@ -544,6 +544,10 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
     # restoration screen (tests/test_design_fuzzed.py)
     reached = [out[0] for _, out in tried if out[0] is not None]
     elapsed = time.perf_counter() - t0
+    if not problem.spec.design_variables and (best is None or violated(best[2].margins)):
+        fixed = _fixed_infeasible(problem, seed, log, elapsed, n_grid, len(aug))
+        if fixed is not None:
+            return fixed
     if best is None:
         return _infeasible(problem, seed, log, elapsed, starts, also=reached, scenarios=aug)
     if violated(best[2].margins) and not corner_feasible:
@@ -726,12 +730,39 @@ def _infeasible(problem, seed, log, elapsed, starts, also=(), scenarios=None) ->
     return DesignResult(status=status, message=msg, problem=problem, support=None,
                         objective=None, worst=w,
                         constraints=_margin_records(w),
-                        seed=seed, solver={"status": log[-1]["status"] if log else "not run",
-                                           "iterations": sum(e.get("iterations", 0) for e in log),
-                                           "outer_iterations": len(log),
-                                           "scenarios": len(sc), "time_s": elapsed,
-                                           "start": None, "nlp_objective": None,
-                                           "fallbacks": _fallbacks(log)})
+                        seed=seed, solver=_verdict_solver(log, len(sc), elapsed))
+
+
+def _verdict_solver(log: list, n_scenarios: int, elapsed: float) -> dict:
+    """The solver record of a verdict without a design of the search (no start, no NLP
+    objective): the status of the last solve and the totals of the log."""
+    return {"status": log[-1]["status"] if log else "not run",
+            "iterations": sum(e.get("iterations", 0) for e in log), "outer_iterations": len(log),
+            "scenarios": n_scenarios, "time_s": elapsed, "start": None, "nlp_objective": None,
+            "fallbacks": _fallbacks(log)}
+
+
+def _fixed_infeasible(problem, seed, log, elapsed, n_grid, n_scenarios) -> DesignResult | None:
+    """Every support value is fixed and the support fails: not a search that found nothing
+    (the message of :func:`_infeasible`, "no support within the bounds ... the least-violated
+    design found", named one constraint of a given support that violated two, a review), but
+    the given support's certification, every constraint it violates.  None where that
+    certification passes (every solve failed: the verdicts of the search stand)."""
+    x = {v: problem.bounds[v][0] for v in VARIABLES}
+    cert = certify(problem, x, n_grid)
+    v = sorted(violated(cert.margins).items(), key=lambda kv: kv[1][0])
+    if not v:
+        return None
+    msg = ("the given support (" + _fmt_support(x) + ") violates " + ", ".join(
+        f"{k} by {-m:.4g} {UNIT_OF[k]}" for k, (m, _) in v) + " inside the error box (every "
+        "support value is fixed in the spec: nothing to choose; free one, e.g. "
+        "support.lateral_stiffness = {min = ..., max = ...}, to let the design choose it)")
+    # the support is kept (the given one, not a design): its report shows where in the box
+    # it fails, as a failed design's does, under the status no design can change
+    return DesignResult(status="infeasible", message=msg, problem=problem, support=x,
+                        objective=cert.value, worst=cert,
+                        constraints=_margin_records(cert),
+                        seed=seed, solver=_verdict_solver(log, n_scenarios, elapsed))
 
 
 #: the force limits an infeasible verdict can be explained by: constraint -> (spec key, the
