@@ -208,3 +208,24 @@ def schema_problems(doc, schema, path: str = "", extra: dict | None = None) -> l
         for item in doc:
             out += schema_problems(item, schema[0], path + "[]", extra)
     return out
+
+
+def widened_spec(spec, parameter: str, step: float):
+    """The spec with its box grown as a sensitivity's step states it (by hand, from the TOML:
+    both ends of a symmetric box, the upper one of an asymmetric; a fixed friction moves)."""
+    import copy
+    import math
+
+    from rcc_opt.spec import parse_spec
+
+    raw = copy.deepcopy(spec.raw)
+    if parameter == "contact.friction.max":
+        lo, hi = spec.friction.lo, spec.friction.hi
+        raw["contact"]["friction"] = lo + step if lo == hi else {"min": lo, "max": hi + step}
+        return parse_spec(raw)
+    key, unit, h = (("lateral", "mm", step) if parameter == "errors.lateral"
+                    else ("angular", "rad", math.radians(step)))
+    rng = getattr(spec, f"{key}_error")
+    lo = rng.lo - h if rng.lo == -rng.hi else rng.lo
+    raw["errors"][key] = {"min": f"{lo!r} {unit}", "max": f"{rng.hi + h!r} {unit}"}
+    return parse_spec(raw)

@@ -15,7 +15,8 @@ from rcc_opt.design.nlp import FORCE_BACKOFF
 from rcc_opt.design.solve import design
 from rcc_opt.design.worst import certify, violated
 from rcc_opt.spec import load_spec
-from specs import NO_SUPPORT_SPEC, PAPER_BOUNDS, assert_same_cases, case_arrays, design_toml
+from specs import (NO_SUPPORT_SPEC, PAPER_BOUNDS, assert_same_cases, case_arrays, design_toml,
+                   widened_spec)
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = sorted(p for p in (ROOT / "problems").glob("design_*.toml") if "infeasible" not in p.name)
@@ -1410,3 +1411,20 @@ def test_a_stiffness_bound_is_active_in_log_terms():
     assert not recs["support.angular_stiffness.min"]["active"]
     assert recs["support.angular_stiffness.min"]["margin"] == pytest.approx(64.0)
     assert recs["support.compliance_center.max"]["active"]
+
+
+@pytest.mark.parametrize("name", ["design_paper", "design_horizontal_payload", "design_uncertain"])
+def test_sensitivities_predict_a_new_design_of_the_widened_box(results, name):
+    """Each sensitivity's rate (the Lagrangian's gradient in the scenario data, envelope
+    theorem) times its stated step predicts the certified objective of the spec designed again
+    with the box grown by that step (measured at 2026-12-25 on the 6 problems/ designs: ratio
+    0.96-1.02 but for one angular rate at 0.71, design_loose_fit's)."""
+    r = results[name]
+    assert r.status == "optimal" and len(r.sensitivities) == 3
+    spec = load_spec(ROOT / "problems" / f"{name}.toml")
+    for s in r.sensitivities:
+        again = design(widened_spec(spec, s["parameter"], s["step"]))
+        assert again.status == "optimal", again.message
+        predicted = s["value"] * s["step"]
+        assert again.objective - r.objective == pytest.approx(predicted, rel=0.1), s
+        assert f"{s['step']:g} " in s["text"] and s["text"].endswith("(first order)")

@@ -1914,3 +1914,40 @@ def test_a_given_support_that_fails_lists_every_violation_of_its_certification(t
     assert main(["design", str(p), "--out", str(tmp_path / "o"), "--format", "none"]) == 3
     doc = __import__("json").loads((tmp_path / "o" / "design.json").read_text())
     assert doc["status"] == "infeasible" and doc["support"]["Lg_mm"] == 60.0
+
+
+def test_a_given_supports_sensitivities_are_its_certification_on_the_widened_box():
+    """A given support cannot adapt: its sensitivities are its certification on the box grown
+    by each step (a review's support, designed for FIXED_FAILING_SPEC's box at 2 kg and then
+    fixed, read "0.1 mm more lateral error costs 3.94 N" while 0.1 mm more made it infeasible);
+    and where nothing breaks, the certified change (whitney1982_lg45's support)."""
+    from rcc_opt.design.problem import build_problem
+    from rcc_opt.spec import load_spec
+    from specs import spec_toml, widened_spec
+
+    text = FIXED_FAILING_SPEC.replace('"10 N/mm"', '"18.730450998464402 N/mm"').replace(
+        '"316228 N*mm/rad"', '"398649.11706048856 N*mm/rad"').replace(
+        'compliance_center = "60 mm"', 'compliance_center = "4.1207792291495 mm"')
+    assert text.count("4.1207792291495 mm") == 1 and 'com_distance = "60 mm"' in text
+    r = design_toml(text)
+    assert r.status == "optimal", r.message
+    spec = spec_toml(text)
+    assert len(r.sensitivities) == 3
+    for s in r.sensitivities:
+        pb = build_problem(widened_spec(spec, s["parameter"], s["step"]))
+        bad = violated(certify(pb, r.support, 41).margins)
+        assert bad and s["breaks"] == sorted(bad, key=lambda k: bad[k][0]), s
+        assert s["text"].endswith(f"breaks {', '.join(s['breaks'])} at the given support (its "
+                                  f"values are fixed, so it cannot adapt)"), s
+    path = Path(__file__).resolve().parents[1] / "problems" / "whitney1982_lg45.toml"
+    spec = load_spec(path)
+    r = design(spec)
+    assert r.status == "optimal" and not spec.design_variables
+    for s in r.sensitivities:
+        c = certify(build_problem(widened_spec(spec, s["parameter"], s["step"])), r.support, 41)
+        assert s["breaks"] == [] and not violated(c.margins)
+        dj = c.value - r.objective
+        assert s["text"].endswith(
+            "leaves the objective as it is (certified at the given support)" if dj == 0 else
+            f"{'costs' if dj > 0 else 'saves'} {abs(dj):.3g} N of the objective (certified at "
+            f"the given support)"), (s, dj)

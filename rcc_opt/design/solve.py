@@ -600,7 +600,8 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
                 "start": info.get("start"),
                 "nlp_objective": sol.objective if sol is not None else None,
                 "fallbacks": _fallbacks(log)},
-        sensitivities=sensitivities(problem, sens_sol, sc) if sens_sol is not None else [],
+        sensitivities=sensitivities(problem, sens_sol, sc, None if problem.spec.design_variables
+                                    else xn, n_grid) if sens_sol is not None else [],
         history=log)
 
 
@@ -673,31 +674,83 @@ def cost_verb(d_objective: float) -> str:
     return "costs" if d_objective >= 0 else "saves"
 
 
-def sensitivities(problem: RobustProblem, sol, sc: Scenarios) -> list:
+# a sensitivity's text states the change of a step of about this fraction of the box's
+# half-width (of the largest friction), rounded to 1, 2 or 5 times a power of ten.  The rate is
+# first order: a review's design_paper-like spec read "allowing 0.1 deg more angular error costs
+# 115 N" at 0.5 deg, where 0.6 deg is infeasible (its insertion force over the machine's); at
+# 0.01 deg the rate predicted 11.5 N and a new design cost 12.2 N
+SENS_STEP = 0.02
+
+
+def _nice_step(x: float) -> float:
+    """1, 2 or 5 times a power of ten nearest to x (in log) (x > 0)."""
+    e = math.floor(math.log10(x))
+    m = x / 10 ** e
+    c = min((1.0, 2.0, 5.0, 10.0), key=lambda k: abs(math.log(m / k)))
+    return float(f"{c * 10 ** e:.12g}")
+
+
+def _widened(problem: RobustProblem, parameter: str, step: float) -> RobustProblem:
+    """``problem`` with its box grown by ``step`` (base units) as a sensitivity states it: the
+    upper end of an asymmetric box, both ends of a symmetric one; friction: its largest value
+    (a fixed friction moves: the rate is that of every scenario's friction)."""
+    if parameter == "contact.friction.max":
+        lo, hi = min(problem.mu), max(problem.mu)
+        return replace(problem, mu=(lo + step if lo == hi else lo, hi + step))
+    name = "lateral" if parameter == "errors.lateral" else "angular"
+    lo, hi = getattr(problem, name)
+    return replace(problem, **{name: (lo - step if lo == -hi else lo, hi + step)})
+
+
+def sensitivities(problem: RobustProblem, sol, sc: Scenarios, support: dict | None = None,
+                  n_grid: int = 41) -> list:
     """d(objective)/d(box size) from the Lagrangian gradient w.r.t. the scenario data.
 
     Scenario eps0 values scale with the lateral half-width (symmetric box) and theta0 with the
     angular one, so dJ/dh = sum_j dL/deps0_j * eps0_j / h; friction: the scenarios at mu_max.
-    """
-    def cost(change: str, dj: float) -> str:
-        return f"{change} {cost_verb(dj)} {abs(dj):.3g} N of the objective"
+    Each entry's text states the first-order change of a step (``step``, SENS_STEP of the box).
 
-    out = []
+    support: the given support where every value is fixed.  The rate is then that of the
+    support as it is, which cannot adapt, and a constraint active at it may break at once (a
+    review's given support, chamfer_crossed and no_wedging at 3e-5 and 6.8e-4 mm, read "0.1 mm
+    more lateral error costs 3.94 N", while 0.1 mm more made it infeasible): the support is
+    certified on the widened box instead, and the text gives that certified change, or the
+    constraints it breaks (``breaks``).
+    """
+    rows = []  # (parameter, unit, rate, step, the change in words)
     d = sol.d_scenarios
     (e0, e1), (t0, t1) = problem.lateral, problem.angular
     if e1 > 0:
         v = float(np.sum(d[0] * sc.eps0) / e1) if e0 == -e1 else float(np.sum(d[0] * (sc.eps0 == e1)))
-        out.append({"parameter": "errors.lateral", "unit": "N per mm", "value": v,
-                    "text": cost("allowing 0.1 mm more lateral error", 0.1 * v)})
+        h = _nice_step(SENS_STEP * (e1 if e0 == -e1 else (e1 - e0) / 2))
+        rows.append(("errors.lateral", "N per mm", v, h, f"allowing {h:g} mm more lateral error"))
     if t1 > 0:
         v = float(np.sum(d[1] * sc.theta0) / t1) if t0 == -t1 else float(np.sum(d[1] * (sc.theta0 == t1)))
-        vd = v * np.pi / 180
-        out.append({"parameter": "errors.angular", "unit": "N per deg", "value": vd,
-                    "text": cost("allowing 0.1 deg more angular error", 0.1 * vd)})
+        h = _nice_step(SENS_STEP * math.degrees(t1 if t0 == -t1 else (t1 - t0) / 2))
+        rows.append(("errors.angular", "N per deg", v * np.pi / 180, h,
+                     f"allowing {h:g} deg more angular error"))
     mu_hi = max(problem.mu)
     v = float(np.sum(d[2] * (sc.mu == mu_hi)))
-    out.append({"parameter": "contact.friction.max", "unit": "N per unit friction", "value": v,
-                "text": cost("0.01 more friction", 0.01 * v)})
+    h = _nice_step(SENS_STEP * mu_hi) if mu_hi > 0 else 0.001
+    rows.append(("contact.friction.max", "N per unit friction", v, h, f"{h:g} more friction"))
+    base = certify(problem, support, n_grid).value if support is not None else None
+    def moves(change, dj, how):
+        if dj == 0:
+            return f"{change} leaves the objective as it is ({how})"
+        return f"{change} {cost_verb(dj)} {abs(dj):.3g} N of the objective ({how})"
+
+    out = []
+    for par, unit, v, h, change in rows:
+        e = {"parameter": par, "unit": unit, "value": v, "step": h,
+             "text": moves(change, h * v, "first order")}
+        if support is not None:
+            cert = certify(_widened(problem, par, math.radians(h) if par == "errors.angular"
+                                    else h), support, n_grid)
+            e["breaks"] = sorted(violated(cert.margins), key=lambda k: cert.margins[k][0])
+            e["text"] = (f"{change} breaks {', '.join(e['breaks'])} at the given support (its "
+                         f"values are fixed, so it cannot adapt)" if e["breaks"] else
+                         moves(change, cert.value - base, "certified at the given support"))
+        out.append(e)
     return out
 
 
