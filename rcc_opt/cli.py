@@ -507,7 +507,8 @@ def _run_yield(args):
     y, s, f = doc["yield"], doc["support"], doc["peak_contact_force_N"]
     print(f"{spec.name}: {yield_line(doc)}")
     print(f"  support ({doc['support_source']}): {_support_text(s)}")
-    print(f"  distribution: {doc['distribution']['kind']}; failures (count, fraction): " + ", ".join(
+    print(f"  distribution: {doc['distribution']['kind']}; failures (count, fraction; a sample "
+          f"that crosses the chamfer can count in several): " + ", ".join(
         f"{k.replace('_', ' ')} {round(v * doc['samples'])} ({_fmt(v)})"
         for k, v in doc["failures"].items()))
     if f["n"]:

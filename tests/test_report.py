@@ -584,3 +584,17 @@ def test_history_figure_labels_stay_inside_the_figure_for_small_and_large_values
         bb = ax.get_tightbbox(renderer)  # the axes with its labels, ticks and offset text
         assert 0 <= bb.x0 and bb.x1 <= width, (ax.get_ylabel(), bb)
         assert max(len(t.get_text()) for t in ax.get_yticklabels()) <= 5
+
+
+def test_the_seed_row_says_its_status_is_the_gp_solves(designed):
+    """A review read the seed's "optimal" as a verdict on a support that wedges: the status is
+    the GP solve's, and the caption says the seed may wedge by [49]."""
+    from rcc_opt.report import design_document
+    from rcc_opt.report.doc import Table
+
+    result, doc = designed
+    t = next(b for b in design_document(result, doc) if isinstance(b, Table)
+             and b.caption.startswith("The GP seed against the NLP"))
+    assert t.rows[0][0] == "GP seed (closed-form bound)"
+    assert t.rows[0][5] == f"GP {doc['seed']['status']}"
+    assert "not a certification" in t.caption and "may still wedge by [49]" in t.caption

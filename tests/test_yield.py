@@ -520,3 +520,33 @@ def test_yield_report_files_are_the_listed_ones(designed, tmp_path):
     res = estimate_yield(s, samples=2000, seed=1, support=designed)
     paths = write_yield_report(s, res.doc, res.figure, tmp_path, ("md", "pdf"))
     assert {p.name for p in paths} == set(YIELD_REPORT_FILES)
+
+
+def test_failure_fractions_overlap_and_the_report_says_so(designed):
+    """wedging, jamming and model_invalid count crossed samples and can overlap (a review
+    added 42 + 56 + 14 failures against 101 failed samples); chamfer_not_crossed and
+    no_clearance exclude them: the fractions add up to at least 1 - yield, and the report's
+    table caption says why they can exceed it."""
+    from rcc_opt.study.mc import sample
+    from rcc_opt.study.report import yield_document
+    from rcc_opt.report.doc import Table
+    from rcc_opt.design.problem import build_problem
+
+    s = spec_with({"kind": "normal", "lateral_sigma": "3 mm", "angular_sigma": "1.5 deg"})
+    doc = estimate_yield(s, samples=20000, seed=2, support=designed, figure=False).doc
+    f, y = doc["failures"], doc["yield"]["fraction"]
+    # independently: the failed samples, each counted once
+    sc = sample(s, 20000, 2)[0]
+    res = build_problem(s).evaluate(designed, sc)
+    crossed = res.chamfer_crossed & (sc.R > sc.r)
+    once = np.mean(~(sc.R > sc.r)) + np.mean((sc.R > sc.r) & ~res.chamfer_crossed) + np.mean(
+        crossed & (res.wedging | res.jamming | ~res.model_valid))
+    assert once == pytest.approx(1 - y, abs=1e-12)
+    total = sum(f.values())
+    assert total >= 1 - y - 1e-12
+    count = res.wedging.astype(int) + res.jamming + ~res.model_valid  # failures per sample
+    extra = np.mean(np.where(crossed, np.maximum(count - 1, 0), 0))
+    assert extra > 0 and total == pytest.approx(1 - y + extra, abs=1e-12), (extra, f)
+    cap = next(b.caption for b in yield_document(s, doc, None) if isinstance(b, Table)
+               and b.caption.startswith("Yield and failures"))
+    assert "may add up to more than 1 - yield" in cap

@@ -443,7 +443,7 @@ def _seed_vs_nlp(b, sd, sv, s, o, status, lg_min: float, ok: bool = True):
     b.append(Table(["stage", "objective", "K_x", "K_theta", "L_g", "status", "iterations",
                     "time"], [
         ["GP seed (closed-form bound)", fmt(sd["objective"], "N")]
-        + _support_cells(sd["support"]) + [str(sd["status"]), "-", fmt(sd["time_s"], "s", 3)],
+        + _support_cells(sd["support"]) + [f"GP {sd['status']}", "-", fmt(sd["time_s"], "s", 3)],
         [f"NLP (exchange loop, start: {sv.get('start') or '-'})", fmt(sv.get("nlp_objective"), "N")]
         + _support_cells(s) + [str(sv.get("status")),
                                f"{sv.get('iterations')} IPOPT, {sv.get('outer_iterations')} outer",
@@ -451,7 +451,10 @@ def _seed_vs_nlp(b, sd, sv, s, o, status, lg_min: float, ok: bool = True):
         ["certified (dense grid)" if ok else "dense grid (not certified)", fmt(o["value"], "N")]
         + _support_cells(s)
         + [status, "-", "-"],
-    ], "The GP seed against the NLP (the NLP time is that of the whole design run)"))
+    ], "The GP seed against the NLP (the NLP time is that of the whole design run; the seed's "
+       "status is its GP solve's, not a certification: the GP's wedging condition is the "
+       "simplified one [53], [54], so the seed support may still wedge by [49], see the "
+       "reference supports)"))
     gap = sd.get("gap")
     what = "certified" if ok else "dense-grid"
     b.append(Para(f"Gap, seed minus {what} objective: {fmt(gap, 'N')}"

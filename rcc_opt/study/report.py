@@ -286,7 +286,10 @@ def yield_document(spec, doc: dict, fig) -> list:
     b.append(Table(["quantity", "value"], [
         ["yield", f"{num(y['fraction'], 6)} ({y['successes']} of {doc['samples']})"],
         ["95 % Wilson interval", f"{num(y['ci95'][0], 6)} to {num(y['ci95'][1], 6)}"],
-        *[[f"fraction {k.replace('_', ' ')}", num(v, 4)] for k, v in doc["failures"].items()]]))
+        *[[f"fraction {k.replace('_', ' ')}", num(v, 4)] for k, v in doc["failures"].items()]],
+        "Yield and failures, as fractions of all the samples; a sample that crosses the chamfer "
+        "can fail in several ways (wedging, jamming, outside the model) and counts in each, so "
+        "the failure fractions may add up to more than 1 - yield"))
     rows = [[k, fmt(v, "N")] for k, v in doc["peak_contact_force_N"].items() if k != "n"]
     b.append(Table(["peak contact force percentile", "value"], rows,
                    f"over the {doc['peak_contact_force_N']['n']} insertions that cross the chamfer"))
