@@ -626,9 +626,29 @@ def _on_sigterm():
     return lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL if before is None else before)
 
 
+def _parse(parser: argparse.ArgumentParser, argv):
+    """parse_args, with a subcommand's own usage and the nearest option for an unknown one (a
+    review's `design X --ouput d` got the top-level usage and no hint)."""
+    args, extra = parser.parse_known_args(argv)
+    if not extra:
+        return args
+    import difflib
+
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    sp = sub.choices.get(getattr(args, "command", None) or "", parser)
+    known = [o for a in sp._actions for o in a.option_strings]
+    hints = []
+    for e in extra:
+        near = difflib.get_close_matches(e.split("=")[0], known, n=1, cutoff=0.6)
+        if e.startswith("-") and near:
+            hints.append(f"{e}: did you mean {near[0]}?")
+    sp.error(f"unrecognized arguments: {' '.join(extra)}"
+             + (f" ({'; '.join(hints)})" if hints else ""))
+
+
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = _parse(parser, argv)
     if not getattr(args, "run", None):
         parser.print_help()
         return EXIT_SPEC

@@ -523,7 +523,10 @@ def _type_word(value: Any) -> str:
 
 
 def _missing(path: str, tbl_path: str, key: str, spec: _Key) -> SpecError:
-    return SpecError(path, None, "missing required key", f"add {key} = {spec.example} under [{tbl_path}]")
+    """A required key that is absent: the error names its valid range as a bad value's does."""
+    rule = "" if spec.rng is _ANY else f", which {spec.rng.text()}"
+    return SpecError(path, None, f"missing required key{rule}",
+                     f"add {key} = {spec.example} under [{tbl_path}]")
 
 
 def bare_angle_note(path: str, value: Any, kind: str, x: float) -> str | None:

@@ -672,3 +672,18 @@ def test_a_run_with_fewer_formats_leaves_no_report_file_of_an_earlier_run(tmp_pa
     assert p.returncode == 0, p.stderr
     assert sorted(f.name for f in r.iterdir()) == ["evaluation.json", "mine.txt"]
     assert f"{name}: note: removed an earlier run's report.md, report.pdf" in p.stderr, p.stderr
+
+
+def test_an_unknown_option_gets_the_subcommands_usage_and_the_nearest_option(tmp_path, capsys):
+    from rcc_opt.cli import main
+
+    with pytest.raises(SystemExit) as ei:
+        main(["design", str(ROOT / "problems" / "design_paper.toml"), "--ouput", "x"])
+    assert ei.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: " in err and " design [-h] [--out DIR]" in err, err
+    assert "design: error: unrecognized arguments: --ouput x (--ouput: did you mean --out?)" in err
+    assert not (tmp_path / "x").exists()
+    with pytest.raises(SystemExit):
+        main(["evaluate", "--jsno"])
+    assert "(--jsno: did you mean --json?)" in capsys.readouterr().err

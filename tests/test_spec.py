@@ -474,6 +474,10 @@ def test_missing_required_key(key):
     assert ei.value.key == key
     assert ei.value.value is None
     assert "add " in ei.value.fix
+    # the valid range, as a bad value's error gives it (a review: hole.depth said only "add
+    # depth = ..."; it must be between 1e-6 and 100000 mm)
+    assert re.search(r"missing required key, which must be (between|>|>=|<|in|strictly) ",
+                     str(ei.value)), str(ei.value)
 
 
 @pytest.mark.parametrize("table, first", [("peg", "peg.diameter"), ("hole", "hole.diameter"),
