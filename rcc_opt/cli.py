@@ -60,6 +60,47 @@ def _support_text(s: dict) -> str:
             f"N mm/rad, L_g = {_fmt(s['Lg_mm'])} mm")
 
 
+SUPPORT_KEYS = {"Kx": "Kx_N_per_mm", "Kt": "Ktheta_Nmm_per_rad", "Lg": "Lg_mm"}
+
+
+def _support_file(path: str, spec) -> tuple[dict, dict, list[str]]:
+    """The support of a design.json given with --support (a review: evaluating or rating a
+    designed support meant copying K_x, K_theta and L_g into a spec by hand): (support
+    {Kx, Kt, Lg} in N/mm, N mm/rad, mm; the design.json document; notes on what it is)."""
+    import math
+
+    from .spec import SpecError
+
+    fix = "give the design.json that `design` wrote, e.g. --support reports/<spec name>/design.json"
+    try:
+        doc = json.loads(Path(path).read_text())
+    except OSError as exc:
+        raise SpecError("--support", path, f"cannot be read ({exc.strerror or exc})", fix,
+                        show_value=True) from None
+    except ValueError as exc:
+        raise SpecError("--support", path, f"is not JSON ({exc})", fix, show_value=True) from None
+    rec = doc.get("support") if isinstance(doc, dict) else None
+    if not isinstance(rec, dict):
+        status = doc.get("status") if isinstance(doc, dict) else None
+        raise SpecError("--support", path, "holds no support (a design.json's \"support\" is "
+                        f"null when no design was found; status {status!r})", fix, show_value=True)
+    x = {}
+    for k, name in SUPPORT_KEYS.items():
+        v = rec.get(name)
+        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        if not ok or v < 0 or (k != "Lg" and v == 0):
+            raise SpecError("--support", path, f"support.{name} = {v!r} must be a finite number "
+                            f"({'>= 0' if k == 'Lg' else '> 0'})", fix, show_value=True)
+        x[k] = float(v)
+    notes = [f"the support is that of {path} (status {doc.get('status')!r}), not the spec's"]
+    if doc.get("spec_sha256") != spec.sha256:
+        notes.append(f"{path} was written for another spec (sha256 "
+                     f"{str(doc.get('spec_sha256'))[:12]}..., this one's {spec.sha256[:12]}...): "
+                     f"its support is taken on this spec's box, where it was not designed or "
+                     f"certified")
+    return x, doc, notes
+
+
 def print_table(rows: list[dict], columns: list[tuple[str, str]], out=None):
     """Fixed-width table of ``rows``; ``columns`` are (key, heading) pairs (to stdout unless
     ``out``: looked up at call time, so that main's broken-pipe guard applies)."""
@@ -100,7 +141,14 @@ def _setup_evaluate(p):
     p.add_argument("--check", action="store_true",
                    help="exit 3 when any case fails (chamfer not crossed, wedging, jamming or "
                         "outside the model's validity); the files are written all the same")
+    _add_support_option(p)
     _add_report_options(p, "evaluation.json")
+
+
+def _add_support_option(p):
+    p.add_argument("--support", metavar="DESIGN_JSON",
+                   help="take the support of this design.json (as `design` wrote it) instead of "
+                        "the spec's")
 
 
 def _note_other_run(out: Path, other: str, what: str) -> None:
@@ -123,7 +171,16 @@ def _run_evaluate(args):
         _note_other_run(out, "design.json", "evaluation")
     if args.history:
         check_output_dir(args.history, "--history")
-    ev = evaluate_spec(spec)
+    if args.support:
+        import dataclasses
+
+        from .evaluate import Support
+
+        x, _, notes = _support_file(args.support, spec)
+        ev = evaluate_spec(spec, Support(**x))
+        ev = dataclasses.replace(ev, notes=(*notes, *ev.notes))
+    else:
+        ev = evaluate_spec(spec)
     doc = ev.record()
 
     mine = []
@@ -475,6 +532,7 @@ def _setup_yield(p):
                    help="output folder (default reports/<spec name>/yield/) for yield.json and the report")
     p.add_argument("--format", type=_formats, default=("md", "pdf"), metavar="md|pdf|md,pdf|none",
                    help="report files to write (default md,pdf; 'none' for no report)")
+    _add_support_option(p)
 
 
 def _run_yield(args):
@@ -489,8 +547,11 @@ def _run_yield(args):
         return _arg_error("--seed", args.seed, "must be a non-negative integer", "e.g. --seed 0")
     spec = _load(args.spec, "design")
     out = _out_dir(args, spec, "yield")
+    given = _support_file(args.support, spec) if args.support else None
     try:
-        res = estimate_yield(spec, samples=args.samples, seed=args.seed, figure=bool(args.format))
+        res = estimate_yield(spec, samples=args.samples, seed=args.seed, figure=bool(args.format),
+                             support=given and given[0],
+                             support_file=given and (args.support, *given[1:]))
     except DesignUnavailable as exc:
         print(f"{spec.name}: no support to sample: design {exc.status} - {exc.message}")
         return EXIT_INFEASIBLE if exc.status == "infeasible" else EXIT_FAILED

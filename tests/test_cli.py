@@ -687,3 +687,56 @@ def test_an_unknown_option_gets_the_subcommands_usage_and_the_nearest_option(tmp
     with pytest.raises(SystemExit):
         main(["evaluate", "--jsno"])
     assert "(--jsno: did you mean --json?)" in capsys.readouterr().err
+
+
+def test_evaluate_and_yield_take_the_support_of_a_design_json(tmp_path, capsys):
+    """--support DESIGN_JSON (a review: evaluating or rating the designed support meant copying
+    K_x, K_theta and L_g into a spec by hand): the support is the file's; evaluated on its own
+    spec's cases, no case exceeds the certified worst case; a file of another spec says so; a
+    file without a support, or not JSON, is a clear error with nothing written."""
+    from rcc_opt.cli import main
+
+    spec = str(ROOT / "problems" / "design_paper.toml")
+    d = tmp_path / "d"
+    assert main(["design", spec, "--out", str(d), "--format", "none", "--quiet"]) == 0
+    design = json.loads((d / "design.json").read_text())
+    capsys.readouterr()
+    assert main(["evaluate", spec, "--support", str(d / "design.json"), "--out",
+                 str(tmp_path / "e"), "--format", "none"]) == 0
+    ev = json.loads((tmp_path / "e" / "evaluation.json").read_text())
+    assert ev["support"] == design["support"]
+    assert any(n.startswith(f"the support is that of {d / 'design.json'} (status 'optimal')")
+               for n in ev["notes"]), ev["notes"]
+    worst = max(c["peak_contact_force_N"] for c in ev["cases"] if c["chamfer_crossed"])
+    assert worst <= design["objective"]["value"] * (1 + 1e-9)
+    assert not any("written for another spec" in n for n in ev["notes"])
+    assert main(["yield", spec, "--support", str(d / "design.json"), "--samples", "2000",
+                 "--out", str(tmp_path / "y"), "--format", "none"]) == 0
+    y = json.loads((tmp_path / "y" / "yield.json").read_text())
+    assert y["support"] == design["support"] and y["support_source"] == f"of {d / 'design.json'}"
+    assert y["design"]["objective"] == design["objective"]["value"]  # this spec's, certified
+    other = str(ROOT / "problems" / "design_tight_fit.toml")
+    assert main(["evaluate", other, "--support", str(d / "design.json"), "--json",
+                 "--format", "none", "--out", str(tmp_path / "o")]) == 0
+    cap = capsys.readouterr()
+    assert f"note: {d / 'design.json'} was written for another spec" in cap.err
+    assert main(["yield", other, "--support", str(d / "design.json"), "--samples", "500",
+                 "--out", str(tmp_path / "oy"), "--format", "none"]) == 0
+    assert json.loads((tmp_path / "oy" / "yield.json").read_text())["design"] is None
+    capsys.readouterr()
+    bad = tmp_path / "bad.json"
+    for text, rule in (('{"status": "infeasible", "support": null}', "holds no support"),
+                       ("not json", "is not JSON"),
+                       ('{"support": {"Kx_N_per_mm": -1, "Ktheta_Nmm_per_rad": 5000, '
+                        '"Lg_mm": 1}}', "support.Kx_N_per_mm = -1 must be a finite number (> 0)")):
+        bad.write_text(text)
+        for cmd in ("evaluate", "yield"):
+            out = tmp_path / f"x_{cmd}"
+            assert main([cmd, spec, "--support", str(bad), "--out", str(out),
+                         "--format", "none"]) == 2
+            err = capsys.readouterr().err
+            assert f'error: --support = "{bad}": {rule}' in err and "fix: give the design.json" in err
+            assert not out.exists() or not any(out.iterdir())
+    assert main(["evaluate", spec, "--support", str(tmp_path / "none.json"), "--format", "none",
+                 "--out", str(tmp_path / "n")]) == 2
+    assert "cannot be read" in capsys.readouterr().err

@@ -117,11 +117,15 @@ def yield_line(doc: dict) -> str:
 
 
 def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict | None = None,
-                   n_grid: int = 41, figure: bool = True, designed=None) -> YieldResult:
+                   n_grid: int = 41, figure: bool = True, designed=None,
+                   support_file: tuple | None = None) -> YieldResult:
     """The insertion yield of ``spec`` (see the module docstring); ``support`` overrides.
 
     designed: a DesignResult of this spec already computed (``report`` passes its own), used
-    instead of designing again."""
+    instead of designing again.  support_file: (path, design.json document, notes) where
+    ``support`` is that file's (`yield --support`): the source names it, the notes go into the
+    document, and its design counts as this spec's certified one only when it is of this very
+    spec (same sha256) and optimal."""
     from ..design.problem import build_problem
 
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
@@ -135,6 +139,13 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
     problem = build_problem(spec)
     source = "given"
     design_info = None
+    file_notes: list = []
+    if support_file is not None:
+        path, fdoc, file_notes = support_file
+        source = f"of {path}"
+        if fdoc.get("spec_sha256") == spec.sha256 and fdoc.get("status") == "optimal":
+            design_info = {"status": fdoc["status"], "objective": (fdoc.get("objective") or {})
+                           .get("value"), "message": fdoc.get("message")}
     if support is None:
         if spec.design_variables:
             from ..design.solve import design
@@ -156,6 +167,7 @@ def estimate_yield(spec, *, samples: int = 100000, seed: int = 0, support: dict 
             source = "the spec's"
     support = {k: float(support[k]) for k in ("Kx", "Kt", "Lg")}
     sc, dist, notes = sample(spec, samples, seed)
+    notes = [*file_notes, *notes]
     valid = sc.R > sc.r
     res = problem.evaluate(support, sc)
     ok = res.success() & valid
