@@ -598,3 +598,30 @@ def test_the_seed_row_says_its_status_is_the_gp_solves(designed):
     assert t.rows[0][0] == "GP seed (closed-form bound)"
     assert t.rows[0][5] == f"GP {doc['seed']['status']}"
     assert "not a certification" in t.caption and "may still wedge by [49]" in t.caption
+
+
+def test_the_summary_names_the_support_values_on_their_bounds(designed):
+    """At a glance: values the spec's bounds decide (active support-bound constraints)."""
+    from rcc_opt.report import design_document
+    from rcc_opt.report.content import on_bounds
+    from rcc_opt.report.doc import Heading, Para
+
+    result, doc = designed
+    active = [c["name"] for c in doc["constraints"] if c["name"].startswith("support.")
+              and c["active"]]
+    blocks = design_document(result, doc)
+    summary = blocks[[i for i, x in enumerate(blocks) if isinstance(x, Heading)][0]:]
+    summary = summary[:[i for i, x in enumerate(summary) if isinstance(x, Heading)][1]]
+    paras = [x.text for x in summary if isinstance(x, Para)]
+    assert active, "the fixture's design has no support value on a bound"
+    assert any(t.startswith("On the bounds: ") for t in paras), paras
+    for name in active:
+        assert f"({name})" in on_bounds(doc)
+    one = {"support": doc["support"], "constraints": [
+        {"name": "support.compliance_center.max", "active": True},
+        {"name": "support.lateral_stiffness.min", "active": False}]}
+    assert on_bounds(one) == (
+        f"On the bounds: L_g = {fmt(doc['support']['Lg_mm'], 'mm')} at its maximum "
+        "(support.compliance_center.max). The spec's bounds, not the insertion, set this value; "
+        "\"Active constraints and sensitivities\" gives what moving a bound would change.")
+    assert on_bounds({"support": doc["support"], "constraints": []}) == ""

@@ -222,6 +222,29 @@ def figure_blocks(res, idx, labels, what: str) -> list:
 
 # ---------------------------------------------------------------------------------- design
 
+def on_bounds(doc: dict) -> str:
+    """At a glance: the support values that sit on a bound of the spec (active support-bound
+    constraints), which the bounds rather than the insertion decide (a review: without a payload
+    every design sat on the softest stiffnesses, and the report did not say so up front)."""
+    s = doc.get("support") or {}
+    key = {"Kx": "Kx_N_per_mm", "Kt": "Ktheta_Nmm_per_rad", "Lg": "Lg_mm"}
+    parts = []
+    for c in doc.get("constraints", []):
+        if not (c["name"].startswith("support.") and c["active"]):
+            continue
+        _, k, side = c["name"].split(".")
+        var = SPEC_VAR[k]
+        _, sym, unit, _ = VAR_TEXT[var]
+        parts.append(f"{sym} = {fmt(s[key[var]], unit)} at its "
+                     f"{'minimum' if side == 'min' else 'maximum'} (support.{k}.{side})")
+    if not parts:
+        return ""
+    these = "this value" if len(parts) == 1 else "these values"
+    return (f"On the bounds: {', '.join(parts[:-1]) + ' and ' if len(parts) > 1 else ''}"
+            f"{parts[-1]}. The spec's bounds, not the insertion, set {these}; \"Active "
+            f"constraints and sensitivities\" gives what moving a bound would change.")
+
+
 def _bound_text(c: dict) -> str:
     """'raising the minimum lateral stiffness by 1 N/mm costs X N'."""
     parts = c["name"].split(".")  # support.<key>.<min|max>
@@ -301,6 +324,9 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
             ("The given support (every value fixed in the spec)" if fixed else
              "The best support found") + ", not certified: it violates the constraints under "
             "\"Certification\""))
+        bounds = on_bounds(doc)
+        if bounds and ok:
+            b.append(Para(bounds))
     if doc.get("notes"):
         b.append(Heading("Notes"))
         b.append(Bullets(list(doc["notes"])))
