@@ -9,6 +9,7 @@ import sys
 import textwrap
 import threading
 import time
+import tomllib
 from pathlib import Path
 
 import pandas as pd
@@ -1117,3 +1118,32 @@ def test_a_column_the_sweep_does_not_move_is_drawn_flat_with_plain_ticks():
     # a column that moves keeps matplotlib's view
     assert ax_kt.get_ylim()[0] <= 5000.0 and ax_kt.get_ylim()[1] >= 5800.0
     assert ax_kt.get_ylim()[1] / ax_kt.get_ylim()[0] < 1.25 * 1.25
+
+
+def test_every_bad_value_of_a_sweep_is_named_in_one_run(tmp_path, capsys):
+    """A review's sweep with two bad values was told of one: each value that gives an invalid
+    spec is named (after the values with a wrong unit, which are checked first), by `trade`
+    and by `report` beside another spec's error."""
+    from rcc_opt.study.plan import plan_study
+
+    text = BASE + STUDY.replace('["0.4 mm", "0.8 mm", "1.2 mm", "1.6 mm"]',
+                                '["0.4 mm", "-1 mm", "1.2 mm", "-2 mm"]')
+    with pytest.raises(SpecError) as ei:
+        plan_study(parse_spec(tomllib.loads(text)))
+    keys = [e.key for e in (ei.value, *ei.value.others)]
+    assert keys == ["study.sweep[0].values[1]", "study.sweep[0].values[3]"], keys
+    units = BASE + STUDY.replace('["0.4 mm", "0.8 mm", "1.2 mm", "1.6 mm"]',
+                                 '["7 N", "-1 mm", "2 deg"]')
+    with pytest.raises(SpecError) as ei:
+        plan_study(parse_spec(tomllib.loads(units)))
+    assert [e.key for e in (ei.value, *ei.value.others)] == ["study.sweep[0].values[0]",
+                                                             "study.sweep[0].values[2]"]
+    a, b = tmp_path / "a.toml", tmp_path / "b.toml"
+    a.write_text(text)
+    b.write_text(text.replace('name = "study_test"', 'name = "other"').replace(
+        "friction = 0.1", "friction = 2.5"))
+    assert main(["report", str(a), str(b), "--out", str(tmp_path / "r")]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("error: ")]
+    assert len(err) == 3, err
+    assert "values[1]" in err[0] and "values[3]" in err[1] and "contact.friction" in err[2]
+    assert not (tmp_path / "r").exists()

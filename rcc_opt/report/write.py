@@ -198,9 +198,11 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             specs.append(sp)
         except SpecError as exc:
             errors.append(exc)
-    if errors:  # the first, with the others: every bad spec named in one run
-        errors[0].others = errors[1:]
-        raise errors[0]
+    if errors:  # the first, with the others: every bad spec named in one run (with each
+        # spec's own further errors, e.g. every bad value of a sweep)
+        flat = [e for exc in errors for e in (exc, *getattr(exc, "others", ()))]
+        flat[0].others = flat[1:]
+        raise flat[0]
     names: dict = {}
     for f, sp in zip(files, specs):
         if sp.name in names:

@@ -245,7 +245,13 @@ def _axis(tbl, path, valid_keys) -> Axis:
                 raise SpecError(f"{path}.values[{j}]", v, "must be a single number or quantity "
                                                           "string", 'write e.g. "1 mm"', show_value=True)
             raw.append(v)
-        base = [to_base(v, kind, f"{path}.values[{j}]") for j, v in enumerate(raw)]
+        base, errors = [], []  # every bad value named in one run (a review saw only the last)
+        for j, v in enumerate(raw):
+            try:
+                base.append(to_base(v, kind, f"{path}.values[{j}]"))
+            except SpecError as exc:
+                errors.append(exc)
+        _raise_all(errors)
         notes = [bare_angle_note(f"{path}.values[{j}]", v, kind, x)
                  for j, (v, x) in enumerate(zip(raw, base))]
     else:
@@ -260,6 +266,14 @@ def _axis(tbl, path, valid_keys) -> Axis:
                         "values must be distinct", "remove the repeated values", show_value=True)
     return Axis(key=key, kind=kind, raw=tuple(raw), base=tuple(base), path=path, from_range=has_r,
                 notes=tuple(n for n in notes if n))
+
+
+def _raise_all(errors: list) -> None:
+    """Raise the first of ``errors`` with the others attached (printed after it, as `report`
+    does for several bad specs), if there are any."""
+    if errors:
+        errors[0].others = errors[1:]
+        raise errors[0]
 
 
 def _split(n: int, size: int) -> list[tuple[int, int]]:
@@ -369,9 +383,17 @@ def _plan_study(spec: Spec, n_grid: int) -> Plan:
                 chain.append(len(points))
                 points.append(Point(len(points), "factorial", len(chains), assign, inputs))
             chains.append(chain)
-    # validate every point spec now (no solve starts with a bad value)
+    # validate every point spec now (no solve starts with a bad value), naming each bad value
+    # once (a value of a one-at-a-time sweep is in one point; of a factorial one, in many)
+    errors, seen = [], set()
     for p in points:
-        point_spec(spec, p, axes)
+        try:
+            point_spec(spec, p, axes)
+        except SpecError as exc:
+            if str(exc) not in seen:
+                seen.add(str(exc))
+                errors.append(exc)
+    _raise_all(errors)
     chunks = []
     for chain in chains:
         for a, b in _split(len(chain), chunk):
