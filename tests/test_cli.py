@@ -735,7 +735,9 @@ def test_evaluate_and_yield_take_the_support_of_a_design_json(tmp_path, capsys):
             assert main([cmd, spec, "--support", str(bad), "--out", str(out),
                          "--format", "none"]) == 2
             err = capsys.readouterr().err
-            assert f'error: --support = "{bad}": {rule}' in err and "fix: give the design.json" in err
+            # (a long path is shortened as every shown value is: format_value)
+            assert f"error: --support = {format_value(str(bad))}: {rule}" in err, err
+            assert "fix: give the design.json" in err
             assert not out.exists() or not any(out.iterdir())
     assert main(["evaluate", spec, "--support", str(tmp_path / "none.json"), "--format", "none",
                  "--out", str(tmp_path / "n")]) == 2
