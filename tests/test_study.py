@@ -937,8 +937,13 @@ def test_log_axis_labels_plain_numbers_and_minor_ticks_only_when_decades_are_few
     assert ax_kt.get_yscale() == "log"
     assert not isinstance(ax_kt.yaxis.get_minor_formatter(), NullFormatter)
     assert ax_kt.yaxis.get_minor_formatter()(5400.0, 0) == "5400"
-    assert isinstance(ax_kx.yaxis.get_minor_formatter(), NullFormatter)
+    # K_x = 1 throughout: a flat view of 0.8 to 1.25 (_flat_view), its minor ticks labelled
+    assert ax_kx.get_ylim() == pytest.approx((0.8, 1.25))
     assert ax_kx.yaxis.get_major_formatter()(1.0, 0) == "1"
+    # many decades in view: no minor labels
+    df2 = df.assign(Ktheta=[5000.0, 5e5, 5e7])
+    ax_many = sweep_figure(df2, Axis("errors.lateral", "length", (), (), "study.sweep[0]")).axes[1]
+    assert isinstance(ax_many.yaxis.get_minor_formatter(), NullFormatter)
     # one decade mark in view (5000 to 60000): minor labels at 2 and 5 times a power of ten only
     df["Ktheta"] = [5000.0, 15000.0, 60000.0]
     ax_kt = sweep_figure(df, Axis("errors.lateral", "length", (), (), "study.sweep[0]")).axes[1]
@@ -1118,6 +1123,16 @@ def test_a_column_the_sweep_does_not_move_is_drawn_flat_with_plain_ticks():
     # a column that moves keeps matplotlib's view
     assert ax_kt.get_ylim()[0] <= 5000.0 and ax_kt.get_ylim()[1] >= 5800.0
     assert ax_kt.get_ylim()[1] / ax_kt.get_ylim()[0] < 1.25 * 1.25
+    # a flat log column off a decade still gets labels (they were set up for the view before
+    # the flat one: reports/study_sweep's K_theta = 5000 panel had none)
+    df["Ktheta"] = [5000.0, 5000.0, 5000.0]
+    fig = sweep_figure(df, Axis("errors.lateral", "length", (), (), "study.sweep[0]"))
+    fig.canvas.draw()
+    ax = fig.axes[1]
+    lo, hi = ax.get_ylim()
+    shown = [t.get_text() for t in ax.get_yticklabels(minor=True) + ax.get_yticklabels()
+             if t.get_text() and lo <= t.get_position()[1] <= hi]
+    assert "5000" in shown, shown
 
 
 def test_every_bad_value_of_a_sweep_is_named_in_one_run(tmp_path, capsys):

@@ -121,11 +121,12 @@ def sweep_figure(df, axis, objective: str | None = None):
         logy = logy and ok.any() and np.all(y[ok] > 0)
         if logy:
             ax.set_yscale("log")
+        _flat_view(ax, y[ok], logy)  # before the labels, which depend on the view
+        if logy:
             _plain_log_labels(ax.yaxis)
         else:
             # plain values (an offset of "+2.9237" beside the axis reads as part of the ticks)
             ax.yaxis.get_major_formatter().set_useOffset(False)
-        _flat_view(ax, y[ok], logy)
         if log_x:
             ax.set_xscale("log")
             _plain_log_labels(ax.xaxis)
