@@ -167,6 +167,7 @@ def _run_evaluate(args):
 
     spec = _load(args.spec, "evaluate")
     out = _out_dir(args, spec)
+    earlier = (out / "evaluation.json").is_file()  # an earlier evaluate's folder (as design's)
     if args.format:
         _note_other_run(out, "design.json", "evaluation")
     if args.history:
@@ -193,7 +194,8 @@ def _run_evaluate(args):
     from .io import EVALUATE_REPORT_FILES, drop_stale
 
     mine = [*mine, write_json_atomic(out / "evaluation.json", doc)]
-    _note_dropped(mine[-1], drop_stale(out, EVALUATE_REPORT_FILES, mine))
+    if earlier:
+        _note_dropped(mine[-1], drop_stale(out, EVALUATE_REPORT_FILES, mine))
     if args.history:
         hist = Path(args.history)
         for i in range(len(ev.cases)):
@@ -300,6 +302,10 @@ def _run_design(args):
     if not 41 <= args.grid <= MAX_GRID:
         return _grid_error(args.grid)
     out = _out_dir(args, spec)
+    # the report files an earlier design left here are removed after this run (below) only
+    # where that run's design.json shows the folder is one (a review: a user's own report.md in
+    # --out was removed)
+    earlier = (out / "design.json").is_file()
     if args.format:
         _note_other_run(out, "evaluation.json", "design")
     if not spec.design_variables:
@@ -347,7 +353,7 @@ def _run_design(args):
                                                figures=figures)
             reported = True
     finally:
-        if not reported and written is not None:
+        if not reported and written is not None and earlier:
             # interrupted after design.json: an earlier run's report files would sit beside
             # it, describing another design (a review's Ctrl-C left a 61-point design.json
             # with a 41-point report); they are removed, so the folder holds this run's
@@ -356,7 +362,8 @@ def _run_design(args):
     # finished: the report files this run did not write (fewer --format than an earlier run)
     from .io import DESIGN_REPORT_FILES, drop_stale
 
-    _note_dropped(written, drop_stale(out, DESIGN_REPORT_FILES, [*report_paths, written]))
+    if earlier:
+        _note_dropped(written, drop_stale(out, DESIGN_REPORT_FILES, [*report_paths, written]))
     print_design_summary(doc, spec)
     print(f"wrote {out / 'design.json'}" + (f" and the report ({', '.join(args.format)})"
                                            if args.format else ""))
@@ -547,6 +554,7 @@ def _run_yield(args):
         return _arg_error("--seed", args.seed, "must be a non-negative integer", "e.g. --seed 0")
     spec = _load(args.spec, "design")
     out = _out_dir(args, spec, "yield")
+    earlier = (out / "yield.json").is_file()  # an earlier yield's folder (as design's)
     given = _support_file(args.support, spec) if args.support else None
     try:
         res = estimate_yield(spec, samples=args.samples, seed=args.seed, figure=bool(args.format),
@@ -554,6 +562,13 @@ def _run_yield(args):
                              support_file=given and (args.support, *given[1:]))
     except DesignUnavailable as exc:
         print(f"{spec.name}: no support to sample: design {exc.status} - {exc.message}")
+        if earlier:  # an earlier yield of another support would sit there, as `report` says
+            from .io import YIELD_REPORT_FILES, drop_stale
+
+            gone = drop_stale(out, (*YIELD_REPORT_FILES, "yield.json"), [])
+            if gone:
+                print(f"note: the yield files of an earlier run in {out} were removed "
+                      f"({', '.join(p.name for p in gone)})", file=sys.stderr)
         return EXIT_INFEASIBLE if exc.status == "infeasible" else EXIT_FAILED
     doc = res.doc
     mine = []
@@ -564,7 +579,8 @@ def _run_yield(args):
     from .io import YIELD_REPORT_FILES, drop_stale
 
     mine = [*mine, write_json_atomic(out / "yield.json", doc)]
-    _note_dropped(mine[-1], drop_stale(out, YIELD_REPORT_FILES, mine))
+    if earlier:
+        _note_dropped(mine[-1], drop_stale(out, YIELD_REPORT_FILES, mine))
     y, s, f = doc["yield"], doc["support"], doc["peak_contact_force_N"]
     print(f"{spec.name}: {yield_line(doc)}")
     print(f"  support ({doc['support_source']}): {_support_text(s)}")

@@ -631,12 +631,21 @@ def test_a_run_with_fewer_formats_leaves_no_report_file_of_an_earlier_run(tmp_pa
     spec = ROOT / "problems" / "whitney1982_lg45.toml"  # fixed support: quick runs
     o = tmp_path / "o"
 
-    def earlier(folder, names):
+    def earlier(folder, names, json_name):  # an earlier run's folder: its JSON and report
         folder.mkdir(parents=True, exist_ok=True)
-        for n in (*names, "mine.txt"):
+        for n in (*names, "mine.txt", json_name):
             (folder / n).write_text("earlier run")
 
-    earlier(o, DESIGN_REPORT_FILES)
+    # a folder that holds no design.json is no earlier design's: a user's report.md stays
+    u = tmp_path / "u"
+    u.mkdir()
+    (u / "report.md").write_text("my notes")
+    d = cli("design", str(spec), "--out", "u", "--format", "none", "--quiet", cwd=tmp_path)
+    assert d.returncode == 0 and (u / "report.md").read_text() == "my notes", d.stderr
+    e = cli("evaluate", str(spec), "--out", "u", "--format", "none", cwd=tmp_path)
+    assert e.returncode == 0 and (u / "report.md").read_text() == "my notes", e.stderr
+
+    earlier(o, DESIGN_REPORT_FILES, "design.json")
     d = cli("design", str(spec), "--out", "o", "--format", "md", "--quiet", cwd=tmp_path)
     assert d.returncode == 0, d.stderr
     assert not (o / "report.pdf").exists()
@@ -649,7 +658,7 @@ def test_a_run_with_fewer_formats_leaves_no_report_file_of_an_earlier_run(tmp_pa
     assert (o / "mine.txt").read_text() == "earlier run"
     assert "removed (report.md, fig_error_box.png" in d.stderr, d.stderr
 
-    earlier(o, DESIGN_REPORT_FILES)
+    earlier(o, DESIGN_REPORT_FILES, "evaluation.json")
     e = cli("evaluate", str(spec), "--out", "o", "--format", "none", cwd=tmp_path)
     assert e.returncode == 0, e.stderr
     # evaluate draws no error-box figure: that one stays, as its note on a shared folder says
@@ -658,7 +667,7 @@ def test_a_run_with_fewer_formats_leaves_no_report_file_of_an_earlier_run(tmp_pa
     assert set(EVALUATE_REPORT_FILES) == set(DESIGN_REPORT_FILES) - {"fig_error_box.png"}
 
     y = tmp_path / "y"
-    earlier(y, YIELD_REPORT_FILES)
+    earlier(y, YIELD_REPORT_FILES, "yield.json")
     p = cli("yield", str(spec), "--samples", "1000", "--out", "y", "--format", "md", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert sorted(f.name for f in y.iterdir()) == ["fig_yield_histogram.png", "mine.txt",
@@ -667,11 +676,23 @@ def test_a_run_with_fewer_formats_leaves_no_report_file_of_an_earlier_run(tmp_pa
 
     name = tomllib.loads(spec.read_text())["name"]
     r = tmp_path / "rep" / name
-    earlier(r, EVALUATE_REPORT_FILES)  # a fixed support: `report` evaluates it
+    earlier(r, EVALUATE_REPORT_FILES, "evaluation.json")  # a fixed support: `report` evaluates it
     p = cli("report", str(spec), "--out", "rep", "--format", "none", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert sorted(f.name for f in r.iterdir()) == ["evaluation.json", "mine.txt"]
     assert f"{name}: note: removed an earlier run's report.md, report.pdf" in p.stderr, p.stderr
+
+    # `report` of a designed spec with a yield: a run with fewer formats removes the design's
+    # and the yield's report files of its earlier run
+    y = ROOT / "problems" / "yield_paper.toml"
+    yname = tomllib.loads(y.read_text())["name"]
+    assert cli("report", str(y), "--out", "rep2", "--format", "md", cwd=tmp_path).returncode == 0
+    r2 = tmp_path / "rep2" / yname
+    assert (r2 / "report.md").is_file() and (r2 / "yield" / "report.md").is_file()
+    p = cli("report", str(y), "--out", "rep2", "--format", "none", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert sorted(f.name for f in r2.iterdir()) == ["design.json", "yield"]
+    assert sorted(f.name for f in (r2 / "yield").iterdir()) == ["yield.json"]
 
 
 def test_an_unknown_option_gets_the_subcommands_usage_and_the_nearest_option(tmp_path, capsys):
@@ -687,6 +708,9 @@ def test_an_unknown_option_gets_the_subcommands_usage_and_the_nearest_option(tmp
     with pytest.raises(SystemExit):
         main(["evaluate", "--jsno"])
     assert "(--jsno: did you mean --json?)" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["yield", "--sampels=10"])  # --opt=value: the option's name is matched
+    assert "(--sampels=10: did you mean --samples?)" in capsys.readouterr().err
 
 
 def test_evaluate_and_yield_take_the_support_of_a_design_json(tmp_path, capsys):

@@ -1428,3 +1428,49 @@ def test_sensitivities_predict_a_new_design_of_the_widened_box(results, name):
         predicted = s["value"] * s["step"]
         assert again.objective - r.objective == pytest.approx(predicted, rel=0.1), s
         assert f"{s['step']:g} " in s["text"] and s["text"].endswith("(first order)")
+
+
+def test_an_asymmetric_box_s_rates_predict_a_new_design_and_its_steps_are_pinned():
+    """The rate of an asymmetric box is that of its upper end, its step SENS_STEP of the
+    half-width (here 1 mm: 0.02 mm, not 0.05 mm of the full width); a new design of the box
+    grown by the step moves as predicted."""
+    from specs import design_toml, spec_toml
+
+    text = (ROOT / "problems" / "design_paper.toml").read_text().replace(
+        'lateral = "1.4 mm"', 'lateral = {min = "-0.6 mm", max = "1.4 mm"}')
+    assert "-0.6 mm" in text
+    r = design_toml(text)
+    assert r.status == "optimal"
+    spec = spec_toml(text)
+    assert [s["step"] for s in r.sensitivities] == [0.02, 0.002, 0.002]
+    for s in r.sensitivities:
+        again = design(widened_spec(spec, s["parameter"], s["step"]))
+        assert again.objective - r.objective == pytest.approx(s["value"] * s["step"], rel=0.02)
+
+
+def test_sensitivity_steps_are_two_percent_of_the_box_rounded_to_1_2_5():
+    from rcc_opt.design.solve import _nice_step
+
+    assert [_nice_step(x) for x in (0.028, 0.04, 0.0035, 7.5, 1.0, 0.3, 1.6e-5)] == [
+        0.02, 0.05, 0.005, 10.0, 1.0, 0.2, 2e-5]
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError):
+            _nice_step(bad)
+    # design_paper: 1.4 mm, 0.1 deg, friction 0.1 -> 0.028, 0.002, 0.002
+    r = design(load_spec(ROOT / "problems" / "design_paper.toml"))
+    assert [s["step"] for s in r.sensitivities] == [0.02, 0.002, 0.002]
+    assert r.sensitivities[0]["text"].startswith("allowing 0.02 mm more lateral error")
+
+
+def test_a_box_of_one_value_gets_a_step_of_its_value_not_a_crash():
+    """lateral = {min = max}: the half-width is 0 (a review: math domain error, exit 1); the
+    step is SENS_STEP of the value."""
+    from specs import design_toml
+
+    text = (ROOT / "problems" / "design_paper.toml").read_text().replace(
+        'lateral = "1.4 mm"', 'lateral = {min = "0.3 mm", max = "0.3 mm"}').replace(
+        'angular = "0.1 deg"', 'angular = {min = "0.1 deg", max = "0.1 deg"}')
+    assert text.count("0.3 mm") == 2 and text.count('"0.1 deg"') == 2
+    r = design_toml(text)
+    assert r.status == "optimal", r.message
+    assert [s["step"] for s in r.sensitivities] == [0.005, 0.002, 0.002]

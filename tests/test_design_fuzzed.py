@@ -3,6 +3,7 @@
 Each test names the seed and case that exposed the defect, what went wrong and checks the
 design now ends as it must; where it claims a status the test checks it independently (a
 support grid over the box) rather than trusting the search."""
+import math
 import re
 from pathlib import Path
 
@@ -1937,17 +1938,72 @@ def test_a_given_supports_sensitivities_are_its_certification_on_the_widened_box
         pb = build_problem(widened_spec(spec, s["parameter"], s["step"]))
         bad = violated(certify(pb, r.support, 41).margins)
         assert bad and s["breaks"] == sorted(bad, key=lambda k: bad[k][0]), s
+        assert s["value"] is None  # no rate where any step breaks a constraint
         assert s["text"].endswith(f"breaks {', '.join(s['breaks'])} at the given support (its "
                                   f"values are fixed, so it cannot adapt)"), s
-    path = Path(__file__).resolve().parents[1] / "problems" / "whitney1982_lg45.toml"
-    spec = load_spec(path)
+    root = Path(__file__).resolve().parents[1] / "problems"
+    # whitney1982_lg45's support, and design_horizontal_payload's designed one fixed (its sag
+    # makes the box's two ends differ: both grow)
+    payload = (root / "design_horizontal_payload.toml").read_text()
+    x = design(load_spec(root / "design_horizontal_payload.toml")).support
+    for k, key, unit in (("Kx", "lateral_stiffness", "N/mm"), ("Kt", "angular_stiffness",
+                                                             "N*mm/rad"),
+                         ("Lg", "compliance_center", "mm")):
+        payload = re.sub(rf"^{key} = .*$", f'{key} = "{x[k]!r} {unit}"', payload, flags=re.M)
+    # and whitney1982_lg45's with a payload toward -x: its worst case at eps0 = -1.35 mm, so
+    # growing the upper end alone would leave the certified value as it is (57.58 against
+    # 56.58 N for 0.02 mm)
+    toward_minus = ((root / "whitney1982_lg45.toml").read_text() + '\n[payload]\nmass = "1 kg"'
+                    '\ncom_distance = "50 mm"\nlateral_acceleration = "-3000 mm/s^2"\n')
+    changed = 0
+    for spec in (load_spec(root / "whitney1982_lg45.toml"), spec_toml(payload),
+                 spec_toml(toward_minus)):
+        r = design(spec)
+        assert r.status == "optimal" and not spec.design_variables, r.message
+        # (whitney1982_lg45 has no angular error: no angular sensitivity)
+        assert len(r.sensitivities) == (2 if spec.angular_error.hi == 0 else 3)
+        for s in r.sensitivities:
+            c = certify(build_problem(widened_spec(spec, s["parameter"], s["step"])), r.support,
+                        41)
+            bad = violated(c.margins)
+            assert s["breaks"] == sorted(bad, key=lambda k: bad[k][0]), s
+            if bad:  # the payload design's chamfer_crossed is active: more lateral error breaks it
+                assert s["value"] is None and "breaks" in s["text"]
+                continue
+            changed += 1
+            dj = c.value - r.objective
+            assert s["value"] == pytest.approx(dj / s["step"], rel=1e-9, abs=1e-12)
+            assert s["text"].endswith(
+                "leaves the objective as it is (certified at the given support)" if dj == 0 else
+                f"{'costs' if dj > 0 else 'saves'} {abs(dj):.3g} N of the objective (certified "
+                f"at the given support)"), (s, dj)
+    assert changed >= 5
+
+
+def test_a_given_support_over_a_force_limit_is_told_the_limit_that_admits_it():
+    """A review: the given support's verdict lost the search's "raise limits.max_contact_force
+    to at least ..." (whitney1982_lg45 with a 1 N contact-force limit)."""
+    root = Path(__file__).resolve().parents[1] / "problems"
+    text = (root / "whitney1982_lg45.toml").read_text() + '\n[limits]\nmax_contact_force = "1 N"\n'
+    r = design_toml(text)
+    cert = certify(r.problem, r.support, 41)
+    need = 1.0 - cert.margins["contact_force_limit"][0]
+    assert r.status == "infeasible" and 20 < need < 100
+    up = math.ceil(need * 100) / 100  # rounded up to 4 figures
+    assert (f"raising limits.max_contact_force to at least {up:.4g} N would admit its forces"
+            in r.message), r.message
+
+
+def test_a_given_support_is_certified_even_when_every_solve_fails(monkeypatch):
+    """Every support value fixed, no NLP result at all (a review's monkeypatch): the verdict is
+    the given support's certification, not "failed: every IPOPT solve failed"."""
+    import rcc_opt.design.solve as solve
+    from rcc_opt.spec import load_spec
+
+    spec = load_spec(Path(__file__).resolve().parents[1] / "problems" / "whitney1982_lg45.toml")
+    ref = design(spec)
+    monkeypatch.setattr(solve, "_exchange", lambda *a, **k: (None, None, None, None, {}))
     r = design(spec)
-    assert r.status == "optimal" and not spec.design_variables
-    for s in r.sensitivities:
-        c = certify(build_problem(widened_spec(spec, s["parameter"], s["step"])), r.support, 41)
-        assert s["breaks"] == [] and not violated(c.margins)
-        dj = c.value - r.objective
-        assert s["text"].endswith(
-            "leaves the objective as it is (certified at the given support)" if dj == 0 else
-            f"{'costs' if dj > 0 else 'saves'} {abs(dj):.3g} N of the objective (certified at "
-            f"the given support)"), (s, dj)
+    assert r.status == "optimal" and "no NLP solve succeeded" in r.message, r.message
+    assert r.objective == pytest.approx(ref.objective, rel=1e-12)
+    assert [s["text"] for s in r.sensitivities] == [s["text"] for s in ref.sensitivities]

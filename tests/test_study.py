@@ -1107,8 +1107,10 @@ def test_a_column_the_sweep_does_not_move_is_drawn_flat_with_plain_ticks():
                        "Kx": [1.0, 1.0 + 1e-13, 1.0], "Ktheta": [5000.0, 5400.0, 5800.0],
                        "Lg": [lg, lg + 1e-13, lg - 1e-13], "objective": [1.2, 1.5, 1.9],
                        "sweep": ["errors.lateral"] * 3, "chain": [0, 0, 0]})
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
     fig = sweep_figure(df, Axis("errors.lateral", "length", (), (), "study.sweep[0]"))
-    fig.canvas.draw()
+    FigureCanvasAgg(fig).draw()  # (the figure's own canvas draws nothing: no offset text)
     ax_kx, ax_kt, ax_lg, ax_obj = fig.axes[:4]
     assert ax_lg.get_ylim() == pytest.approx((0.95 * lg, 1.05 * lg), rel=1e-12)
     assert ax_kx.get_yscale() == "log"
@@ -1127,12 +1129,20 @@ def test_a_column_the_sweep_does_not_move_is_drawn_flat_with_plain_ticks():
     # the flat one: reports/study_sweep's K_theta = 5000 panel had none)
     df["Ktheta"] = [5000.0, 5000.0, 5000.0]
     fig = sweep_figure(df, Axis("errors.lateral", "length", (), (), "study.sweep[0]"))
-    fig.canvas.draw()
+    FigureCanvasAgg(fig).draw()
     ax = fig.axes[1]
     lo, hi = ax.get_ylim()
     shown = [t.get_text() for t in ax.get_yticklabels(minor=True) + ax.get_yticklabels()
              if t.get_text() and lo <= t.get_position()[1] <= hi]
     assert "5000" in shown, shown
+    # a change of 1e-4 (relative) is a change, not a flat column; all zeros view -1 to 1
+    df["Lg"] = [lg, lg * (1 + 1e-4), lg]
+    df["objective"] = [0.0, 0.0, 0.0]
+    fig = sweep_figure(df, Axis("errors.lateral", "length", (), (), "study.sweep[0]"))
+    FigureCanvasAgg(fig).draw()
+    assert fig.axes[2].get_ylim()[1] - fig.axes[2].get_ylim()[0] < 0.01 * lg
+    assert fig.axes[3].get_ylim() == pytest.approx((-1.0, 1.0))
+    assert fig.axes[2].yaxis.get_offset_text().get_text() == ""
 
 
 def test_every_bad_value_of_a_sweep_is_named_in_one_run(tmp_path, capsys):

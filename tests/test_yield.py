@@ -144,7 +144,11 @@ def test_cli_yield_fixed_support(tmp_path, capsys):
     assert 0 <= doc["yield"]["ci95"][0] <= doc["yield"]["fraction"] <= doc["yield"]["ci95"][1] <= 1
     assert sum(doc["histogram"]["counts"]) == doc["peak_contact_force_N"]["n"]
     assert (out / "report.md").exists() and (out / "fig_yield_histogram.png").exists()
-    assert "yield" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "yield" in printed
+    # the failure counts may overlap, and the console says so
+    assert ("failures (count, fraction; a sample that crosses the chamfer can count in "
+            "several): ") in printed, printed
 
 
 def test_cli_yield_bad_samples(tmp_path, capsys):
@@ -495,6 +499,15 @@ def test_cli_yield_and_report_of_failed_designs(tmp_path, capsys, monkeypatch, f
     out = capsys.readouterr().out
     assert "failed_dist: no support to sample: design failed - certification found" in out, out
     assert not (tmp_path / "v").exists() or not any((tmp_path / "v").iterdir())
+    # an earlier yield's files there, of another support, are removed (as `report` does)
+    (tmp_path / "v").mkdir(exist_ok=True)
+    (tmp_path / "v" / "yield.json").write_text("{}")
+    (tmp_path / "v" / "report.md").write_text("earlier")
+    (tmp_path / "v" / "mine.txt").write_text("mine")
+    assert main(["yield", str(p), "--samples", "500", "--out", str(tmp_path / "v"),
+                 "--format", "none"]) == 4
+    assert sorted(f.name for f in (tmp_path / "v").iterdir()) == ["mine.txt"]
+    assert "the yield files of an earlier run in" in capsys.readouterr().err
     assert main(["report", str(p), "--out", str(tmp_path / "rv"), "--format", "none"]) == 0
     assert "failed_dist: no yield (the design is failed, not certified)" in capsys.readouterr().err
     assert not (tmp_path / "rv" / "failed_dist" / "yield").exists()

@@ -545,9 +545,7 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
     reached = [out[0] for _, out in tried if out[0] is not None]
     elapsed = time.perf_counter() - t0
     if not problem.spec.design_variables and (best is None or violated(best[2].margins)):
-        fixed = _fixed_infeasible(problem, seed, log, elapsed, n_grid, len(aug))
-        if fixed is not None:
-            return fixed
+        return _fixed_verdict(problem, seed, log, elapsed, n_grid, len(aug))
     if best is None:
         return _infeasible(problem, seed, log, elapsed, starts, also=reached, scenarios=aug)
     if violated(best[2].margins) and not corner_feasible:
@@ -600,8 +598,11 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
                 "start": info.get("start"),
                 "nlp_objective": sol.objective if sol is not None else None,
                 "fallbacks": _fallbacks(log)},
-        sensitivities=sensitivities(problem, sens_sol, sc, None if problem.spec.design_variables
-                                    else xn, n_grid) if sens_sol is not None else [],
+        # a given support's are its certifications on the grown boxes, with or without an NLP
+        # solution (see sensitivities)
+        sensitivities=(sensitivities(problem, sens_sol, sc) if sens_sol is not None else [])
+        if problem.spec.design_variables else
+        (sensitivities(problem, None, None, xn, n_grid) if feasible else []),
         history=log)
 
 
@@ -683,7 +684,9 @@ SENS_STEP = 0.02
 
 
 def _nice_step(x: float) -> float:
-    """1, 2 or 5 times a power of ten nearest to x (in log) (x > 0)."""
+    """1, 2 or 5 times a power of ten nearest to x (in log)."""
+    if not x > 0 or not math.isfinite(x):
+        raise ValueError(f"a sensitivity step must be positive and finite, not {x!r}")
     e = math.floor(math.log10(x))
     m = x / 10 ** e
     c = min((1.0, 2.0, 5.0, 10.0), key=lambda k: abs(math.log(m / k)))
@@ -702,55 +705,80 @@ def _widened(problem: RobustProblem, parameter: str, step: float) -> RobustProbl
     return replace(problem, **{name: (lo - step if lo == -hi else lo, hi + step)})
 
 
-def sensitivities(problem: RobustProblem, sol, sc: Scenarios, support: dict | None = None,
+def _steps(problem: RobustProblem) -> list[tuple]:
+    """(parameter, unit of its rate, step, the change in words) of each sensitivity: SENS_STEP
+    of the box's half-width (of a box of one value, of that value; of the largest friction),
+    rounded to 1, 2 or 5 times a power of ten."""
+    out = []
+    (e0, e1), (t0, t1) = problem.lateral, problem.angular
+    if e1 > 0:
+        half = e1 if e0 == -e1 else (e1 - e0) / 2
+        h = _nice_step(SENS_STEP * (half if half > 0 else e1))
+        out.append(("errors.lateral", "N per mm", h, f"allowing {_num(h)} mm more lateral error"))
+    if t1 > 0:
+        half = t1 if t0 == -t1 else (t1 - t0) / 2
+        h = _nice_step(SENS_STEP * math.degrees(half if half > 0 else t1))
+        out.append(("errors.angular", "N per deg", h, f"allowing {_num(h)} deg more angular error"))
+    mu_hi = max(problem.mu)
+    h = _nice_step(SENS_STEP * mu_hi) if mu_hi > 0 else 0.001
+    out.append(("contact.friction.max", "N per unit friction", h, f"{_num(h)} more friction"))
+    return out
+
+
+def _num(x: float) -> str:
+    """A step as text: %g with a plain exponent (1e-5, not 1e-05)."""
+    t = f"{x:g}"
+    return t.replace("e-0", "e-").replace("e+0", "e")
+
+
+def _moves(change: str, dj: float, how: str) -> str:
+    if dj == 0:
+        return f"{change} leaves the objective as it is ({how})"
+    return f"{change} {cost_verb(dj)} {abs(dj):.3g} N of the objective ({how})"
+
+
+def sensitivities(problem: RobustProblem, sol, sc: Scenarios | None, support: dict | None = None,
                   n_grid: int = 41) -> list:
     """d(objective)/d(box size) from the Lagrangian gradient w.r.t. the scenario data.
 
     Scenario eps0 values scale with the lateral half-width (symmetric box) and theta0 with the
     angular one, so dJ/dh = sum_j dL/deps0_j * eps0_j / h; friction: the scenarios at mu_max.
-    Each entry's text states the first-order change of a step (``step``, SENS_STEP of the box).
+    Each entry's text states the first-order change of its step (``step``, :func:`_steps`).
 
-    support: the given support where every value is fixed.  The rate is then that of the
-    support as it is, which cannot adapt, and a constraint active at it may break at once (a
-    review's given support, chamfer_crossed and no_wedging at 3e-5 and 6.8e-4 mm, read "0.1 mm
-    more lateral error costs 3.94 N", while 0.1 mm more made it infeasible): the support is
-    certified on the widened box instead, and the text gives that certified change, or the
-    constraints it breaks (``breaks``).
+    support: the given support where every value is fixed (``sol`` and ``sc`` are then not
+    used).  It cannot adapt, and a constraint active at it may break at once (a review's given
+    support, chamfer_crossed and no_wedging at 3e-5 and 6.8e-4 mm, read "0.1 mm more lateral
+    error costs 3.94 N", while 0.1 mm more made it infeasible): it is certified on the box
+    grown by each step, and the entry gives that certified change (``value`` its difference
+    quotient) or the constraints that break (``breaks``; ``value`` None).
     """
-    rows = []  # (parameter, unit, rate, step, the change in words)
-    d = sol.d_scenarios
-    (e0, e1), (t0, t1) = problem.lateral, problem.angular
-    if e1 > 0:
-        v = float(np.sum(d[0] * sc.eps0) / e1) if e0 == -e1 else float(np.sum(d[0] * (sc.eps0 == e1)))
-        h = _nice_step(SENS_STEP * (e1 if e0 == -e1 else (e1 - e0) / 2))
-        rows.append(("errors.lateral", "N per mm", v, h, f"allowing {h:g} mm more lateral error"))
-    if t1 > 0:
-        v = float(np.sum(d[1] * sc.theta0) / t1) if t0 == -t1 else float(np.sum(d[1] * (sc.theta0 == t1)))
-        h = _nice_step(SENS_STEP * math.degrees(t1 if t0 == -t1 else (t1 - t0) / 2))
-        rows.append(("errors.angular", "N per deg", v * np.pi / 180, h,
-                     f"allowing {h:g} deg more angular error"))
-    mu_hi = max(problem.mu)
-    v = float(np.sum(d[2] * (sc.mu == mu_hi)))
-    h = _nice_step(SENS_STEP * mu_hi) if mu_hi > 0 else 0.001
-    rows.append(("contact.friction.max", "N per unit friction", v, h, f"{h:g} more friction"))
-    base = certify(problem, support, n_grid).value if support is not None else None
-    def moves(change, dj, how):
-        if dj == 0:
-            return f"{change} leaves the objective as it is ({how})"
-        return f"{change} {cost_verb(dj)} {abs(dj):.3g} N of the objective ({how})"
-
+    steps = _steps(problem)
+    if support is None:
+        d = sol.d_scenarios
+        (e0, e1), (t0, t1) = problem.lateral, problem.angular
+        rate = {"contact.friction.max": float(np.sum(d[2] * (sc.mu == max(problem.mu))))}
+        if e1 > 0:
+            rate["errors.lateral"] = (float(np.sum(d[0] * sc.eps0) / e1) if e0 == -e1
+                                      else float(np.sum(d[0] * (sc.eps0 == e1))))
+        if t1 > 0:
+            rate["errors.angular"] = math.radians(
+                float(np.sum(d[1] * sc.theta0) / t1) if t0 == -t1
+                else float(np.sum(d[1] * (sc.theta0 == t1))))  # per rad -> per deg
+        return [{"parameter": par, "unit": unit, "value": rate[par], "step": h,
+                 "text": _moves(change, h * rate[par], "first order")}
+                for par, unit, h, change in steps]
+    base = certify(problem, support, n_grid).value
     out = []
-    for par, unit, v, h, change in rows:
-        e = {"parameter": par, "unit": unit, "value": v, "step": h,
-             "text": moves(change, h * v, "first order")}
-        if support is not None:
-            cert = certify(_widened(problem, par, math.radians(h) if par == "errors.angular"
-                                    else h), support, n_grid)
-            e["breaks"] = sorted(violated(cert.margins), key=lambda k: cert.margins[k][0])
-            e["text"] = (f"{change} breaks {', '.join(e['breaks'])} at the given support (its "
-                         f"values are fixed, so it cannot adapt)" if e["breaks"] else
-                         moves(change, cert.value - base, "certified at the given support"))
-        out.append(e)
+    for par, unit, h, change in steps:
+        cert = certify(_widened(problem, par, math.radians(h) if par == "errors.angular" else h),
+                       support, n_grid)
+        bad = sorted(violated(cert.margins), key=lambda k: cert.margins[k][0])
+        dj = cert.value - base
+        out.append({"parameter": par, "unit": unit, "value": None if bad else dj / h, "step": h,
+                    "breaks": bad,
+                    "text": (f"{change} breaks {', '.join(bad)} at the given support (its values "
+                             f"are fixed, so it cannot adapt)" if bad else
+                             _moves(change, dj, "certified at the given support"))})
     return out
 
 
@@ -795,27 +823,42 @@ def _verdict_solver(log: list, n_scenarios: int, elapsed: float) -> dict:
             "fallbacks": _fallbacks(log)}
 
 
-def _fixed_infeasible(problem, seed, log, elapsed, n_grid, n_scenarios) -> DesignResult | None:
-    """Every support value is fixed and the support fails: not a search that found nothing
-    (the message of :func:`_infeasible`, "no support within the bounds ... the least-violated
-    design found", named one constraint of a given support that violated two, a review), but
-    the given support's certification, every constraint it violates.  None where that
-    certification passes (every solve failed: the verdicts of the search stand)."""
+def _fixed_verdict(problem, seed, log, elapsed, n_grid, n_scenarios) -> DesignResult:
+    """Every support value is fixed, and the search has no certified result (none, or one that
+    fails): the verdict is the given support's certification.  A support that fails is not a
+    search that found nothing (the message of :func:`_infeasible`, "no support within the
+    bounds ... the least-violated design found", named one constraint of a given support that
+    violated two, a review), but "infeasible" with every constraint it violates, and for a force
+    limit the value that would admit it.  One that passes is certified, though every solve
+    failed ("optimal": nothing to choose; no NLP multipliers, and its sensitivities are its
+    certifications anyway)."""
     x = {v: problem.bounds[v][0] for v in VARIABLES}
     cert = certify(problem, x, n_grid)
     v = sorted(violated(cert.margins).items(), key=lambda kv: kv[1][0])
+    solver = _verdict_solver(log, n_scenarios, elapsed)
     if not v:
-        return None
+        return DesignResult(
+            status="optimal", message="optimal: the given support is certified on the dense grid "
+            "(no NLP solve succeeded: no multipliers for the limits)", problem=problem, support=x,
+            objective=cert.value, worst=cert,
+            constraints=constraint_records(problem, x, cert, None, None), seed=seed,
+            solver=solver, sensitivities=sensitivities(problem, None, None, x, n_grid),
+            history=log)
+    limit = {"contact_force_limit": problem.max_contact_force,
+             "insertion_force": problem.max_insertion_force}
+    raise_ = [f"{FORCE_LIMITS[k][0]} to at least {_round_up(limit[k] - m):.4g} N"
+              for k, (m, _) in v if k in FORCE_LIMITS]
     msg = ("the given support (" + _fmt_support(x) + ") violates " + ", ".join(
         f"{k} by {-m:.4g} {UNIT_OF[k]}" for k, (m, _) in v) + " inside the error box (every "
-        "support value is fixed in the spec: nothing to choose; free one, e.g. "
-        "support.lateral_stiffness = {min = ..., max = ...}, to let the design choose it)")
+        "support value is fixed in the spec: nothing to choose; "
+        + (f"raising {' and '.join(raise_)} would admit its forces; " if raise_ else "")
+        + "free one, e.g. support.lateral_stiffness = {min = ..., max = ...}, to let the design "
+        "choose it)")
     # the support is kept (the given one, not a design): its report shows where in the box
     # it fails, as a failed design's does, under the status no design can change
     return DesignResult(status="infeasible", message=msg, problem=problem, support=x,
-                        objective=cert.value, worst=cert,
-                        constraints=_margin_records(cert),
-                        seed=seed, solver=_verdict_solver(log, n_scenarios, elapsed))
+                        objective=cert.value, worst=cert, constraints=_margin_records(cert),
+                        seed=seed, solver=solver, history=log)
 
 
 #: the force limits an infeasible verdict can be explained by: constraint -> (spec key, the

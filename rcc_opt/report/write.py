@@ -212,7 +212,10 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
         names[sp.name] = f
     check_output_dir(out_root)
 
-    def drop(folder, names, mine):  # an earlier run's report files this run did not rewrite
+    def drop(folder, names, mine, earlier):  # an earlier run's report files not rewritten,
+        # where that run's JSON shows the folder is one (not a user's own report.md)
+        if not earlier:
+            return
         gone = drop_stale(folder, names, mine)
         if gone:
             say(f"{spec.name}: note: removed an earlier run's "
@@ -230,6 +233,8 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             written += res.paths
             say(f"{spec.name}: {len(res.table)} points: {res.status_counts}")
             continue
+        had = {n: (out / n).is_file() for n in ("design.json", "evaluation.json")}
+        had["yield.json"] = (out / "yield" / "yield.json").is_file()
         if spec.design_variables:
             say(f"{spec.name}: design")
             result = design(spec)
@@ -238,7 +243,7 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
                 + ("" if result.status == "optimal" else f" - {result.message}"))
             mine = list(write_design_report(result, doc, out, formats)) if formats else []
             mine.append(write_json_atomic(out / "design.json", doc))
-            drop(out, DESIGN_REPORT_FILES, mine)
+            drop(out, DESIGN_REPORT_FILES, mine, had["design.json"])
             written += mine
         else:
             say(f"{spec.name}: evaluate")
@@ -246,7 +251,7 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             say(f"{spec.name}: {ev.verdict()}")
             mine = list(write_evaluate_report(ev, out, formats)) if formats else []
             mine.append(write_json_atomic(out / "evaluation.json", ev.record()))
-            drop(out, EVALUATE_REPORT_FILES, mine)
+            drop(out, EVALUATE_REPORT_FILES, mine, had["evaluation.json"])
             written += mine
         if spec.distribution is not None:
             from ..study.mc import estimate_yield, yield_line
@@ -254,7 +259,7 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
 
             if spec.design_variables and not result.certified:  # as estimate_yield
                 say(f"{spec.name}: no yield (the design is {result.status}, not certified)")
-                drop(out / "yield", (*YIELD_REPORT_FILES, "yield.json"), [])
+                drop(out / "yield", (*YIELD_REPORT_FILES, "yield.json"), [], had["yield.json"])
                 continue
             say(f"{spec.name}: Monte Carlo yield")
             y = estimate_yield(spec, figure=bool(formats),
@@ -263,6 +268,6 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             mine = (list(write_yield_report(spec, y.doc, y.figure, out / "yield", formats))
                     if formats else [])
             mine.append(write_json_atomic(out / "yield" / "yield.json", y.doc))
-            drop(out / "yield", YIELD_REPORT_FILES, mine)
+            drop(out / "yield", YIELD_REPORT_FILES, mine, had["yield.json"])
             written += mine
     return written
