@@ -2007,3 +2007,24 @@ def test_a_given_support_is_certified_even_when_every_solve_fails(monkeypatch):
     assert r.status == "optimal" and "no NLP solve succeeded" in r.message, r.message
     assert r.objective == pytest.approx(ref.objective, rel=1e-12)
     assert [s["text"] for s in r.sensitivities] == [s["text"] for s in ref.sensitivities]
+
+
+def test_a_given_support_outside_the_model_is_not_searched_again_with_the_tilt_rows(
+        monkeypatch):
+    """The second search with the tilt rows (model_validity violated) can move a design, not a
+    given support: its verdict is its certification, so it runs once (a review: twice)."""
+    from dataclasses import replace
+
+    import rcc_opt.design.solve as solve
+    from rcc_opt.spec import load_spec
+
+    root = Path(__file__).resolve().parents[1] / "problems"
+    for name, runs in (("whitney1982_lg45", 1), ("design_paper", 2)):
+        ref = design(load_spec(root / f"{name}.toml"))
+        bad = replace(ref, worst=replace(ref.worst, margins={**ref.worst.margins,
+                                                             "model_validity": (-1.0, 0)}))
+        calls = []
+        monkeypatch.setattr(solve, "_design", lambda *a, **k: calls.append(k) or bad)
+        solve.design(load_spec(root / f"{name}.toml"), explain=False)
+        assert len(calls) == runs, (name, calls)
+        monkeypatch.undo()

@@ -418,7 +418,8 @@ def design(spec, *, n_grid: int = 41, progress=None, warm_start: dict | None = N
     """
     res = _design(spec, n_grid=n_grid, progress=progress, warm_start=warm_start,
                   use_seed=use_seed)
-    if res.worst is not None and "model_validity" in violated(res.worst.margins):
+    if (res.worst is not None and "model_validity" in violated(res.worst.margins)
+            and spec.design_variables):  # (a given support's verdict is its certification)
         # the certification found the tilt test of the model's validity violated (max_tilt >=
         # theta_m, model/cases.py), which the NLP leaves out by default: search again with it
         # (on tests/test_design_fuzzed.py's large-tilt spec the first search ended 'failed' on
