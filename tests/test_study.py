@@ -1135,14 +1135,17 @@ def test_a_column_the_sweep_does_not_move_is_drawn_flat_with_plain_ticks():
     shown = [t.get_text() for t in ax.get_yticklabels(minor=True) + ax.get_yticklabels()
              if t.get_text() and lo <= t.get_position()[1] <= hi]
     assert "5000" in shown, shown
-    # a change of 1e-4 (relative) is a change, not a flat column; all zeros view -1 to 1
-    df["Lg"] = [lg, lg * (1 + 1e-4), lg]
-    df["objective"] = [0.0, 0.0, 0.0]
+    # a change of 1e-5 (relative) is a change, not a flat column, and its ticks carry no
+    # offset (matplotlib's would be "+1e3" beside 0.000 ... 0.010); all zeros view -1 to 1
+    df["Lg"] = [0.0, 0.0, 0.0]
+    df["objective"] = [1000.0, 1000.005, 1000.01]
     fig = sweep_figure(df, Axis("errors.lateral", "length", (), (), "study.sweep[0]"))
     FigureCanvasAgg(fig).draw()
-    assert fig.axes[2].get_ylim()[1] - fig.axes[2].get_ylim()[0] < 0.01 * lg
-    assert fig.axes[3].get_ylim() == pytest.approx((-1.0, 1.0))
-    assert fig.axes[2].yaxis.get_offset_text().get_text() == ""
+    assert fig.axes[2].get_ylim() == pytest.approx((-1.0, 1.0))
+    lo, hi = fig.axes[3].get_ylim()
+    assert hi - lo < 0.1 and lo <= 1000.0 and hi >= 1000.01
+    assert fig.axes[3].yaxis.get_offset_text().get_text() == ""
+    assert "1000.000" in [t.get_text() for t in fig.axes[3].get_yticklabels()]
 
 
 def test_every_bad_value_of_a_sweep_is_named_in_one_run(tmp_path, capsys):
