@@ -138,3 +138,15 @@ def test_evaluate_and_yield_print_each_note_once_and_keep_it(tmp_path):
     assert doc["notes"][0].startswith("errors.angular") and "rad" in doc["notes"][0]
     for n in doc["notes"]:
         assert (p.stdout + p.stderr).count(n) == 1, (n, p.stdout, p.stderr)
+
+
+def test_the_readme_s_complete_spec_is_problems_design_paper():
+    """The README's example spec (under "The spec") is problems/design_paper.toml's TOML, so
+    the example a newcomer copies is one that designs."""
+    import re
+    import tomllib
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme[readme.index("## The spec"):readme.index("## Nomenclature")]
+    block = re.search(r"```toml\n(.*?)```", section, re.S).group(1)
+    assert tomllib.loads(block) == tomllib.loads((PROBLEMS / "design_paper.toml").read_text())
