@@ -625,3 +625,33 @@ def test_the_summary_names_the_support_values_on_their_bounds(designed):
         "(support.compliance_center.max). The spec's bounds, not the insertion, set this value; "
         "\"Active constraints and sensitivities\" gives what moving a bound would change.")
     assert on_bounds({"support": doc["support"], "constraints": []}) == ""
+
+
+def test_an_active_geometric_constraint_points_to_the_study_that_prices_it():
+    """No multiplier prices chamfer_crossed, no_wedging or force_direction (a review: "chamfer
+    crossed is active" left the value of a wider chamfer unsaid): the item names the trade study
+    that shows it, with keys a [[study.sweep]] accepts; a precheck reason is left alone."""
+    from rcc_opt.design.record import design_record
+    from rcc_opt.design.solve import design
+    from rcc_opt.report import design_document
+    from rcc_opt.report.content import ACTIVE_HINT
+    from rcc_opt.report.doc import Bullets
+    from rcc_opt.spec import load_spec
+    from rcc_opt.study.plan import key_kind
+
+    for hint in ACTIVE_HINT.values():
+        keys = re.findall(r"sweeping ([a-z_.]+) or ([a-z_.]+)|sweeping ([a-z_.]+)", hint)
+        for k in (x for t in keys for x in t if x):
+            key_kind(k, "test")  # raises for a key a study cannot sweep
+    root = Path(__file__).resolve().parents[1] / "problems"
+    r = design(load_spec(root / "design_horizontal_payload.toml"))
+    doc = design_record(r)
+    assert any(c["name"] == "chamfer_crossed" and c["active"] for c in doc["constraints"])
+    items = [i for b in design_document(r, doc) if isinstance(b, Bullets) for i in b.items]
+    assert ("chamfer crossed is active; no multiplier gives its price here: a trade study "
+            "sweeping hole.chamfer_width or errors.lateral shows what a wider chamfer or a "
+            "smaller lateral error is worth.") in items, items
+    r = design(load_spec(root / "design_infeasible.toml"))  # precheck: the reason says it all
+    items = [i for b in design_document(r, design_record(r)) if isinstance(b, Bullets)
+             for i in b.items]
+    assert not any("no multiplier" in i for i in items)

@@ -222,6 +222,19 @@ def figure_blocks(res, idx, labels, what: str) -> list:
 
 # ---------------------------------------------------------------------------------- design
 
+#: what a designer can do about an active geometric constraint, whose price the NLP's
+#: multipliers do not give (they are per unit of a limit the spec sets; a review: "chamfer
+#: crossed is active" left the value of a wider chamfer to be found by hand)
+ACTIVE_HINT = {
+    "chamfer_crossed": "a trade study sweeping hole.chamfer_width or errors.lateral shows what "
+                       "a wider chamfer or a smaller lateral error is worth",
+    "no_wedging": "a trade study sweeping errors.angular or contact.friction shows what a "
+                  "smaller tilt or less friction is worth",
+    "force_direction": "a trade study sweeping machine.force_direction_error shows what a "
+                       "straighter push is worth",
+}
+
+
 def on_bounds(doc: dict) -> str:
     """At a glance: the support values that sit on a bound of the spec (active support-bound
     constraints), which the bounds rather than the insertion decide (a review: without a payload
@@ -355,7 +368,9 @@ def design_document(result, doc: dict, figures: dict | None = None) -> list:
             items.append(_bound_text(c) + ".")
         else:
             extra = f" ({c['reason']})" if c.get("reason") else ""
-            items.append(f"{words(c['name'])} is active{extra}.")
+            hint = ACTIVE_HINT.get(c["name"]) if c.get("margin") is not None else None
+            items.append(f"{words(c['name'])} is active{extra}"
+                         + (f"; no multiplier gives its price here: {hint}" if hint else "") + ".")
     if not items:
         items.append("no constraint is active: the optimum is interior")
     items.extend(x["text"] + "." for x in doc.get("sensitivities", []))
