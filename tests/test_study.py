@@ -1175,3 +1175,45 @@ def test_every_bad_value_of_a_sweep_is_named_in_one_run(tmp_path, capsys):
     assert len(err) == 3, err
     assert "values[1]" in err[0] and "values[3]" in err[1] and "contact.friction" in err[2]
     assert not (tmp_path / "r").exists()
+
+
+def test_a_point_that_repeats_the_base_spec_is_solved_once(tmp_path):
+    """Two one-at-a-time sweeps that both include their key's base value give the base spec
+    twice (a review: points 2 and 6, apart in the 11th digit): the repeat is in no chunk and
+    copies the first's design; the report says so."""
+    from rcc_opt.design.solve import design
+    from rcc_opt.study.plan import plan_study
+
+    study = """
+[study]
+mode = "sweep"
+[[study.sweep]]
+key = "errors.lateral"
+values = ["0.4 mm", "1 mm", "1.6 mm"]
+[[study.sweep]]
+key = "errors.angular"
+values = ["0.05 deg", "0.1 deg"]
+"""
+    text = BASE + study
+    spec = parse_spec(tomllib.loads(text))
+    plan = plan_study(spec)
+    assert plan.same_as == {4: 1}
+    assert all(4 not in c for c in plan.chunks) and sorted(i for c in plan.chunks for i in c) == [
+        0, 1, 2, 3]
+    p = tmp_path / "twice.toml"
+    p.write_text(text)
+    out = tmp_path / "o"
+    assert main(["trade", str(p), "--workers", "1", "--out", str(out), "--format", "md"]) == 0
+    df = pd.read_csv(out / "study.csv")
+    for col in ("status", "Kx", "Ktheta", "Lg", "objective"):
+        assert df.loc[4, col] == df.loc[1, col], col
+    assert df.loc[4, "sweep"] == "errors.angular" and df.loc[1, "sweep"] == "errors.lateral"
+    rec = json.loads((out / "points" / "0004.json").read_text())
+    assert rec["same_as"] == 1 and rec["solve_time_s"] == 0.0
+    assert "the same spec as point 1" in rec["message"]
+    # the copied design is the base spec's own (to the exchange loop's tolerance: row 1 was
+    # warm-started from row 0)
+    ref = design(spec)
+    assert df.loc[1, "objective"] == pytest.approx(ref.objective, rel=1e-3)
+    md = (out / "report.md").read_text()
+    assert "point 4 is the same spec as point 1" in md

@@ -104,6 +104,9 @@ class Plan:
     n_grid: int
     study_hash: str
     notes: tuple = ()  # what planning assumed (an angle value without a unit)
+    # one-at-a-time points that repeat an earlier point (the base spec, where several sweeps
+    # include their key's base value): index -> the earlier index; solved once, in no chunk
+    same_as: dict = field(default_factory=dict, hash=False)
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -363,14 +366,26 @@ def _plan_study(spec: Spec, n_grid: int) -> Plan:
     bases = {a.key: base_value(spec, a.key, a.kind) for a in axes}
     points: list[Point] = []
     chains: list[list[int]] = []
+    same_as: dict[int, int] = {}
     if combine == "one_at_a_time" or len(axes) == 1:
+        seen: dict = {}
         for a in axes:
             chain = []
             for raw, b in zip(a.raw, a.base):
                 inputs = dict(bases)
                 inputs[a.key] = b
-                chain.append(len(points))
-                points.append(Point(len(points), a.key, len(chains), ((a.key, raw),), inputs))
+                # a point at every key's base value is the base spec: where several sweeps
+                # include their base value it was solved once per sweep (a review: points 2 and
+                # 6 of a study, apart in the 11th digit); the repeat copies the first's record
+                # (every key a number: a key without a base value, nan, never repeats)
+                here = tuple(sorted(inputs.items()))
+                i = len(points)
+                if here in seen:
+                    same_as[i] = seen[here]
+                else:
+                    seen[here] = i
+                    chain.append(i)
+                points.append(Point(i, a.key, len(chains), ((a.key, raw),), inputs))
             chains.append(chain)
     else:
         *outer, last = axes
@@ -399,9 +414,9 @@ def _plan_study(spec: Spec, n_grid: int) -> Plan:
         for a, b in _split(len(chain), chunk):
             chunks.append(tuple(chain[a:b]))
     return Plan(mode=mode, combine=combine, axes=tuple(axes), points=tuple(points),
-                chunks=tuple(chunks), chunk_size=chunk, sense=sense, n_grid=n_grid,
-                study_hash=study_hash(spec, n_grid, points),
-                notes=tuple(n for a in axes for n in a.notes))
+                chunks=tuple(c for c in chunks if c), chunk_size=chunk, sense=sense,
+                n_grid=n_grid, study_hash=study_hash(spec, n_grid, points),
+                notes=tuple(n for a in axes for n in a.notes), same_as=same_as)
 
 
 def point_spec(base: Spec, point: Point | tuple, axes=None) -> Spec:

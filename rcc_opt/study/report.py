@@ -232,12 +232,19 @@ def study_document(spec, plan, df, info: dict) -> list:
                                       f"dominated ones.",
                         pareto_figure(df, plan.axes[0], plan.sense, spec.objective)))
     b.append(Heading("Run"))
-    t = df["solve_time_s"]
+    t = df.loc[[i not in plan.same_as for i in df["point"]], "solve_time_s"]
+    repeats = {}
+    for i, j in plan.same_as.items():
+        repeats.setdefault(j, []).append(i)
     b.append(Bullets([f"executor: {info.get('executor', '-')}; points solved in this run: "
                       f"{info.get('computed', '-')} of {n}; wall time {fmt(info.get('elapsed_s'), 's')}",
                       f"chunks (warm-start chain pieces, at most {plan.chunk_size} points): "
                       f"{len(plan.chunks)}; design time per point {fmt(t.min(), 's')} to "
                       f"{fmt(t.max(), 's')} (total {fmt(t.sum(), 's')})",
+                      *[f"point{'s' if len(v) > 1 else ''} {', '.join(map(str, v))} "
+                        f"{'are' if len(v) > 1 else 'is'} the same spec as point {j} (every "
+                        f"swept key at its base value): its design, copied, not solved again"
+                        for j, v in repeats.items()],
                       "files: study.csv, study.parquet (the table), points/NNNN.json (one "
                       "record per point), study.json (the plan)"]))
     return b

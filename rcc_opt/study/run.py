@@ -749,8 +749,10 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
                 known[p.index] = rec
     jobs = _jobs(spec, plan, known, str(pdir.resolve()))
     todo = sum(1 for j in jobs for p in j["points"] if str(p["index"]) not in j["known"])
-    bar = Progress(len(plan.points), done=len(known), enabled=progress, label=spec.name)
-    records = dict(known)
+    bar = Progress(len(plan.points) - len(plan.same_as),
+                   done=sum(1 for i in known if i not in plan.same_as), enabled=progress,
+                   label=spec.name)
+    records = {i: r for i, r in known.items() if i not in plan.same_as}
 
     def on_point(rec):
         i = rec["index"]
@@ -792,6 +794,15 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
                          f"rcc_opt trade {spec.source or 'SPEC'} --out {out} {rerun}") from None
     finally:
         bar.close()
+    for i, j in plan.same_as.items():  # a repeat of an earlier point: its record, as this one
+        pt = plan.points[i]
+        records[i] = {**records[j], "index": i, "sweep": pt.sweep, "chain": pt.chain,
+                      "assign": [list(a) for a in pt.assign], "same_as": j,
+                      "message": f"{records[j]['message']} (the same spec as point {j}: its "
+                                 f"design, not solved again)",
+                      "solve_time_s": 0.0, "warm_start": False,
+                      "spec_sha256": point_spec(spec, pt, plan.axes).sha256}
+        write_point(pdir, records[i])
     missing = [p.index for p in plan.points if p.index not in records]
     if missing:  # pragma: no cover - every chunk returns all its points
         raise RuntimeError(f"study incomplete: points {missing} missing")
