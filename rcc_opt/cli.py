@@ -86,11 +86,19 @@ def _support_file(path: str, spec) -> tuple[dict, dict, list[str]]:
                         f"null when no design was found; status {status!r})", fix, show_value=True)
     x = {}
     for k, name in SUPPORT_KEYS.items():
-        v = rec.get(name)
-        ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        if name not in rec:
+            raise SpecError("--support", path, f"support.{name} is missing (a design.json's "
+                            f"support has {', '.join(SUPPORT_KEYS.values())})", fix,
+                            show_value=True)
+        v = rec[name]
+        try:  # (a 400-digit integer overflows float: not finite, not a traceback)
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(
+                float(v))
+        except OverflowError:
+            ok = False
         if not ok or v < 0 or (k != "Lg" and v == 0):
-            raise SpecError("--support", path, f"support.{name} = {v!r} must be a finite number "
-                            f"({'>= 0' if k == 'Lg' else '> 0'})", fix, show_value=True)
+            raise SpecError("--support", path, f"support.{name} = {str(v)[:40]} must be a finite "
+                            f"number ({'>= 0' if k == 'Lg' else '> 0'})", fix, show_value=True)
         x[k] = float(v)
     notes = [f"the support is that of {path} (status {doc.get('status')!r}), not the spec's"]
     if doc.get("spec_sha256") != spec.sha256:

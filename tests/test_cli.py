@@ -752,7 +752,11 @@ def test_evaluate_and_yield_take_the_support_of_a_design_json(tmp_path, capsys):
     for text, rule in (('{"status": "infeasible", "support": null}', "holds no support"),
                        ("not json", "is not JSON"),
                        ('{"support": {"Kx_N_per_mm": -1, "Ktheta_Nmm_per_rad": 5000, '
-                        '"Lg_mm": 1}}', "support.Kx_N_per_mm = -1 must be a finite number (> 0)")):
+                        '"Lg_mm": 1}}', "support.Kx_N_per_mm = -1 must be a finite number (> 0)"),
+                       ('{"support": {"Kx_N_per_mm": 1' + "0" * 400 + ', "Ktheta_Nmm_per_rad": '
+                        '5000, "Lg_mm": 1}}', "support.Kx_N_per_mm = 1000000000"),
+                       ('{"support": {"Kx": 1, "Kt": 5000, "Lg": 1}}',
+                        "support.Kx_N_per_mm is missing")):
         bad.write_text(text)
         for cmd in ("evaluate", "yield"):
             out = tmp_path / f"x_{cmd}"

@@ -649,8 +649,7 @@ def test_an_active_geometric_constraint_points_to_the_study_that_prices_it():
     assert any(c["name"] == "chamfer_crossed" and c["active"] for c in doc["constraints"])
     items = [i for b in design_document(r, doc) if isinstance(b, Bullets) for i in b.items]
     assert ("chamfer crossed is active; no multiplier gives its price here: a trade study "
-            "sweeping hole.chamfer_width or errors.lateral shows what a wider chamfer or a "
-            "smaller lateral error is worth.") in items, items
+            "sweeping hole.chamfer_width shows what a wider chamfer is worth.") in items, items
     r = design(load_spec(root / "design_infeasible.toml"))  # precheck: the reason says it all
     items = [i for b in design_document(r, design_record(r)) if isinstance(b, Bullets)
              for i in b.items]

@@ -1,6 +1,7 @@
 """Trade studies: identical tables on every executor, resume, a killed worker, monotonicity,
 [study] validation."""
 import json
+import re
 import os
 import shutil
 import signal
@@ -1166,6 +1167,12 @@ def test_every_bad_value_of_a_sweep_is_named_in_one_run(tmp_path, capsys):
         plan_study(parse_spec(tomllib.loads(units)))
     assert [e.key for e in (ei.value, *ei.value.others)] == ["study.sweep[0].values[0]",
                                                              "study.sweep[0].values[2]"]
+    # and every sweep's, not the first's alone
+    two = units + ('[[study.sweep]]\nkey = "errors.angular"\nvalues = ["0.05 N", "0.1 deg"]\n')
+    with pytest.raises(SpecError) as ei:
+        plan_study(parse_spec(tomllib.loads(two)))
+    assert [e.key for e in (ei.value, *ei.value.others)] == [
+        "study.sweep[0].values[0]", "study.sweep[0].values[2]", "study.sweep[1].values[0]"]
     a, b = tmp_path / "a.toml", tmp_path / "b.toml"
     a.write_text(text)
     b.write_text(text.replace('name = "study_test"', 'name = "other"').replace(
@@ -1209,11 +1216,46 @@ values = ["0.05 deg", "0.1 deg"]
         assert df.loc[4, col] == df.loc[1, col], col
     assert df.loc[4, "sweep"] == "errors.angular" and df.loc[1, "sweep"] == "errors.lateral"
     rec = json.loads((out / "points" / "0004.json").read_text())
-    assert rec["same_as"] == 1 and rec["solve_time_s"] == 0.0
-    assert "the same spec as point 1" in rec["message"]
+    first = json.loads((out / "points" / "0001.json").read_text())
+    assert rec["same_as"] == 1 and rec["solve_time_s"] == 0.0 and rec["iterations"] == 0
+    assert rec["message"] == first["message"] + " (the same spec as point 1: its result, not " \
+                             "solved again)"
+    assert rec["chain"] == 1 and rec["assign"] == [["errors.angular", "0.1 deg"]]
+    assert rec["support"] == first["support"] and rec["warm_start"] is False
+    from rcc_opt.study.plan import point_spec
+
+    assert rec["spec_sha256"] == point_spec(spec, plan.points[4], plan.axes).sha256
+    assert json.loads((out / "study.json").read_text())["same_as"] == {"4": 1}
     # the copied design is the base spec's own (to the exchange loop's tolerance: row 1 was
     # warm-started from row 0)
     ref = design(spec)
     assert df.loc[1, "objective"] == pytest.approx(ref.objective, rel=1e-3)
     md = (out / "report.md").read_text()
     assert "point 4 is the same spec as point 1" in md
+    lo = float(re.search(r"design time per point ([0-9.e-]+) s", md).group(1))
+    assert lo > 0  # the copy's 0 s is not a design time
+    # an axis whose one value is its base value: an empty chain, no empty chunk
+    one = BASE + study.replace('values = ["0.05 deg", "0.1 deg"]', 'values = ["0.1 deg"]')
+    pl = plan_study(parse_spec(tomllib.loads(one)))
+    assert pl.same_as == {3: 1} and all(pl.chunks) and len(pl.chunks) == 1
+
+
+def test_a_repeat_is_the_same_parsed_spec_not_the_same_swept_values():
+    """errors.lateral.min of a half-width h is -h (a review: +h, so a point of the angular
+    sweep was called the same spec as the lateral.min = +h point, whose box is [h, h]); a
+    repeat is decided on the parsed specs."""
+    from rcc_opt.study.plan import plan_study
+
+    study = """
+[study]
+mode = "sweep"
+[[study.sweep]]
+key = "errors.lateral.min"
+values = ["-1 mm", "0 mm", "1 mm"]
+[[study.sweep]]
+key = "errors.angular"
+values = ["0.05 deg", "0.1 deg"]
+"""
+    plan = plan_study(parse_spec(tomllib.loads(BASE + study)))
+    assert [p.inputs["errors.lateral.min"] for p in plan.points] == [-1.0, 0.0, 1.0, -1.0, -1.0]
+    assert plan.same_as == {4: 0}  # lateral.min = -1 mm is the base box [-1, 1]

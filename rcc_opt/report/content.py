@@ -225,11 +225,11 @@ def figure_blocks(res, idx, labels, what: str) -> list:
 #: what a designer can do about an active geometric constraint, whose price the NLP's
 #: multipliers do not give (they are per unit of a limit the spec sets; a review: "chamfer
 #: crossed is active" left the value of a wider chamfer to be found by hand)
+#: (the error box and the friction have their first-order prices among the sensitivities)
 ACTIVE_HINT = {
-    "chamfer_crossed": "a trade study sweeping hole.chamfer_width or errors.lateral shows what "
-                       "a wider chamfer or a smaller lateral error is worth",
-    "no_wedging": "a trade study sweeping errors.angular or contact.friction shows what a "
-                  "smaller tilt or less friction is worth",
+    "chamfer_crossed": "a trade study sweeping hole.chamfer_width shows what a wider chamfer "
+                       "is worth",
+    "no_wedging": "a trade study sweeping hole.diameter shows what more clearance is worth",
     "force_direction": "a trade study sweeping machine.force_direction_error shows what a "
                        "straighter push is worth",
 }

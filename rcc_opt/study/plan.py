@@ -163,9 +163,15 @@ def base_value(spec: Spec, key: str, kind: str) -> float:
     if isinstance(node, dict):
         return math.nan
     try:
-        return to_base(node, kind, key)
+        value = to_base(node, kind, key)
     except SpecError:
         return math.nan
+    if parts[0] == "errors" and parts[1] in ("lateral", "angular") and parts[-1] == "min" \
+            and len(parts) == 3 and not isinstance(spec.raw["errors"][parts[1]], dict):
+        # a half-width h is the box [-h, h]: its minimum is -h (a review: the study table showed
+        # errors.lateral.min = +h on the other sweeps' rows)
+        return -value
+    return value
 
 
 # ------------------------------------------------------------------------------ validation
@@ -271,6 +277,18 @@ def _axis(tbl, path, valid_keys) -> Axis:
                 notes=tuple(n for n in notes if n))
 
 
+#: the Spec fields that do not change a design (names, texts, the study, the file)
+_NOT_DESIGN = ("name", "description", "study", "raw", "source", "sha256", "notes")
+
+
+def _same_design(a: Spec, b: Spec) -> bool:
+    """The two specs pose the same design problem (every parsed field but _NOT_DESIGN equal)."""
+    import dataclasses
+
+    return all(getattr(a, f.name) == getattr(b, f.name) for f in dataclasses.fields(a)
+               if f.name not in _NOT_DESIGN)
+
+
 def _raise_all(errors: list) -> None:
     """Raise the first of ``errors`` with the others attached (printed after it, as `report`
     does for several bad specs), if there are any."""
@@ -340,7 +358,13 @@ def _plan_study(spec: Spec, n_grid: int) -> Plan:
         if not isinstance(sw, list) or not sw:
             raise SpecError("study.sweep", sw, "must be one or more [[study.sweep]] tables",
                             'write [[study.sweep]] key = "...", values = [...]', show_value=True)
-        axes = [_axis(t, f"study.sweep[{i}]", _SWEEP_KEYS) for i, t in enumerate(sw)]
+        axes, errors = [], []  # every sweep's bad values in one run, not the first sweep's
+        for i, t in enumerate(sw):
+            try:
+                axes.append(_axis(t, f"study.sweep[{i}]", _SWEEP_KEYS))
+            except SpecError as exc:
+                errors += [exc, *exc.others]
+        _raise_all(errors)
         seen = {}
         for a in axes:
             if a.key in seen:
@@ -366,26 +390,14 @@ def _plan_study(spec: Spec, n_grid: int) -> Plan:
     bases = {a.key: base_value(spec, a.key, a.kind) for a in axes}
     points: list[Point] = []
     chains: list[list[int]] = []
-    same_as: dict[int, int] = {}
     if combine == "one_at_a_time" or len(axes) == 1:
-        seen: dict = {}
         for a in axes:
             chain = []
             for raw, b in zip(a.raw, a.base):
                 inputs = dict(bases)
                 inputs[a.key] = b
-                # a point at every key's base value is the base spec: where several sweeps
-                # include their base value it was solved once per sweep (a review: points 2 and
-                # 6 of a study, apart in the 11th digit); the repeat copies the first's record
-                # (every key a number: a key without a base value, nan, never repeats)
-                here = tuple(sorted(inputs.items()))
-                i = len(points)
-                if here in seen:
-                    same_as[i] = seen[here]
-                else:
-                    seen[here] = i
-                    chain.append(i)
-                points.append(Point(i, a.key, len(chains), ((a.key, raw),), inputs))
+                chain.append(len(points))
+                points.append(Point(len(points), a.key, len(chains), ((a.key, raw),), inputs))
             chains.append(chain)
     else:
         *outer, last = axes
@@ -400,15 +412,30 @@ def _plan_study(spec: Spec, n_grid: int) -> Plan:
             chains.append(chain)
     # validate every point spec now (no solve starts with a bad value), naming each bad value
     # once (a value of a one-at-a-time sweep is in one point; of a factorial one, in many)
-    errors, seen = [], set()
+    errors, seen, specs = [], set(), []
     for p in points:
         try:
-            point_spec(spec, p, axes)
+            specs.append(point_spec(spec, p, axes))
         except SpecError as exc:
             if str(exc) not in seen:
                 seen.add(str(exc))
                 errors.append(exc)
     _raise_all(errors)
+    # a one-at-a-time point that is the same spec as an earlier one (the base spec, where several
+    # sweeps include their key's base value) was solved once per sweep (a review: points 2 and
+    # 6 of a study, apart in the 11th digit): it is solved once, and the repeat copies that
+    # record.  The same design inputs decide, compared field by field on the parsed specs (not
+    # the swept keys' values alone: a review's errors.lateral.min sweep reads its base value as
+    # +h, while the base spec's minimum is -h)
+    same_as: dict[int, int] = {}
+    if combine == "one_at_a_time" and len(axes) > 1:
+        first: dict = {}
+        for p, ps in zip(points, specs):
+            here = tuple(sorted(p.inputs.items()))
+            j = first.setdefault(here, p.index)
+            if j != p.index and _same_design(specs[j], ps):
+                same_as[p.index] = j
+        chains = [[i for i in c if i not in same_as] for c in chains]
     chunks = []
     for chain in chains:
         for a, b in _split(len(chain), chunk):

@@ -184,7 +184,9 @@ def study_document(spec, plan, df, info: dict) -> list:
             f" sweep of {', '.join(plan.keys)}")
     b.append(Para(f"The study is {what}: {n} points, each a full robust design of the spec with "
                   f"the point's values (K_x, K_theta, L_g chosen for the whole error box and "
-                  f"certified on a {plan.n_grid} x {plan.n_grid} grid). Status: "
+                  f"certified on a {plan.n_grid} x {plan.n_grid} grid"
+                  + ("; a point that repeats an earlier one's spec takes its design, see Run"
+                     if plan.same_as else "") + "). Status: "
                   + ", ".join(f"{v} {k}" for k, v in counts.items()) + "."))
     b.append(Heading("Swept values"))
     rows = []

@@ -740,7 +740,9 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
                                  "source": spec.source, "spec_sha256": spec.sha256,
                                  "mode": plan.mode, "combine": plan.combine, "keys": list(plan.keys),
                                  "n_points": len(plan.points), "chunk": plan.chunk_size,
-                                 "chunks": [list(c) for c in plan.chunks], "n_grid": n_grid})
+                                 "chunks": [list(c) for c in plan.chunks], "n_grid": n_grid,
+                                 # repeats of an earlier point (copied, in no chunk)
+                                 "same_as": {str(i): j for i, j in plan.same_as.items()}})
     known = {}
     if resume:
         for p in plan.points:
@@ -756,7 +758,7 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
 
     def on_point(rec):
         i = rec["index"]
-        if i in records:
+        if i in records or i in plan.same_as:  # (a repeat is copied below, not counted)
             return
         records[i] = rec
         if read_point(pdir, i, plan.study_hash) is None:
@@ -799,8 +801,8 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
         records[i] = {**records[j], "index": i, "sweep": pt.sweep, "chain": pt.chain,
                       "assign": [list(a) for a in pt.assign], "same_as": j,
                       "message": f"{records[j]['message']} (the same spec as point {j}: its "
-                                 f"design, not solved again)",
-                      "solve_time_s": 0.0, "warm_start": False,
+                                 f"result, not solved again)",
+                      "solve_time_s": 0.0, "iterations": 0, "warm_start": False,
                       "spec_sha256": point_spec(spec, pt, plan.axes).sha256}
         write_point(pdir, records[i])
     missing = [p.index for p in plan.points if p.index not in records]
