@@ -169,7 +169,7 @@ def _note_other_run(out: Path, other: str, what: str) -> None:
 
 
 def _run_evaluate(args):
-    from .evaluate import evaluate_spec, l2p_text, past_depth_notes
+    from .evaluate import l2p_text, past_depth_notes
     from .io import check_output_dir, write_json_atomic, write_text_atomic
     from .model.cases import history
 
@@ -180,16 +180,7 @@ def _run_evaluate(args):
         _note_other_run(out, "design.json", "evaluation")
     if args.history:
         check_output_dir(args.history, "--history")
-    if args.support:
-        import dataclasses
-
-        from .evaluate import Support
-
-        x, _, notes = _support_file(args.support, spec)
-        ev = evaluate_spec(spec, Support(**x))
-        ev = dataclasses.replace(ev, notes=(*notes, *ev.notes))
-    else:
-        ev = evaluate_spec(spec)
+    ev = _evaluated(args, spec)
     doc = ev.record()
 
     mine = []
@@ -257,14 +248,28 @@ def _clearance_column(rows) -> list:
 def _setup_verify(p):
     p.add_argument("spec", nargs="?", help="TOML spec (default: the built-in Whitney 1982 problem)")
     p.add_argument("--json", action="store_true", help="print the comparison as JSON")
+    _add_support_option(p)
+
+
+def _evaluated(args, spec):
+    """The spec's evaluation at its own support, or at that of --support's design.json (with
+    the notes that say so first)."""
+    import dataclasses
+
+    from .evaluate import Support, evaluate_spec
+
+    if not getattr(args, "support", None):
+        return evaluate_spec(spec)
+    x, _, notes = _support_file(args.support, spec)
+    ev = evaluate_spec(spec, Support(**x))
+    return dataclasses.replace(ev, notes=(*notes, *ev.notes))
 
 
 def _run_verify(args):
-    from .evaluate import evaluate_spec
     from .verify import verify_spec
 
     spec = _load(args.spec, "evaluate")
-    ev = evaluate_spec(spec)
+    ev = _evaluated(args, spec)
     rows = verify_spec(spec, ev)
     if args.json:
         for n in ev.notes:

@@ -734,6 +734,12 @@ def test_evaluate_and_yield_take_the_support_of_a_design_json(tmp_path, capsys):
     worst = max(c["peak_contact_force_N"] for c in ev["cases"] if c["chamfer_crossed"])
     assert worst <= design["objective"]["value"] * (1 + 1e-9)
     assert not any("written for another spec" in n for n in ev["notes"])
+    capsys.readouterr()
+    assert main(["verify", spec, "--support", str(d / "design.json"), "--json"]) == 0
+    cap = capsys.readouterr()
+    rows = json.loads(cap.out)
+    assert len(rows) == len(ev["cases"]) and f"note: the support is that of {d / 'design.json'}" \
+        in cap.err
     assert main(["yield", spec, "--support", str(d / "design.json"), "--samples", "2000",
                  "--out", str(tmp_path / "y"), "--format", "none"]) == 0
     y = json.loads((tmp_path / "y" / "yield.json").read_text())
