@@ -1234,6 +1234,36 @@ values = ["0.05 deg", "0.1 deg"]
     assert "point 4 is the same spec as point 1" in md
     lo = float(re.search(r"design time per point ([0-9.e-]+) s", md).group(1))
     assert lo > 0  # the copy's 0 s is not a design time
+    # the progress counts the points solved, not the repeat (a review: the bar overshot)
+    import rcc_opt.study.run as run_mod
+
+    seen = {}
+
+    class Bar:
+        def __init__(self, total, done=0, **k):
+            seen.update(total=total, done=done, updates=0)
+
+        def update(self, n):
+            seen["updates"] += n
+
+        def close(self):
+            pass
+
+    for f in ("0001.json", "0002.json", "0003.json"):  # two chunks to solve: the pool polls
+        (out / "points" / f).unlink()
+    (out / "mine.txt").write_text("mine")
+    assert (out / "report.md").is_file() and list(out.glob("fig_sweep_*.png"))
+    orig = run_mod.Progress
+    run_mod.Progress = Bar
+    try:
+        assert main(["trade", str(p), "--workers", "2", "--out", str(out), "--format", "none",
+                     "--resume"]) == 0
+    finally:
+        run_mod.Progress = orig
+    assert seen == {"total": 4, "done": 1, "updates": 3}, seen
+    # that run, with fewer formats, removed the earlier study's report files; a user's stay
+    assert not (out / "report.md").exists() and not list(out.glob("fig_sweep_*.png"))
+    assert (out / "mine.txt").is_file()
     # an axis whose one value is its base value: an empty chain, no empty chunk
     one = BASE + study.replace('values = ["0.05 deg", "0.1 deg"]', 'values = ["0.1 deg"]')
     pl = plan_study(parse_spec(tomllib.loads(one)))

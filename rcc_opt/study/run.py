@@ -40,7 +40,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..io import write_bytes_atomic, write_json_atomic
+from ..io import drop_stale, write_bytes_atomic, write_json_atomic
 from ..spec import SpecError, Spec, parse_spec
 from .plan import Plan, Point, plan_study, point_spec
 from .progress import Progress
@@ -722,6 +722,7 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
                client, checked=None) -> StudyResult:
     pdir = out / POINT_DIR
     manifest = out / "study.json"
+    earlier = manifest.is_file()  # an earlier study's folder: its stale report files go (below)
     if resume:
         try:
             old = json.loads(manifest.read_text())
@@ -814,6 +815,14 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
     paths = [manifest, *(point_path(pdir, p.index) for p in plan.points)]
     paths += write_outputs(spec, plan, df, out, formats=formats,
                            info={"executor": executor, "computed": todo, "elapsed_s": elapsed})
+    if earlier:  # the report files of an earlier study here that this one did not rewrite, as
+        # design's (rcc_opt/io.py drop_stale): fewer formats, or fewer sweeps (fig_sweep_N)
+        names = ["report.md", "report.pdf", "fig_pareto.png",
+                 *(f.name for f in out.glob("fig_sweep_*.png"))]
+        gone = drop_stale(out, names, paths)
+        if gone:
+            print(f"note: the report files of an earlier study in {out} were removed "
+                  f"({', '.join(g.name for g in gone)})", file=sys.stderr)
     return StudyResult(plan=plan, table=df, out=out, paths=paths, executor=executor,
                        computed=todo, elapsed_s=elapsed)
 
