@@ -693,6 +693,22 @@ def test_a_run_with_fewer_formats_leaves_no_report_file_of_an_earlier_run(tmp_pa
     assert p.returncode == 0, p.stderr
     assert sorted(f.name for f in r2.iterdir()) == ["design.json", "yield"]
     assert sorted(f.name for f in (r2 / "yield").iterdir()) == ["yield.json"]
+    # the same spec name with its support fixed and no distribution: `report` evaluates it, and
+    # the earlier design's design.json, error-box figure and yield go (they are of another spec)
+    fixed = tmp_path / "fixed_now.toml"
+    text = y.read_text()
+    text = re.sub(r"^lateral_stiffness = .*$", 'lateral_stiffness = "1 N/mm"', text, flags=re.M)
+    text = re.sub(r"^angular_stiffness = .*$", 'angular_stiffness = "5000 N*mm/rad"', text,
+                  flags=re.M)
+    text = re.sub(r"^compliance_center = .*$", 'compliance_center = "20 mm"', text, flags=re.M)
+    text = re.sub(r"\[errors\.distribution\][^\[]*", "", text)
+    fixed.write_text(text)
+    assert "[errors.distribution]" not in text and 'compliance_center = "20 mm"' in text
+    assert cli("report", str(fixed), "--out", "rep2", "--format", "md", cwd=tmp_path).returncode == 0
+    names = sorted(f.name for f in r2.iterdir())
+    assert "design.json" not in names and "fig_error_box.png" not in names, names
+    assert "evaluation.json" in names and "yield" not in names or not any(
+        (r2 / "yield").iterdir()), names
 
 
 def test_an_unknown_option_gets_the_subcommands_usage_and_the_nearest_option(tmp_path, capsys):

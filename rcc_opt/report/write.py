@@ -243,7 +243,9 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
                 + ("" if result.status == "optimal" else f" - {result.message}"))
             mine = list(write_design_report(result, doc, out, formats)) if formats else []
             mine.append(write_json_atomic(out / "design.json", doc))
-            drop(out, DESIGN_REPORT_FILES, mine, had["design.json"])
+            # (a spec that was evaluated before, its support fixed, left its evaluation.json)
+            drop(out, (*DESIGN_REPORT_FILES, "evaluation.json"), mine,
+                 had["design.json"] or had["evaluation.json"])
             written += mine
         else:
             say(f"{spec.name}: evaluate")
@@ -251,8 +253,13 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             say(f"{spec.name}: {ev.verdict()}")
             mine = list(write_evaluate_report(ev, out, formats)) if formats else []
             mine.append(write_json_atomic(out / "evaluation.json", ev.record()))
-            drop(out, EVALUATE_REPORT_FILES, mine, had["evaluation.json"])
+            # (a spec that was designed before, its support free, left its design.json and
+            # its design report's error-box figure)
+            drop(out, (*DESIGN_REPORT_FILES, "design.json"), mine,
+                 had["design.json"] or had["evaluation.json"])
             written += mine
+        if spec.distribution is None:  # an earlier version's yield, of another spec
+            drop(out / "yield", (*YIELD_REPORT_FILES, "yield.json"), [], had["yield.json"])
         if spec.distribution is not None:
             from ..study.mc import estimate_yield, yield_line
             from ..study.report import write_yield_report
