@@ -175,7 +175,6 @@ def _run_evaluate(args):
 
     spec = _load(args.spec, "evaluate")
     out = _out_dir(args, spec)
-    earlier = (out / "evaluation.json").is_file()  # an earlier evaluate's folder (as design's)
     if args.format:
         _note_other_run(out, "design.json", "evaluation")
     if args.history:
@@ -188,13 +187,12 @@ def _run_evaluate(args):
         from .report import write_evaluate_report
 
         mine = write_evaluate_report(ev, out, formats=args.format)
-    # as design: the JSON even with --format none, and no report file of an earlier run that
-    # this one did not rewrite
-    from .io import EVALUATE_REPORT_FILES, drop_stale
+    # as design: the JSON even with --format none, and no report file of an earlier evaluate
+    # that this one did not rewrite (rcc_opt/io.py replace_report)
+    from .io import replace_report
 
-    mine = [*mine, write_json_atomic(out / "evaluation.json", doc)]
-    if earlier:
-        _note_dropped(mine[-1], drop_stale(out, EVALUATE_REPORT_FILES, mine))
+    written = write_json_atomic(out / "evaluation.json", doc)
+    _note_dropped(written, replace_report(out, "evaluate", mine))
     if args.history:
         hist = Path(args.history)
         for i in range(len(ev.cases)):
@@ -315,10 +313,6 @@ def _run_design(args):
     if not 41 <= args.grid <= MAX_GRID:
         return _grid_error(args.grid)
     out = _out_dir(args, spec)
-    # the report files an earlier design left here are removed after this run (below) only
-    # where that run's design.json shows the folder is one (a review: a user's own report.md in
-    # --out was removed)
-    earlier = (out / "design.json").is_file()
     if args.format:
         _note_other_run(out, "evaluation.json", "design")
     if not spec.design_variables:
@@ -366,38 +360,22 @@ def _run_design(args):
                                                figures=figures)
             reported = True
     finally:
-        if not reported and written is not None and earlier:
-            # interrupted after design.json: an earlier run's report files would sit beside
+        if not reported and written is not None:
+            # interrupted after design.json: an earlier design's report files would sit beside
             # it, describing another design (a review's Ctrl-C left a 61-point design.json
             # with a 41-point report); they are removed, so the folder holds this run's
-            # design.json alone
-            _drop_stale_report(out, written)
-    # finished: the report files this run did not write (fewer --format than an earlier run)
-    from .io import DESIGN_REPORT_FILES, drop_stale
+            # design.json alone (another command's report, as the manifest says, stays)
+            from .io import replace_report
 
-    if earlier:
-        _note_dropped(written, drop_stale(out, DESIGN_REPORT_FILES, [*report_paths, written]))
+            _note_dropped(written, replace_report(out, "design", []))
+    # finished: an earlier design's report files this run did not write (fewer --format)
+    from .io import replace_report
+
+    _note_dropped(written, replace_report(out, "design", report_paths))
     print_design_summary(doc, spec)
     print(f"wrote {out / 'design.json'}" + (f" and the report ({', '.join(args.format)})"
                                            if args.format else ""))
     return {"optimal": EXIT_OK, "infeasible": EXIT_INFEASIBLE}.get(doc["status"], EXIT_FAILED)
-
-
-def _drop_stale_report(out: Path, newer: Path) -> None:
-    """Remove the design report files in ``out`` (DESIGN_REPORT_FILES, what a finished report
-    would have replaced) older than ``newer``, the design.json just written; any other file
-    stays (a user's, another command's report figures)."""
-    from .io import DESIGN_REPORT_FILES
-
-    try:
-        t = newer.stat().st_mtime_ns
-        old = [out / n for n in DESIGN_REPORT_FILES
-               if (out / n).is_file() and (out / n).stat().st_mtime_ns < t]
-        for p in old:
-            p.unlink()
-    except OSError:
-        return
-    _note_dropped(newer, old)
 
 
 def _note_dropped(newer: Path, old: list) -> None:
@@ -567,7 +545,7 @@ def _run_yield(args):
         return _arg_error("--seed", args.seed, "must be a non-negative integer", "e.g. --seed 0")
     spec = _load(args.spec, "design")
     out = _out_dir(args, spec, "yield")
-    earlier = (out / "yield.json").is_file()  # an earlier yield's folder (as design's)
+    earlier = (out / "yield.json").is_file()  # an earlier yield's result, removed on a failure
     given = _support_file(args.support, spec) if args.support else None
     try:
         res = estimate_yield(spec, samples=args.samples, seed=args.seed, figure=bool(args.format),
@@ -576,9 +554,11 @@ def _run_yield(args):
     except DesignUnavailable as exc:
         print(f"{spec.name}: no support to sample: design {exc.status} - {exc.message}")
         if earlier:  # an earlier yield of another support would sit there, as `report` says
-            from .io import YIELD_REPORT_FILES, drop_stale
+            from .io import replace_report
 
-            gone = drop_stale(out, (*YIELD_REPORT_FILES, "yield.json"), [])
+            gone = replace_report(out, "yield", [])
+            (out / "yield.json").unlink()
+            gone.append(out / "yield.json")
             if gone:
                 print(f"note: the yield files of an earlier run in {out} were removed "
                       f"({', '.join(p.name for p in gone)})", file=sys.stderr)
@@ -589,11 +569,10 @@ def _run_yield(args):
         from .study.report import write_yield_report
 
         mine = write_yield_report(spec, doc, res.figure, out, formats=args.format)
-    from .io import YIELD_REPORT_FILES, drop_stale
+    from .io import replace_report
 
-    mine = [*mine, write_json_atomic(out / "yield.json", doc)]
-    if earlier:
-        _note_dropped(mine[-1], drop_stale(out, YIELD_REPORT_FILES, mine))
+    written = write_json_atomic(out / "yield.json", doc)
+    _note_dropped(written, replace_report(out, "yield", mine))
     y, s, f = doc["yield"], doc["support"], doc["peak_contact_force_N"]
     print(f"{spec.name}: {yield_line(doc)}")
     print(f"  support ({doc['support_source']}): {_support_text(s)}")

@@ -76,9 +76,8 @@ def check_output_dir(path: str | Path, option: str = "--out") -> Path:
     return p
 
 
-#: every file a design report writes (markdown, PDF and the markdown's figures): what a new
-#: design's report replaces, and what an interrupted one removes where it is older than the new
-#: design.json (rcc_opt/cli.py; tests/test_report.py checks the list against a written report)
+#: every file a design report writes (markdown, PDF and the markdown's figures; tests/
+#: test_report.py checks the list against a written report)
 DESIGN_REPORT_FILES = ("report.md", "report.pdf", "fig_error_box.png", "fig_history.png",
                        "fig_lifecycle.png", "fig_jamming.png")
 #: every file an evaluate report writes (tests/test_report.py checks it as the design's)
@@ -88,21 +87,49 @@ EVALUATE_REPORT_FILES = ("report.md", "report.pdf", "fig_history.png", "fig_life
 YIELD_REPORT_FILES = ("report.md", "report.pdf", "fig_yield_histogram.png")
 
 
-def drop_stale(out_dir, names, written) -> list[Path]:
-    """Remove the report files ``names`` in ``out_dir`` that this run did not write (``written``,
-    the paths it wrote): a run with fewer formats than an earlier one into the same folder left
-    that run's files beside its own (a review's report.pdf of another spec beside a new
-    report.md, and with --format none the whole earlier report beside a new design.json).  Any
-    other file stays.  Returns the paths removed."""
+#: the report files the last report-writing run in a folder wrote, and which command kind
+#: ("design", "evaluate", "yield", "study"): a later run of that kind removes those it does not
+#: rewrite; no other file is ever removed (a review: judged by file names alone, a run removed a
+#: user's own report.md, and in a folder shared by design and evaluate, each other's reports)
+REPORT_MANIFEST = ".rcc_opt-report.json"
+
+
+def report_owner(out_dir) -> tuple[str | None, list[str]]:
+    """(kind, file names) of :data:`REPORT_MANIFEST` in ``out_dir``; (None, []) without one."""
+    try:
+        doc = json.loads((Path(out_dir) / REPORT_MANIFEST).read_text())
+        kind, files = doc["command"], doc["files"]
+        if isinstance(kind, str) and isinstance(files, list) and all(
+                isinstance(f, str) and f == Path(f).name for f in files):
+            return kind, files
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    return None, []
+
+
+def replace_report(out_dir, kind: str, written, replaces=()) -> list[Path]:
+    """After a run of ``kind`` that wrote the report files ``written`` (paths; none for
+    --format none or an interrupted report) into ``out_dir``: remove the files the manifest
+    lists where its kind is ``kind`` (or one in ``replaces``) and this run did not rewrite, then
+    record this run's files.  Returns the paths removed."""
     out = Path(out_dir)
-    keep = {Path(p).resolve() for p in written}
+    owner, files = report_owner(out)
+    mine = sorted({Path(w).name for w in written if Path(w).suffix in (".md", ".pdf", ".png")})
     gone = []
-    for n in names:
-        f = out / n
+    if owner is not None and (owner == kind or owner in replaces):
+        for n in files:
+            f = out / n
+            if n not in mine and (f.is_file() or f.is_symlink()):
+                try:
+                    f.unlink()  # (a symlink itself, never its target)
+                    gone.append(f)
+                except OSError:
+                    pass
+    if mine:
+        write_json_atomic(out / REPORT_MANIFEST, {"command": kind, "files": mine})
+    elif owner is not None and (owner == kind or owner in replaces):
         try:
-            if f.is_file() and f.resolve() not in keep:
-                f.unlink()
-                gone.append(f)
+            (out / REPORT_MANIFEST).unlink()  # nothing of that run is left
         except OSError:
             pass
     return gone

@@ -711,6 +711,12 @@ def _parse_spec(raw: dict, *, name, source, sha256) -> Spec:
         _check_name(disp)
     else:
         disp = name if name is not None else (Path(str(source)).stem if source else "spec")
+        try:  # a file stem names the folder too (a review: "...toml" gave "..", outside --out)
+            _check_name(disp)
+        except SpecError as exc:
+            raise SpecError("name", disp, f"(from the file name) {exc.rule}",
+                            "rename the file, or give name = \"press_fit_a\" in it",
+                            show_value=True) from None
     description = _string(raw, "description", "") or ""
 
     tables: dict[str, dict | None] = {}

@@ -623,18 +623,21 @@ def test_evaluate_marks_an_l2_prime_past_the_hole_depth(tmp_path):
 def test_a_run_with_fewer_formats_leaves_no_report_file_of_an_earlier_run(tmp_path):
     """A run into a folder that holds an earlier run's report removes the report files it does
     not write itself (a review found another spec's report.pdf beside a new report.md, and with
-    --format none a whole earlier report beside a new design.json); other files stay."""
+    --format none a whole earlier report beside a new design.json), as the folder's manifest
+    lists that run's files; other files stay, and so does another command's report."""
     import tomllib
 
-    from rcc_opt.io import DESIGN_REPORT_FILES, EVALUATE_REPORT_FILES, YIELD_REPORT_FILES
+    from rcc_opt.io import (DESIGN_REPORT_FILES, EVALUATE_REPORT_FILES, REPORT_MANIFEST,
+                            YIELD_REPORT_FILES)
 
     spec = ROOT / "problems" / "whitney1982_lg45.toml"  # fixed support: quick runs
     o = tmp_path / "o"
 
-    def earlier(folder, names, json_name):  # an earlier run's folder: its JSON and report
+    def earlier(folder, names, json_name, kind):  # an earlier run's JSON, report and manifest
         folder.mkdir(parents=True, exist_ok=True)
         for n in (*names, "mine.txt", json_name):
             (folder / n).write_text("earlier run")
+        (folder / REPORT_MANIFEST).write_text(json.dumps({"command": kind, "files": list(names)}))
 
     # a folder that holds no design.json is no earlier design's: a user's report.md stays
     u = tmp_path / "u"
@@ -645,7 +648,7 @@ def test_a_run_with_fewer_formats_leaves_no_report_file_of_an_earlier_run(tmp_pa
     e = cli("evaluate", str(spec), "--out", "u", "--format", "none", cwd=tmp_path)
     assert e.returncode == 0 and (u / "report.md").read_text() == "my notes", e.stderr
 
-    earlier(o, DESIGN_REPORT_FILES, "design.json")
+    earlier(o, DESIGN_REPORT_FILES, "design.json", "design")
     d = cli("design", str(spec), "--out", "o", "--format", "md", "--quiet", cwd=tmp_path)
     assert d.returncode == 0, d.stderr
     assert not (o / "report.pdf").exists()
@@ -656,9 +659,10 @@ def test_a_run_with_fewer_formats_leaves_no_report_file_of_an_earlier_run(tmp_pa
     assert d.returncode == 0, d.stderr
     assert sorted(p.name for p in o.iterdir()) == ["design.json", "mine.txt"]
     assert (o / "mine.txt").read_text() == "earlier run"
-    assert "removed (report.md, fig_error_box.png" in d.stderr, d.stderr
+    assert "fig_error_box.png" in d.stderr and "report.md)" in d.stderr, d.stderr
 
-    earlier(o, DESIGN_REPORT_FILES, "evaluation.json")
+    (o / "fig_error_box.png").write_text("a design's")
+    earlier(o, EVALUATE_REPORT_FILES, "evaluation.json", "evaluate")
     e = cli("evaluate", str(spec), "--out", "o", "--format", "none", cwd=tmp_path)
     assert e.returncode == 0, e.stderr
     # evaluate draws no error-box figure: that one stays, as its note on a shared folder says
@@ -666,21 +670,39 @@ def test_a_run_with_fewer_formats_leaves_no_report_file_of_an_earlier_run(tmp_pa
                                                    "fig_error_box.png", "mine.txt"]
     assert set(EVALUATE_REPORT_FILES) == set(DESIGN_REPORT_FILES) - {"fig_error_box.png"}
 
+    # a folder design and evaluate share (a review): the later evaluate's report is not an
+    # earlier design's, so a design with fewer formats leaves it (and the reverse)
+    s = tmp_path / "s"
+    for cmd, fmt in (("design", "md"), ("evaluate", "md"), ("design", "none")):
+        r = cli(cmd, str(spec), "--out", "s", "--format", fmt, cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+    assert {"report.md", "fig_history.png", "evaluation.json", "design.json"} <= {
+        f.name for f in s.iterdir()}
+    assert "# RCC evaluation" in (s / "report.md").read_text().splitlines()[0], (
+        (s / "report.md").read_text()[:80])
+
     y = tmp_path / "y"
-    earlier(y, YIELD_REPORT_FILES, "yield.json")
+    earlier(y, YIELD_REPORT_FILES, "yield.json", "yield")
     p = cli("yield", str(spec), "--samples", "1000", "--out", "y", "--format", "md", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
-    assert sorted(f.name for f in y.iterdir()) == ["fig_yield_histogram.png", "mine.txt",
-                                                   "report.md", "yield.json"]
+    assert sorted(f.name for f in y.iterdir()) == [REPORT_MANIFEST, "fig_yield_histogram.png",
+                                                   "mine.txt", "report.md", "yield.json"]
     assert (y / "report.md").read_text() != "earlier run"
 
     name = tomllib.loads(spec.read_text())["name"]
     r = tmp_path / "rep" / name
-    earlier(r, EVALUATE_REPORT_FILES, "evaluation.json")  # a fixed support: `report` evaluates it
+    earlier(r, EVALUATE_REPORT_FILES, "evaluation.json", "evaluate")  # `report` evaluates it
     p = cli("report", str(spec), "--out", "rep", "--format", "none", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert sorted(f.name for f in r.iterdir()) == ["evaluation.json", "mine.txt"]
     assert f"{name}: note: removed an earlier run's report.md, report.pdf" in p.stderr, p.stderr
+    # a file stem that is no folder name is refused (a review: "...toml" named "..", and the
+    # report went to the folder above --out)
+    dots = tmp_path / "...toml"
+    dots.write_text("\n".join(ln for ln in spec.read_text().splitlines()
+                              if not ln.startswith("name = ")))
+    p = cli("report", str(dots), "--out", "rep", "--format", "none", cwd=tmp_path)
+    assert p.returncode == 2 and 'name = "..": (from the file name)' in p.stderr, p.stderr
 
     # `report` of a designed spec with a yield: a run with fewer formats removes the design's
     # and the yield's report files of its earlier run

@@ -1252,6 +1252,8 @@ values = ["0.05 deg", "0.1 deg"]
     for f in ("0001.json", "0002.json", "0003.json"):  # two chunks to solve: the pool polls
         (out / "points" / f).unlink()
     (out / "mine.txt").write_text("mine")
+    (out / "fig_sweep_draft.png").write_text("mine")  # a user's, by the figures' name pattern
+    (out / "points" / "my_data.json").write_text("{}")
     assert (out / "report.md").is_file() and list(out.glob("fig_sweep_*.png"))
     orig = run_mod.Progress
     run_mod.Progress = Bar
@@ -1262,8 +1264,11 @@ values = ["0.05 deg", "0.1 deg"]
         run_mod.Progress = orig
     assert seen == {"total": 4, "done": 1, "updates": 3}, seen
     # that run, with fewer formats, removed the earlier study's report files; a user's stay
-    assert not (out / "report.md").exists() and not list(out.glob("fig_sweep_*.png"))
-    assert (out / "mine.txt").is_file()
+    assert not (out / "report.md").exists() and not list(out.glob("fig_sweep_[0-9]*.png"))
+    assert (out / "mine.txt").is_file() and (out / "fig_sweep_draft.png").is_file()
+    # a fresh run (no --resume) removes the earlier study's point files, not a user's
+    assert main(["trade", str(p), "--workers", "1", "--out", str(out), "--format", "none"]) == 0
+    assert (out / "points" / "my_data.json").is_file()
     # an axis whose one value is its base value: an empty chain, no empty chunk
     one = BASE + study.replace('values = ["0.05 deg", "0.1 deg"]', 'values = ["0.1 deg"]')
     pl = plan_study(parse_spec(tomllib.loads(one)))

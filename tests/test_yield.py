@@ -503,6 +503,9 @@ def test_cli_yield_and_report_of_failed_designs(tmp_path, capsys, monkeypatch, f
     (tmp_path / "v").mkdir(exist_ok=True)
     (tmp_path / "v" / "yield.json").write_text("{}")
     (tmp_path / "v" / "report.md").write_text("earlier")
+    from rcc_opt.io import REPORT_MANIFEST  # what the earlier yield's report recorded
+
+    (tmp_path / "v" / REPORT_MANIFEST).write_text('{"command": "yield", "files": ["report.md"]}')
     (tmp_path / "v" / "mine.txt").write_text("mine")
     assert main(["yield", str(p), "--samples", "500", "--out", str(tmp_path / "v"),
                  "--format", "none"]) == 4

@@ -12,7 +12,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from ..io import drop_stale, write_bytes_atomic, write_json_atomic, write_text_atomic
+from ..io import (REPORT_MANIFEST, replace_report, write_bytes_atomic, write_json_atomic,
+                  write_text_atomic)
 from .doc import Drawing, Figure, render_markdown, render_typst
 
 FORMATS = ("md", "pdf")
@@ -178,7 +179,6 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
     from ..design.record import design_record
     from ..design.solve import design
     from ..evaluate import evaluate_spec
-    from ..io import DESIGN_REPORT_FILES, EVALUATE_REPORT_FILES, YIELD_REPORT_FILES
     from ..io import check_output_dir
     from ..spec import SpecError, load_spec
     from ..study.plan import plan_study
@@ -212,11 +212,17 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
         names[sp.name] = f
     check_output_dir(out_root)
 
-    def drop(folder, names, mine, earlier):  # an earlier run's report files not rewritten,
-        # where that run's JSON shows the folder is one (not a user's own report.md)
-        if not earlier:
-            return
-        gone = drop_stale(folder, names, mine)
+    def drop(folder, kind, mine, replaces=(), stale=()):
+        # an earlier run's report files here that this one did not rewrite (as its manifest
+        # records them, rcc_opt/io.py replace_report), and ``stale``, the JSON of a result this
+        # spec no longer has
+        gone = replace_report(folder, kind, mine, replaces)
+        if mine:
+            written.append(Path(folder) / REPORT_MANIFEST)  # written with the report
+        for f in stale:
+            if f.is_file():
+                f.unlink()
+                gone.append(f)
         if gone:
             say(f"{spec.name}: note: removed an earlier run's "
                 f"{', '.join(str(g.relative_to(out)) for g in gone)}")
@@ -233,8 +239,6 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             written += res.paths
             say(f"{spec.name}: {len(res.table)} points: {res.status_counts}")
             continue
-        had = {n: (out / n).is_file() for n in ("design.json", "evaluation.json")}
-        had["yield.json"] = (out / "yield" / "yield.json").is_file()
         if spec.design_variables:
             say(f"{spec.name}: design")
             result = design(spec)
@@ -244,8 +248,7 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             mine = list(write_design_report(result, doc, out, formats)) if formats else []
             mine.append(write_json_atomic(out / "design.json", doc))
             # (a spec that was evaluated before, its support fixed, left its evaluation.json)
-            drop(out, (*DESIGN_REPORT_FILES, "evaluation.json"), mine,
-                 had["design.json"] or had["evaluation.json"])
+            drop(out, "design", mine, ("evaluate",), [out / "evaluation.json"])
             written += mine
         else:
             say(f"{spec.name}: evaluate")
@@ -255,18 +258,17 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             mine.append(write_json_atomic(out / "evaluation.json", ev.record()))
             # (a spec that was designed before, its support free, left its design.json and
             # its design report's error-box figure)
-            drop(out, (*DESIGN_REPORT_FILES, "design.json"), mine,
-                 had["design.json"] or had["evaluation.json"])
+            drop(out, "evaluate", mine, ("design",), [out / "design.json"])
             written += mine
         if spec.distribution is None:  # an earlier version's yield, of another spec
-            drop(out / "yield", (*YIELD_REPORT_FILES, "yield.json"), [], had["yield.json"])
+            drop(out / "yield", "yield", [], (), [out / "yield" / "yield.json"])
         if spec.distribution is not None:
             from ..study.mc import estimate_yield, yield_line
             from ..study.report import write_yield_report
 
             if spec.design_variables and not result.certified:  # as estimate_yield
                 say(f"{spec.name}: no yield (the design is {result.status}, not certified)")
-                drop(out / "yield", (*YIELD_REPORT_FILES, "yield.json"), [], had["yield.json"])
+                drop(out / "yield", "yield", [], (), [out / "yield" / "yield.json"])
                 continue
             say(f"{spec.name}: Monte Carlo yield")
             y = estimate_yield(spec, figure=bool(formats),
@@ -275,6 +277,6 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
             mine = (list(write_yield_report(spec, y.doc, y.figure, out / "yield", formats))
                     if formats else [])
             mine.append(write_json_atomic(out / "yield" / "yield.json", y.doc))
-            drop(out / "yield", YIELD_REPORT_FILES, mine, had["yield.json"])
+            drop(out / "yield", "yield", mine)
             written += mine
     return written

@@ -40,7 +40,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..io import drop_stale, write_bytes_atomic, write_json_atomic
+from ..io import REPORT_MANIFEST, replace_report, write_bytes_atomic, write_json_atomic
 from ..spec import SpecError, Spec, parse_spec
 from .plan import Plan, Point, plan_study, point_spec
 from .progress import Progress
@@ -722,7 +722,7 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
                client, checked=None) -> StudyResult:
     pdir = out / POINT_DIR
     manifest = out / "study.json"
-    earlier = manifest.is_file()  # an earlier study's folder: its stale report files go (below)
+    earlier = manifest.is_file()  # an earlier study's folder: its point files may go (below)
     if resume:
         try:
             old = json.loads(manifest.read_text())
@@ -732,9 +732,11 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
             raise SpecError("--resume", str(out), "the points in this folder belong to another study "
                                                   "(the spec, the grid or the version changed)",
                             "run without --resume to start afresh, or give another --out")
-    else:
-        if pdir.is_dir():
-            for f in pdir.glob("*.json"):
+    elif earlier and pdir.is_dir() and not pdir.is_symlink():
+        # an earlier study's point files (NNNN.json, of this folder's study.json); any other
+        # file stays (a review: every *.json in points/ went, a user's too, with no study.json)
+        for f in pdir.glob("*.json"):
+            if re.fullmatch(r"\d{4,}\.json", f.name) and f.is_file() and not f.is_symlink():
                 f.unlink()
     pdir.mkdir(parents=True, exist_ok=True)
     write_json_atomic(manifest, {"study_hash": plan.study_hash, "spec": spec.name,
@@ -815,14 +817,14 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
     paths = [manifest, *(point_path(pdir, p.index) for p in plan.points)]
     paths += write_outputs(spec, plan, df, out, formats=formats,
                            info={"executor": executor, "computed": todo, "elapsed_s": elapsed})
-    if earlier:  # the report files of an earlier study here that this one did not rewrite, as
-        # design's (rcc_opt/io.py drop_stale): fewer formats, or fewer sweeps (fig_sweep_N)
-        names = ["report.md", "report.pdf", "fig_pareto.png",
-                 *(f.name for f in out.glob("fig_sweep_*.png"))]
-        gone = drop_stale(out, names, paths)
-        if gone:
-            print(f"note: the report files of an earlier study in {out} were removed "
-                  f"({', '.join(g.name for g in gone)})", file=sys.stderr)
+    # the report files of an earlier study here that this one did not rewrite (fewer formats,
+    # fewer sweeps), as its manifest records them (rcc_opt/io.py replace_report), as design's
+    gone = replace_report(out, "study", paths)
+    if (out / REPORT_MANIFEST).is_file() and formats:
+        paths.append(out / REPORT_MANIFEST)
+    if gone:
+        print(f"note: the report files of an earlier study in {out} were removed "
+              f"({', '.join(g.name for g in gone)})", file=sys.stderr)
     return StudyResult(plan=plan, table=df, out=out, paths=paths, executor=executor,
                        computed=todo, elapsed_s=elapsed)
 
