@@ -60,15 +60,11 @@ def _support_text(s: dict) -> str:
             f"N mm/rad, L_g = {_fmt(s['Lg_mm'])} mm")
 
 
-SUPPORT_KEYS = {"Kx": "Kx_N_per_mm", "Kt": "Ktheta_Nmm_per_rad", "Lg": "Lg_mm"}
-
-
 def _support_file(path: str, spec) -> tuple[dict, dict, list[str]]:
     """The support of a design.json given with --support (a review: evaluating or rating a
     designed support meant copying K_x, K_theta and L_g into a spec by hand): (support
     {Kx, Kt, Lg} in N/mm, N mm/rad, mm; the design.json document; notes on what it is)."""
-    import math
-
+    from .evaluate import RECORD_KEYS
     from .spec import SpecError
 
     fix = "give the design.json that `design` wrote, e.g. --support reports/<spec name>/design.json"
@@ -85,10 +81,10 @@ def _support_file(path: str, spec) -> tuple[dict, dict, list[str]]:
         raise SpecError("--support", path, "holds no support (a design.json's \"support\" is "
                         f"null when no design was found; status {status!r})", fix, show_value=True)
     x = {}
-    for k, name in SUPPORT_KEYS.items():
+    for k, name in RECORD_KEYS.items():
         if name not in rec:
             raise SpecError("--support", path, f"support.{name} is missing (a design.json's "
-                            f"support has {', '.join(SUPPORT_KEYS.values())})", fix,
+                            f"support has {', '.join(RECORD_KEYS.values())})", fix,
                             show_value=True)
         v = rec[name]
         try:  # (a 400-digit integer overflows float: not finite, not a traceback)
@@ -170,7 +166,7 @@ def _note_other_run(out: Path, other: str, what: str) -> None:
 
 def _run_evaluate(args):
     from .evaluate import l2p_text, past_depth_notes
-    from .io import check_output_dir, write_json_atomic, write_text_atomic
+    from .io import check_output_dir, replace_report, write_json_atomic, write_text_atomic
     from .model.cases import history
 
     spec = _load(args.spec, "evaluate")
@@ -189,8 +185,6 @@ def _run_evaluate(args):
         mine = write_evaluate_report(ev, out, formats=args.format)
     # as design: the JSON even with --format none, and no report file of an earlier evaluate
     # that this one did not rewrite (rcc_opt/io.py replace_report)
-    from .io import replace_report
-
     written = write_json_atomic(out / "evaluation.json", doc)
     _note_dropped(written, replace_report(out, "evaluate", mine))
     if args.history:
@@ -307,7 +301,7 @@ def _setup_design(p):
 def _run_design(args):
     from .design.record import design_record, exact_check_record
     from .design.solve import design
-    from .io import write_json_atomic
+    from .io import replace_report, write_json_atomic
 
     spec = _load(args.spec, "design")
     if not 41 <= args.grid <= MAX_GRID:
@@ -365,12 +359,8 @@ def _run_design(args):
             # it, describing another design (a review's Ctrl-C left a 61-point design.json
             # with a 41-point report); they are removed, so the folder holds this run's
             # design.json alone (another command's report, as the manifest says, stays)
-            from .io import replace_report
-
             _note_dropped(written, replace_report(out, "design", []))
     # finished: an earlier design's report files this run did not write (fewer --format)
-    from .io import replace_report
-
     _note_dropped(written, replace_report(out, "design", report_paths))
     print_design_summary(doc, spec)
     print(f"wrote {out / 'design.json'}" + (f" and the report ({', '.join(args.format)})"
@@ -534,7 +524,7 @@ def _setup_yield(p):
 
 
 def _run_yield(args):
-    from .io import write_json_atomic
+    from .io import replace_report, write_json_atomic
     from .study.mc import DesignUnavailable, estimate_yield, yield_line
 
     if not 1 <= args.samples <= MAX_SAMPLES:
@@ -545,7 +535,6 @@ def _run_yield(args):
         return _arg_error("--seed", args.seed, "must be a non-negative integer", "e.g. --seed 0")
     spec = _load(args.spec, "design")
     out = _out_dir(args, spec, "yield")
-    earlier = (out / "yield.json").is_file()  # an earlier yield's result, removed on a failure
     given = _support_file(args.support, spec) if args.support else None
     try:
         res = estimate_yield(spec, samples=args.samples, seed=args.seed, figure=bool(args.format),
@@ -553,15 +542,11 @@ def _run_yield(args):
                              support_file=given and (args.support, *given[1:]))
     except DesignUnavailable as exc:
         print(f"{spec.name}: no support to sample: design {exc.status} - {exc.message}")
-        if earlier:  # an earlier yield of another support would sit there, as `report` says
-            from .io import replace_report
-
-            gone = replace_report(out, "yield", [])
-            (out / "yield.json").unlink()
-            gone.append(out / "yield.json")
-            if gone:
-                print(f"note: the yield files of an earlier run in {out} were removed "
-                      f"({', '.join(p.name for p in gone)})", file=sys.stderr)
+        # an earlier yield of another support would sit there: removed, as `report` does
+        gone = replace_report(out, "yield", [], stale=[out / "yield.json"])
+        if gone:
+            print(f"note: the yield files of an earlier run in {out} were removed "
+                  f"({', '.join(p.name for p in gone)})", file=sys.stderr)
         return EXIT_INFEASIBLE if exc.status == "infeasible" else EXIT_FAILED
     doc = res.doc
     mine = []
@@ -569,8 +554,6 @@ def _run_yield(args):
         from .study.report import write_yield_report
 
         mine = write_yield_report(spec, doc, res.figure, out, formats=args.format)
-    from .io import replace_report
-
     written = write_json_atomic(out / "yield.json", doc)
     _note_dropped(written, replace_report(out, "yield", mine))
     y, s, f = doc["yield"], doc["support"], doc["peak_contact_force_N"]

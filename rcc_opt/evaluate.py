@@ -18,6 +18,10 @@ from .numfmt import num
 from .spec import Spec
 
 
+#: the JSON keys of a support record (design.json, evaluation.json, yield.json) by variable
+RECORD_KEYS = {"Kx": "Kx_N_per_mm", "Kt": "Ktheta_Nmm_per_rad", "Lg": "Lg_mm"}
+
+
 @dataclass(frozen=True)
 class Support:
     """An RCC support: K_x (N/mm), K_theta (N mm/rad), L_g (mm above the peg tip)."""
@@ -27,7 +31,7 @@ class Support:
     Lg: float
 
     def record(self) -> dict:
-        return {"Kx_N_per_mm": self.Kx, "Ktheta_Nmm_per_rad": self.Kt, "Lg_mm": self.Lg}
+        return {RECORD_KEYS[k]: getattr(self, k) for k in RECORD_KEYS}
 
 
 @dataclass(frozen=True)

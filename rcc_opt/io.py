@@ -76,17 +76,6 @@ def check_output_dir(path: str | Path, option: str = "--out") -> Path:
     return p
 
 
-#: every file a design report writes (markdown, PDF and the markdown's figures; tests/
-#: test_report.py checks the list against a written report)
-DESIGN_REPORT_FILES = ("report.md", "report.pdf", "fig_error_box.png", "fig_history.png",
-                       "fig_lifecycle.png", "fig_jamming.png")
-#: every file an evaluate report writes (tests/test_report.py checks it as the design's)
-EVALUATE_REPORT_FILES = ("report.md", "report.pdf", "fig_history.png", "fig_lifecycle.png",
-                         "fig_jamming.png")
-#: and a yield report (rcc_opt/study/report.py; tests/test_yield.py)
-YIELD_REPORT_FILES = ("report.md", "report.pdf", "fig_yield_histogram.png")
-
-
 #: the report files the last report-writing run in a folder wrote, and which command kind
 #: ("design", "evaluate", "yield", "study"): a later run of that kind removes those it does not
 #: rewrite; no other file is ever removed (a review: judged by file names alone, a run removed a
@@ -107,14 +96,20 @@ def report_owner(out_dir) -> tuple[str | None, list[str]]:
     return None, []
 
 
-def replace_report(out_dir, kind: str, written, replaces=()) -> list[Path]:
-    """After a run of ``kind`` that wrote the report files ``written`` (paths; none for
+def report_files(paths) -> list[str]:
+    """The names of the report files (markdown, PDF, figures) among ``paths``, sorted."""
+    return sorted({Path(w).name for w in paths if Path(w).suffix in (".md", ".pdf", ".png")})
+
+
+def replace_report(out_dir, kind: str, written, replaces=(), stale=()) -> list[Path]:
+    """After a run of ``kind`` that wrote the files ``written`` (paths; no report file for
     --format none or an interrupted report) into ``out_dir``: remove the files the manifest
-    lists where its kind is ``kind`` (or one in ``replaces``) and this run did not rewrite, then
-    record this run's files.  Returns the paths removed."""
+    lists where its kind is ``kind`` (or one in ``replaces``) and this run did not rewrite, and
+    the files ``stale`` (the JSON of a result this run replaces with none), then record this
+    run's report files.  Returns the paths removed."""
     out = Path(out_dir)
     owner, files = report_owner(out)
-    mine = sorted({Path(w).name for w in written if Path(w).suffix in (".md", ".pdf", ".png")})
+    mine = report_files(written)
     gone = []
     if owner is not None and (owner == kind or owner in replaces):
         for n in files:
@@ -125,6 +120,10 @@ def replace_report(out_dir, kind: str, written, replaces=()) -> list[Path]:
                     gone.append(f)
                 except OSError:
                     pass
+    for f in map(Path, stale):
+        if f.is_file():
+            f.unlink()
+            gone.append(f)
     if mine:
         write_json_atomic(out / REPORT_MANIFEST, {"command": kind, "files": mine})
     elif owner is not None and (owner == kind or owner in replaces):

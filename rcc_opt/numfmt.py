@@ -8,6 +8,14 @@ import math
 SIG = 4  # significant figures of every reported quantity unless told otherwise
 
 
+def plain(x) -> str:
+    """``x`` as %g with a plain exponent: 1e9, 1e-6 (not 1e+09, 1e-06); "" for None."""
+    if x is None:
+        return ""
+    m, _, e = f"{x:g}".partition("e")
+    return m if not e else f"{m}e{int(e)}"
+
+
 def num(x, sig: int = SIG) -> str:
     """``x`` to ``sig`` significant figures: fixed notation for 1e-3 <= |x| < 1e6 (no trailing
     zeros), else ``1.234e-5``; ``-`` for None / nan; ``inf`` spelled out."""

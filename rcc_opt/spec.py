@@ -75,6 +75,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from rcc_opt.numfmt import plain
 from rcc_opt.units import MINUS_SIGN, SpecError, base_unit, format_value, to_base
 
 # notes collected while one spec is parsed (parse_spec sets a fresh list; per thread/task)
@@ -300,10 +301,7 @@ class _Range:
         return "must be finite"
 
 
-def _num(x: float | None) -> str:
-    """x as %g with a plain exponent: 1e9, 1e-6 (not 1e+09, 1e-06)."""
-    return "" if x is None else re.sub(r"e([+-])0*(\d)", lambda m: "e" + m.group(1).lstrip("+")
-                                        + m.group(2), f"{x:g}")
+_num = plain  # x as %g with a plain exponent: 1e9, 1e-6 (not 1e+09, 1e-06)
 
 
 _ANY = _Range()

@@ -229,3 +229,14 @@ def widened_spec(spec, parameter: str, step: float):
     lo = rng.lo - h if rng.lo == -rng.hi else rng.lo
     raw["errors"][key] = {"min": f"{lo!r} {unit}", "max": f"{rng.hi + h!r} {unit}"}
     return parse_spec(raw)
+
+
+#: every file a design report writes (markdown, PDF and the markdown's figures; test_report.py
+#: checks the list against a written report): the earlier runs the stale-file tests stage
+DESIGN_REPORT_FILES = ("report.md", "report.pdf", "fig_error_box.png", "fig_history.png",
+                       "fig_lifecycle.png", "fig_jamming.png")
+#: every file an evaluate report writes (tests/test_report.py checks it as the design's)
+EVALUATE_REPORT_FILES = ("report.md", "report.pdf", "fig_history.png", "fig_lifecycle.png",
+                         "fig_jamming.png")
+#: and a yield report (rcc_opt/study/report.py; tests/test_yield.py)
+YIELD_REPORT_FILES = ("report.md", "report.pdf", "fig_yield_histogram.png")

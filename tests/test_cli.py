@@ -627,8 +627,8 @@ def test_a_run_with_fewer_formats_leaves_no_report_file_of_an_earlier_run(tmp_pa
     lists that run's files; other files stay, and so does another command's report."""
     import tomllib
 
-    from rcc_opt.io import (DESIGN_REPORT_FILES, EVALUATE_REPORT_FILES, REPORT_MANIFEST,
-                            YIELD_REPORT_FILES)
+    from rcc_opt.io import REPORT_MANIFEST
+    from specs import DESIGN_REPORT_FILES, EVALUATE_REPORT_FILES, YIELD_REPORT_FILES
 
     spec = ROOT / "problems" / "whitney1982_lg45.toml"  # fixed support: quick runs
     o = tmp_path / "o"

@@ -92,7 +92,7 @@ def test_every_report_file_exists(report_dir):
     out, paths = report_dir
     names = {p.name for p in paths}
     assert names == {"report.md", "report.pdf", *(f + ".png" for f in FIGURES)}
-    from rcc_opt.io import DESIGN_REPORT_FILES  # what an interrupt may remove
+    from specs import DESIGN_REPORT_FILES  # the stale-file tests' staged earlier runs
 
     assert names == set(DESIGN_REPORT_FILES)
     for p in paths:
@@ -334,7 +334,7 @@ def test_evaluate_report(evaluation, tmp_path):
     paths = report_write.write_evaluate_report(evaluation, tmp_path, ("md", "pdf"))
     assert {p.name for p in paths} == {"report.md", "report.pdf", "fig_history.png",
                                        "fig_lifecycle.png", "fig_jamming.png"}
-    from rcc_opt.io import EVALUATE_REPORT_FILES  # what a later run with fewer formats removes
+    from specs import EVALUATE_REPORT_FILES  # the stale-file tests' staged earlier runs
 
     assert {p.name for p in paths} == set(EVALUATE_REPORT_FILES)
     md = (tmp_path / "report.md").read_text()

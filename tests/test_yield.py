@@ -527,9 +527,9 @@ def test_cli_yield_and_report_of_failed_designs(tmp_path, capsys, monkeypatch, f
 
 
 def test_yield_report_files_are_the_listed_ones(designed, tmp_path):
-    """YIELD_REPORT_FILES (what a later run with fewer formats removes) is what a yield report
+    """YIELD_REPORT_FILES (the staged earlier yield of the stale-file tests) is what a yield report
     writes."""
-    from rcc_opt.io import YIELD_REPORT_FILES
+    from specs import YIELD_REPORT_FILES
     from rcc_opt.study.report import write_yield_report
 
     s = spec_with({"kind": "uniform"})

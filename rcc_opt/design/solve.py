@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..model.insertion import wobble_limit
+from ..numfmt import plain
 from .nlp import MAX_ITER, PHASE1_MAX_ITER, DesignNLP, identify_templates
 from .problem import SPEC_KEY, UNIT_OF, UNITS, VARIABLES, RobustProblem, Scenarios, build_problem
 from .screen import RESTORE_GRID, SCREEN_GRID, _same_support, robust_value, support_grid
@@ -603,7 +604,7 @@ def _design(spec, *, n_grid, progress, warm_start, use_seed, tilt_rows=False) ->
         # solution (see sensitivities)
         sensitivities=(sensitivities(problem, sens_sol, sc) if sens_sol is not None else [])
         if problem.spec.design_variables else
-        (sensitivities(problem, None, None, xn, n_grid) if feasible else []),
+        (sensitivities(problem, None, None, xn, n_grid, cert.value) if feasible else []),
         history=log)
 
 
@@ -715,21 +716,15 @@ def _steps(problem: RobustProblem) -> list[tuple]:
     if e1 > 0:
         half = e1 if e0 == -e1 else (e1 - e0) / 2
         h = _nice_step(SENS_STEP * (half if half > 0 else e1))
-        out.append(("errors.lateral", "N per mm", h, f"allowing {_num(h)} mm more lateral error"))
+        out.append(("errors.lateral", "N per mm", h, f"allowing {plain(h)} mm more lateral error"))
     if t1 > 0:
         half = t1 if t0 == -t1 else (t1 - t0) / 2
         h = _nice_step(SENS_STEP * math.degrees(half if half > 0 else t1))
-        out.append(("errors.angular", "N per deg", h, f"allowing {_num(h)} deg more angular error"))
+        out.append(("errors.angular", "N per deg", h, f"allowing {plain(h)} deg more angular error"))
     mu_hi = max(problem.mu)
     h = _nice_step(SENS_STEP * mu_hi) if mu_hi > 0 else 0.001
-    out.append(("contact.friction.max", "N per unit friction", h, f"{_num(h)} more friction"))
+    out.append(("contact.friction.max", "N per unit friction", h, f"{plain(h)} more friction"))
     return out
-
-
-def _num(x: float) -> str:
-    """A step as text: %g with a plain exponent (1e-5, not 1e-05)."""
-    t = f"{x:g}"
-    return t.replace("e-0", "e-").replace("e+0", "e")
 
 
 def _moves(change: str, dj: float, how: str) -> str:
@@ -739,7 +734,7 @@ def _moves(change: str, dj: float, how: str) -> str:
 
 
 def sensitivities(problem: RobustProblem, sol, sc: Scenarios | None, support: dict | None = None,
-                  n_grid: int = 41) -> list:
+                  n_grid: int = 41, base: float | None = None) -> list:
     """d(objective)/d(box size) from the Lagrangian gradient w.r.t. the scenario data.
 
     Scenario eps0 values scale with the lateral half-width (symmetric box) and theta0 with the
@@ -751,7 +746,8 @@ def sensitivities(problem: RobustProblem, sol, sc: Scenarios | None, support: di
     support, chamfer_crossed and no_wedging at 3e-5 and 6.8e-4 mm, read "0.1 mm more lateral
     error costs 3.94 N", while 0.1 mm more made it infeasible): it is certified on the box
     grown by each step, and the entry gives that certified change (``value`` its difference
-    quotient) or the constraints that break (``breaks``; ``value`` None).
+    quotient) or the constraints that break (``breaks``; ``value`` None).  base: the support's
+    certified value on the spec's own box, where the caller has it.
     """
     steps = _steps(problem)
     if support is None:
@@ -768,7 +764,8 @@ def sensitivities(problem: RobustProblem, sol, sc: Scenarios | None, support: di
         return [{"parameter": par, "unit": unit, "value": rate[par], "step": h,
                  "text": _moves(change, h * rate[par], "first order")}
                 for par, unit, h, change in steps]
-    base = certify(problem, support, n_grid).value
+    if base is None:
+        base = certify(problem, support, n_grid).value
     out = []
     for par, unit, h, change in steps:
         cert = certify(_widened(problem, par, math.radians(h) if par == "errors.angular" else h),
@@ -843,7 +840,7 @@ def _fixed_verdict(problem, seed, log, elapsed, n_grid, n_scenarios) -> DesignRe
             "(no NLP solve succeeded: no multipliers for the limits)", problem=problem, support=x,
             objective=cert.value, worst=cert,
             constraints=constraint_records(problem, x, cert, None, None), seed=seed,
-            solver=solver, sensitivities=sensitivities(problem, None, None, x, n_grid),
+            solver=solver, sensitivities=sensitivities(problem, None, None, x, n_grid, cert.value),
             history=log)
     limit = {"contact_force_limit": problem.max_contact_force,
              "insertion_force": problem.max_insertion_force}

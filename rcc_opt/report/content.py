@@ -16,7 +16,7 @@ from .. import __version__
 from ..design.record import status_detail, support_name, worst_case_name
 from ..design.seed import LG_FLOOR_MM
 from ..design.solve import cost_verb
-from ..evaluate import clearance_varies, l2p_text, past_depth_notes
+from ..evaluate import RECORD_KEYS, clearance_varies, l2p_text, past_depth_notes
 from . import figures as F
 from . import physics as P
 from .doc import Bullets, Drawing, Equation, Equations, Figure, Heading, Para, Table, Title
@@ -240,7 +240,6 @@ def on_bounds(doc: dict) -> str:
     constraints), which the bounds rather than the insertion decide (a review: without a payload
     every design sat on the softest stiffnesses, and the report did not say so up front)."""
     s = doc.get("support") or {}
-    key = {"Kx": "Kx_N_per_mm", "Kt": "Ktheta_Nmm_per_rad", "Lg": "Lg_mm"}
     parts = []
     for c in doc.get("constraints", []):
         if not (c["name"].startswith("support.") and c["active"]):
@@ -248,7 +247,7 @@ def on_bounds(doc: dict) -> str:
         _, k, side = c["name"].split(".")
         var = SPEC_VAR[k]
         _, sym, unit, _ = VAR_TEXT[var]
-        parts.append(f"{sym} = {fmt(s[key[var]], unit)} at its "
+        parts.append(f"{sym} = {fmt(s[RECORD_KEYS[var]], unit)} at its "
                      f"{'minimum' if side == 'min' else 'maximum'} (support.{k}.{side})")
     if not parts:
         return ""
@@ -272,9 +271,6 @@ def _bound_text(c: dict) -> str:
         dv, verb = -s * step, "lowering the maximum"
     return (f"{verb} {name} {sym} by {num(step)} {unit} {cost_verb(dv)} {fmt(abs(dv), 'N')} of "
             f"the objective")
-
-
-# (DESIGN_REPORT_FILES, EVALUATE_REPORT_FILES, YIELD_REPORT_FILES: rcc_opt/io.py)
 
 
 def design_figures(result) -> dict | None:

@@ -12,8 +12,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from ..io import (REPORT_MANIFEST, replace_report, write_bytes_atomic, write_json_atomic,
-                  write_text_atomic)
+from ..io import (REPORT_MANIFEST, replace_report, report_files, write_bytes_atomic,
+                  write_json_atomic, write_text_atomic)
 from .doc import Drawing, Figure, render_markdown, render_typst
 
 FORMATS = ("md", "pdf")
@@ -216,13 +216,9 @@ def report_specs(paths, out_root, formats=FORMATS, progress=None) -> list[Path]:
         # an earlier run's report files here that this one did not rewrite (as its manifest
         # records them, rcc_opt/io.py replace_report), and ``stale``, the JSON of a result this
         # spec no longer has
-        gone = replace_report(folder, kind, mine, replaces)
-        if mine:
+        gone = replace_report(folder, kind, mine, replaces, stale)
+        if report_files(mine):
             written.append(Path(folder) / REPORT_MANIFEST)  # written with the report
-        for f in stale:
-            if f.is_file():
-                f.unlink()
-                gone.append(f)
         if gone:
             say(f"{spec.name}: note: removed an earlier run's "
                 f"{', '.join(str(g.relative_to(out)) for g in gone)}")

@@ -40,7 +40,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..io import REPORT_MANIFEST, replace_report, write_bytes_atomic, write_json_atomic
+from ..io import (REPORT_MANIFEST, replace_report, report_files, write_bytes_atomic,
+                  write_json_atomic)
 from ..spec import SpecError, Spec, parse_spec
 from .plan import Plan, Point, plan_study, point_spec
 from .progress import Progress
@@ -820,7 +821,7 @@ def _run_study(spec, plan, out, t0, *, workers, scheduler, resume, n_grid, progr
     # the report files of an earlier study here that this one did not rewrite (fewer formats,
     # fewer sweeps), as its manifest records them (rcc_opt/io.py replace_report), as design's
     gone = replace_report(out, "study", paths)
-    if (out / REPORT_MANIFEST).is_file() and formats:
+    if report_files(paths):
         paths.append(out / REPORT_MANIFEST)
     if gone:
         print(f"note: the report files of an earlier study in {out} were removed "
